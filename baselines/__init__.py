@@ -1,0 +1,1 @@
+"""Baseline zoo (policy networks, PPO trainer, zoo configs). Not built yet: see the issue tracker."""

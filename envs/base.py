@@ -1,0 +1,188 @@
+"""What the three MidBench tasks share: building choice, spaces, episodes, stepping and pictures.
+
+A task subclasses :class:`MidBenchEnv` and fills in its episode sampler, its side observations,
+its reward and its ``info``. The simulator, the building and the frozen episodes are set up once
+per environment; ``reset`` only moves the agent (and the target), so resets are cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import splits
+from .episodes import SAMPLERS, Episode
+from .meshes import scene_from_mesh, scene_from_spec
+from .simulator import FORWARD_STEP, Pose, Simulator, check_resolution
+from .topdown import TopDownView
+
+ACTION_MEANINGS = ("move_forward", "turn_left", "turn_right")
+
+
+class MidBenchEnv(gym.Env):
+    """Base class; see :class:`~midbench.envs.nav.MidNavEnv` and its siblings for the tasks."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    task: str = ""
+    max_episode_steps: int = 0
+    living_penalty: float = 0.0
+
+    def __init__(self, split: str = "train", building: str | Path | None = None, resolution: int = 64,
+                 render_mode: str | None = None, renderer: str = "raster"):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r} is not allowed; allowed: None, 'rgb_array'")
+        self.split = splits.check_split(split)
+        self.resolution = check_resolution(resolution)
+        self.render_mode = render_mode
+        self.building, scene, self.episodes = self._load_building(building)
+        self.sim = Simulator(scene, self.resolution, renderer)
+        self._setup_simulator()
+        self.action_space = spaces.Discrete(3)
+        self.observation_space = spaces.Dict({
+            "rgb": spaces.Box(0, 255, (self.resolution, self.resolution, 3), np.uint8),
+            **self._side_spaces(),
+        })
+        self._topdown = TopDownView(self.sim) if render_mode == "rgb_array" else None
+        self.episode: Episode | None = None
+        self.pose = Pose(0.0, 0.0, 0.0)
+        self._sampled = 0
+
+    # --- set-up --------------------------------------------------------------------------------
+    def _load_building(self, building):
+        """(name, scene, frozen episodes or None) for a building name of the split or a mesh path."""
+        names = splits.buildings(self.task, self.split)
+        if building is None:
+            building = names[0]
+        if isinstance(building, str) and building in names:
+            episodes = None if self.split == "train" else splits.load_episodes(self.task, building)
+            return building, scene_from_spec(splits.load_spec(building)), episodes
+        looks_like_path = isinstance(building, Path) or (isinstance(building, str) and ("/" in building or "." in building))
+        if looks_like_path:
+            scene = scene_from_mesh(building)
+            return scene.name, scene, None
+        raise ValueError(
+            f"building {building!r} is not in the {self.split} split of {self.task}; "
+            f"allowed: {', '.join(names)}, or a path to a mesh file"
+        )
+
+    def _setup_simulator(self) -> None:
+        """Hook for tasks that add bodies (the MidNav crate)."""
+
+    def _side_spaces(self) -> dict:
+        return {}
+
+    # --- gymnasium API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._sampled = 0  # sampled episode ids count from the last seed
+        self.episode = self._choose_episode(options or {})
+        self.pose = self.episode.start_pose
+        self.steps = 0
+        self.collisions = 0
+        self.path_length = 0.0
+        self.path = [(self.pose.x, self.pose.y)]
+        self._render_frame()
+        self._begin_episode()
+        return self._observation(), self._info()
+
+    def _choose_episode(self, options: dict) -> Episode:
+        allowed = {"episode", "episode_index"}
+        if set(options) - allowed:
+            raise ValueError(f"reset options {sorted(set(options) - allowed)} are not allowed; allowed: {sorted(allowed)}")
+        if "episode" in options:
+            episode = options["episode"]
+            return episode if isinstance(episode, Episode) else Episode.from_dict(dict(episode))
+        if self.episodes is not None:
+            count = len(self.episodes)
+            index = options.get("episode_index", None)
+            if index is None:
+                index = int(self.np_random.integers(count))
+            if not isinstance(index, (int, np.integer)) or not 0 <= index < count:
+                raise ValueError(f"episode_index {index!r} is not allowed; allowed: 0 to {count - 1}")
+            return self.episodes[index]
+        if "episode_index" in options:
+            raise ValueError(f"episode_index needs a frozen episode list; the {self.split} split samples episodes")
+        self._sampled += 1
+        return SAMPLERS[self.task](self.np_random, self.sim, self.split, f"{self.building}/sampled-{self._sampled:06d}")
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not allowed; allowed: 0 ({ACTION_MEANINGS[0]}), "
+                             f"1 ({ACTION_MEANINGS[1]}), 2 ({ACTION_MEANINGS[2]})")
+        if self.episode is None:
+            raise RuntimeError("call reset() before step()")
+        self.pose, collided = self.sim.step_pose(self.pose, int(action))
+        self.steps += 1
+        self.collisions += collided
+        if int(action) == 0 and not collided:
+            self.path_length += FORWARD_STEP
+            self.path.append((self.pose.x, self.pose.y))
+        self._render_frame()
+        reward, terminated = self._task_step(collided)
+        truncated = not terminated and self.steps >= self.max_episode_steps
+        return self._observation(), float(reward), terminated, truncated, self._info()
+
+    needs_depth = False  # tasks whose reward reads the depth image (the exploration scanner)
+
+    def _render_frame(self) -> None:
+        """Render the current view once; the observation and the task both read it."""
+        if self.needs_depth:
+            self.frame, self.depth = self.sim.render_rgb_depth(self.pose)
+        else:
+            self.frame, self.depth = self.sim.render_rgb(self.pose), None
+
+    def _observation(self) -> dict:
+        return {"rgb": self.frame, **self._side_observation()}
+
+    def _info(self) -> dict:
+        return {
+            "building": self.building,
+            "episode_id": self.episode.episode_id,
+            "pose": self.pose.as_array(),
+            "collisions": self.collisions,
+            "path_length": self.path_length,
+            **self._task_info(),
+        }
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self._topdown.frame(self.pose, self.path, self.frame, **self._render_marks())
+
+    def close(self):
+        if getattr(self, "sim", None) is not None:
+            self.sim.close()
+            self.sim = None
+
+    def render_labels(self) -> dict[str, np.ndarray]:
+        """Label renders of the current view (depth, normals, semantics, rooms); never observations."""
+        return self.sim.render_labels(self.pose)
+
+    # --- task hooks ----------------------------------------------------------------------------
+    def _begin_episode(self) -> None:
+        pass
+
+    def _side_observation(self) -> dict:
+        return {}
+
+    def _task_step(self, collided: bool) -> tuple[float, bool]:
+        raise NotImplementedError
+
+    def _task_info(self) -> dict:
+        return {}
+
+    def _render_marks(self) -> dict:
+        return {}
+
+    # --- shared by the goal-reaching tasks -----------------------------------------------------
+    def _spl(self, success: bool) -> float:
+        """Success weighted by path length (Anderson et al. 2018): S * l / max(l, p)."""
+        shortest = self.episode.geodesic_distance
+        if not success or not math.isfinite(shortest):
+            return 0.0
+        return shortest / max(shortest, self.path_length, 1e-9)

@@ -1,0 +1,138 @@
+"""Episodes: where the agent starts and where its target is.
+
+Train episodes are drawn from the environment's seeded generator at every reset; val and test
+episodes are frozen lists, drawn once by the same samplers (``midbench make-splits``) and shipped
+under ``envs/data/episodes/<task>/<building>.json``, so every agent is scored on the same ones.
+Field names follow habitat's convention where one exists.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .simulator import CRATE_SIZE, Pose, Simulator
+from .navgrid import CELL
+
+SUCCESS_DISTANCE = 0.5  # m (paper)
+NAV_DISTANCE = {"train": (1.0, 3.0), "val": (1.5, 3.5), "test": (1.5, 3.5)}  # agent-crate, m (released code)
+PLAN_GOAL_MEAN, PLAN_GOAL_STD = 5.0, math.sqrt(2.0)  # paper: N(mu = 5 m, sigma^2 = 2 m^2)
+PLAN_MIN_DISTANCE = 1.0
+CRATE_CLEARANCE = CRATE_SIZE / math.sqrt(2) + 0.05  # the crate's half diagonal plus a margin
+
+
+@dataclass
+class Episode:
+    episode_id: str
+    start: list[float]  # x, y, yaw
+    goal: list[float] = field(default_factory=list)  # x, y of the crate (MidNav) or goal (MidPlan)
+    goal_yaw: float = 0.0  # the crate's yaw (MidNav)
+    geodesic_distance: float = float("nan")
+
+    @property
+    def start_pose(self) -> Pose:
+        return Pose(*self.start)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Episode":
+        allowed = set(cls.__dataclass_fields__)
+        unknown = set(data) - allowed
+        if unknown or "start" not in data:
+            raise ValueError(f"an episode needs 'start' and takes only {sorted(allowed)}; got {sorted(data)}")
+        data = {"episode_id": "custom", **data}
+        if len(data["start"]) != 3:
+            raise ValueError(f"episode start must be [x, y, yaw], got {data['start']!r}")
+        return cls(**data)
+
+
+def crate_distance(xy, crate_xy, crate_yaw) -> np.ndarray:
+    """Horizontal distance from points to the crate's footprint (0 inside)."""
+    d = np.asarray(xy, float) - crate_xy
+    c, s = math.cos(crate_yaw), math.sin(crate_yaw)
+    local = np.stack([d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c], -1)
+    outside = np.maximum(np.abs(local) - CRATE_SIZE / 2, 0)
+    return np.hypot(outside[..., 0], outside[..., 1])
+
+
+def _random_cell_point(rng, mask) -> np.ndarray:
+    rows, cols = np.nonzero(mask)
+    k = int(rng.integers(len(rows)))
+    return np.array([cols[k], rows[k]], float)
+
+
+def sample_start(rng: np.random.Generator, sim: Simulator) -> Pose:
+    """A pose uniform over the floor the agent fits on, clear of all geometry."""
+    grid = sim.navgrid
+    for _ in range(1000):
+        xy = grid.origin + (_random_cell_point(rng, grid.fits) + rng.random(2)) * CELL
+        if grid.fits_at(xy) and not sim.collides(*xy):
+            return Pose(float(xy[0]), float(xy[1]), float(rng.uniform(-math.pi, math.pi)))
+    raise RuntimeError(f"no free start pose found in building {sim.scene.name!r}")
+
+
+def geodesic_to(sim: Simulator, start: Pose, goal_mask: np.ndarray) -> float:
+    field = sim.navgrid.distance_field(goal_mask)
+    return float(field[sim.navgrid.to_cell([start.x, start.y])])
+
+
+def nav_goal_mask(sim: Simulator, crate_xy, crate_yaw) -> np.ndarray:
+    grid = sim.navgrid
+    centers = grid.cell_centers(*np.indices(grid.shape))
+    return crate_distance(centers, np.asarray(crate_xy), crate_yaw) <= SUCCESS_DISTANCE
+
+
+def sample_nav(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
+    """MidNav: agent and crate uniform in the region, their distance in the split's band."""
+    grid = sim.navgrid
+    lo, hi = NAV_DISTANCE[split]
+    # The last episode's crate must not block this episode's start: same seed, same episode.
+    sim.place_crate(-1000.0, -1000.0, 0.0)
+    crate_cells = grid.free & (grid.clearance >= CRATE_CLEARANCE)
+    for _ in range(1000):
+        start = sample_start(rng, sim)
+        xy = grid.origin + (_random_cell_point(rng, crate_cells) + rng.random(2)) * CELL
+        distance = math.hypot(xy[0] - start.x, xy[1] - start.y)
+        if not (lo <= distance <= hi and crate_cells[grid.to_cell(xy)]):
+            continue
+        yaw = float(rng.uniform(-math.pi / 2, math.pi / 2))
+        if crate_distance([start.x, start.y], xy, yaw) <= SUCCESS_DISTANCE + 0.1:
+            continue
+        geodesic = geodesic_to(sim, start, nav_goal_mask(sim, xy, yaw))
+        if math.isfinite(geodesic):
+            return Episode(episode_id, start.as_array().tolist(), [float(xy[0]), float(xy[1])], yaw, geodesic)
+    raise RuntimeError(f"no MidNav episode found in building {sim.scene.name!r}")
+
+
+def sample_explore(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
+    """MidExplore: a start uniform in the region."""
+    return Episode(episode_id, sample_start(rng, sim).as_array().tolist())
+
+
+def sample_plan(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
+    """MidPlan: a reachable goal at a distance drawn from N(5 m, sigma^2 = 2 m^2).
+
+    The distance is drawn first and then realised by trying starts and bearings, so buildings
+    with little room for far goals do not skew the distance distribution toward short goals.
+    """
+    grid = sim.navgrid
+    for _ in range(50):
+        distance = rng.normal(PLAN_GOAL_MEAN, PLAN_GOAL_STD)
+        if distance < PLAN_MIN_DISTANCE:
+            continue
+        for _ in range(200):
+            start = sample_start(rng, sim)
+            angle = rng.uniform(-math.pi, math.pi)
+            goal = np.array([start.x + distance * math.cos(angle), start.y + distance * math.sin(angle)])
+            if grid.fits_at(goal):
+                geodesic = geodesic_to(sim, start, grid.disk_mask(goal, SUCCESS_DISTANCE))
+                if math.isfinite(geodesic):
+                    return Episode(episode_id, start.as_array().tolist(), goal.tolist(), 0.0, geodesic)
+    raise RuntimeError(f"no MidPlan episode found in building {sim.scene.name!r}")
+
+
+SAMPLERS = {"MidNav": sample_nav, "MidExplore": sample_explore, "MidPlan": sample_plan}

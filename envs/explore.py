@@ -1,0 +1,98 @@
+"""MidExplore-v0: uncover as much of a building as possible (paper: "Visual Exploration").
+
+**Action space** ``Discrete(3)``: 0 move forward 0.10 m, 1 turn left 0.24 rad, 2 turn right
+0.24 rad. A forward move into geometry does not move the agent and counts as a collision.
+
+**Observation space** ``Dict(rgb=Box(0, 255, (H, W, 3), uint8), map=Box(0, 255, (64, 64, 1),
+uint8))``: the first-person frame and the egocentric map of revealed cells, a 30 m x 30 m window
+centred on the agent with its heading pointing up (255 revealed, 0 not). The map holds only what
+the scanner revealed: no walls, no obstacles (paper).
+
+**Reward** +0.1 for each newly revealed 1 m x 1 m floor cell (paper). A myopic scanner reveals
+cells: a strip of rays from the camera through the central half of the image's lower half, up to
+1.5 m ahead; the hit points are projected onto the floor grid. Calibration floor r_min = 0.
+
+**Episode** The agent starts uniform over the floor; val and test use frozen episode lists.
+Nothing terminates it; it is truncated after 1000 steps.
+
+**Info** coverage_cells, coverage_m2 (floor area inside the revealed cells), collisions,
+path_length, building, episode_id, pose [x, y, yaw].
+
+**Arguments** as for MidNav-v0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+from scipy import ndimage
+
+from .base import MidBenchEnv
+from .navgrid import CELL
+
+CELL_REWARD = 0.1
+MAP_CELL = 1.0  # m (paper)
+MAP_WINDOW = 30.0  # m (released code)
+MAP_PIXELS = 64
+
+
+class MidExploreEnv(MidBenchEnv):
+    task = "MidExplore"
+    max_episode_steps = 1000
+    needs_depth = True
+
+    def _side_spaces(self) -> dict:
+        return {"map": spaces.Box(0, 255, (MAP_PIXELS, MAP_PIXELS, 1), np.uint8)}
+
+    def _setup_simulator(self) -> None:
+        grid = self.sim.navgrid
+        per_cell = int(round(MAP_CELL / CELL))
+        rows = -(-grid.shape[0] // per_cell)
+        cols = -(-grid.shape[1] // per_cell)
+        padded = np.zeros((rows * per_cell, cols * per_cell), bool)
+        padded[:grid.shape[0], :grid.shape[1]] = grid.floor
+        # Floor area (m^2) inside each 1 m cell; only cells holding floor can be revealed.
+        self.cell_floor_m2 = padded.reshape(rows, per_cell, cols, per_cell).sum((1, 3)) * CELL * CELL
+
+    def _begin_episode(self) -> None:
+        self.revealed = np.zeros(self.cell_floor_m2.shape, bool)
+        self._reveal()
+
+    def _reveal(self) -> int:
+        """Reveal the cells the scanner hits; returns how many are new."""
+        points = self.sim.scan(self.pose, self.depth)
+        ij = np.floor((points - self.sim.navgrid.origin) / MAP_CELL).astype(int)
+        rows, cols = self.revealed.shape
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
+        r, c = ij[ok, 1], ij[ok, 0]
+        floor = self.cell_floor_m2[r, c] > 0
+        r, c = r[floor], c[floor]
+        new = np.unique(r[~self.revealed[r, c]] * cols + c[~self.revealed[r, c]])
+        self.revealed.flat[new] = True
+        return len(new)
+
+    def _task_step(self, collided: bool) -> tuple[float, bool]:
+        return CELL_REWARD * self._reveal(), False
+
+    def _side_observation(self) -> dict:
+        # Map pixel (row, col) -> revealed-grid index (row, col): rotate the window by the yaw,
+        # centre it on the agent (scipy's affine_transform, nearest cell, outside = unrevealed).
+        c, s = math.cos(self.pose.yaw), math.sin(self.pose.yaw)
+        px = MAP_WINDOW / MAP_PIXELS / MAP_CELL  # cells per map pixel
+        # forward = (centre - row) * px, left = (centre - col) * px; world = pose + forward * (c, s) + left * (-s, c)
+        matrix = np.array([[-px * s, -px * c], [-px * c, px * s]])
+        centre = (MAP_PIXELS - 1) / 2
+        agent = (np.array([self.pose.y, self.pose.x]) - self.sim.navgrid.origin[::-1]) / MAP_CELL - 0.5
+        offset = agent - matrix @ [centre, centre]
+        image = ndimage.affine_transform(self.revealed.astype(np.uint8) * np.uint8(255), matrix, offset,
+                                         output_shape=(MAP_PIXELS, MAP_PIXELS), order=0, mode="constant", cval=0)
+        return {"map": image[..., None]}
+
+    def _task_info(self) -> dict:
+        return {"coverage_cells": int(self.revealed.sum()),
+                "coverage_m2": float(self.cell_floor_m2[self.revealed].sum())}
+
+    def _render_marks(self) -> dict:
+        return {"revealed": (self.revealed, MAP_CELL)}

@@ -1,0 +1,191 @@
+"""Meshes of a building, built with trimesh: from a frozen spec, or from any mesh file.
+
+A :class:`Scene` is what the simulator loads: a list of :class:`Part` (one textured mesh each, with
+a semantic category and the room it belongs to), the floor height and, for generated buildings,
+the rooms. Each part becomes one pybullet body, both its visual and its collision shape, so the
+renderer and the collision checks see exactly the same geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .buildings import SEMANTIC_CLASSES, BuildingSpec, Room
+
+TEXTURE_METRES = 1.0  # one texture tile per metre on every surface
+MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
+
+
+@dataclass
+class Part:
+    name: str
+    category: str
+    room: int
+    texture: str | None  # a texture name of the bank, or None for a flat colour
+    mesh: trimesh.Trimesh
+    uvs: np.ndarray  # (n_vertices, 2)
+    # Which closed solid (a box) each face belongs to, for filling floor-plan sections; None for
+    # open surfaces such as scans, whose sections only block where they are drawn.
+    solid_ids: np.ndarray | None = None
+    color: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+
+    @property
+    def class_id(self) -> int:
+        return SEMANTIC_CLASSES.index(self.category)
+
+
+@dataclass
+class Scene:
+    name: str
+    parts: list[Part]
+    floor_z: float = 0.0
+    rooms: list[Room] = field(default_factory=list)
+    texture_images: dict[str, np.ndarray] = field(default_factory=dict)  # for textures not in the bank
+
+    def merged_mesh(self) -> trimesh.Trimesh:
+        return trimesh.util.concatenate([part.mesh for part in self.parts])
+
+
+# Box faces as (axis, sign); corners are listed counter-clockwise seen from outside.
+_FACE_CORNERS = {
+    (0, 1): [(1, -1, -1), (1, 1, -1), (1, 1, 1), (1, -1, 1)],
+    (0, -1): [(-1, 1, -1), (-1, -1, -1), (-1, -1, 1), (-1, 1, 1)],
+    (1, 1): [(1, 1, -1), (-1, 1, -1), (-1, 1, 1), (1, 1, 1)],
+    (1, -1): [(-1, -1, -1), (1, -1, -1), (1, -1, 1), (-1, -1, 1)],
+    (2, 1): [(-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)],
+    (2, -1): [(-1, 1, -1), (1, 1, -1), (1, -1, -1), (-1, -1, -1)],
+}
+
+
+def box_arrays(center, size, yaw=0.0, floor_z=None, ceiling_z=None):
+    """Vertices, faces, normals and world-projected uvs of a yawed box (24 vertices, 12 tris).
+
+    A bottom face resting on ``floor_z`` or a top face against ``ceiling_z`` can never be seen; it
+    is left out, since TinyRenderer pays for every rasterised pixel (side faces keep the box
+    closed for collisions and floor-plan sections).
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    half = np.asarray(size, float) / 2
+    vertices, normals, uvs, faces = [], [], [], []
+    for (axis, sign), corners in _FACE_CORNERS.items():
+        face_z = center[2] + sign * half[2]
+        if axis == 2 and any(z is not None and abs(face_z - z) < 1e-6 for z in (floor_z, ceiling_z)):
+            continue
+        local = np.array(corners, float) * half
+        world = local @ rotation.T + center
+        normal = rotation[:, axis] * sign
+        u_axis, v_axis = [a for a in range(3) if a != axis]
+        base = len(vertices)
+        vertices.extend(world)
+        normals.extend([normal] * 4)
+        uvs.extend(np.stack([local[:, u_axis] + center[u_axis], local[:, v_axis] + center[v_axis]], 1) / TEXTURE_METRES)
+        faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+    return np.array(vertices), np.array(faces), np.array(normals), np.array(uvs)
+
+
+def quad_arrays(rect, z, facing_up):
+    """A horizontal rectangle at height z, its face up (floors) or down (ceilings)."""
+    x0, y0, x1, y1 = rect
+    vertices = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3]]) if facing_up else np.array([[0, 2, 1], [0, 3, 2]])
+    normals = np.tile([0, 0, 1.0 if facing_up else -1.0], (4, 1))
+    return vertices, faces, normals, vertices[:, :2] / TEXTURE_METRES
+
+
+def _part(name, category, room, texture, arrays_list, closed=True) -> Part:
+    vertices, faces, normals, uvs, solid_ids, offset = [], [], [], [], [], 0
+    for solid, (v, f, n, uv) in enumerate(arrays_list):
+        vertices.append(v)
+        faces.append(f + offset)
+        normals.append(n)
+        uvs.append(uv)
+        solid_ids.append(np.full(len(f), solid))
+        offset += len(v)
+    mesh = trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces),
+                           vertex_normals=np.concatenate(normals), process=False)
+    return Part(name, category, room, texture, mesh, np.concatenate(uvs),
+                np.concatenate(solid_ids) if closed else None)
+
+
+def scene_from_spec(spec: BuildingSpec) -> Scene:
+    """The meshes of a generated building: walls, one floor per room, the ceiling, furniture."""
+    pad = 0.06  # floors reach under the walls so door openings have floor
+    # Drawing order matters to TinyRenderer: near surfaces first make hidden pixels fail the depth
+    # test early, so furniture comes first, then walls, then floors and the ceiling.
+    parts = []
+    for i, obj in enumerate(spec.objects):
+        parts.append(_part(f"{obj.category}_{i}", obj.category, obj.room, obj.texture,
+                           [box_arrays(np.array(b[:3]), b[3:6], b[6], floor_z=0.0) for b in obj.boxes]))
+    parts.append(_part("walls", "wall", -1, spec.wall_texture,
+                       [box_arrays(np.array(b[:3]), b[3:6], 0.0, 0.0, spec.wall_height) for b in spec.walls]))
+    for i, room in enumerate(spec.rooms):
+        x0, y0, x1, y1 = room.rect
+        parts.append(_part(f"floor_{i}", "floor", i, room.floor_texture,
+                           [quad_arrays((x0 - pad, y0 - pad, x1 + pad, y1 + pad), 0.0, True)], closed=False))
+    lo = np.min([r.rect[:2] for r in spec.rooms], axis=0) - pad
+    hi = np.max([r.rect[2:] for r in spec.rooms], axis=0) + pad
+    parts.append(_part("ceiling", "ceiling", -1, spec.ceiling_texture,
+                       [quad_arrays((*lo, *hi), spec.wall_height, False)], closed=False))
+    return Scene(spec.name, parts, 0.0, list(spec.rooms))
+
+
+def _floor_height(mesh: trimesh.Trimesh) -> float | None:
+    """The lowest height holding at least a quarter of the largest upward-facing area."""
+    up = mesh.face_normals[:, 2] > 0.9
+    if not up.any():
+        return None
+    heights = mesh.triangles_center[up, 2]
+    areas = mesh.area_faces[up]
+    bins = np.round(heights / 0.05).astype(int)
+    levels, inverse = np.unique(bins, return_inverse=True)
+    level_area = np.bincount(inverse, weights=areas)
+    if level_area.max() < 1.0:  # less than a square metre of floor: not a building
+        return None
+    first = np.flatnonzero(level_area >= 0.25 * level_area.max())[0]
+    in_level = inverse == first
+    return float(np.average(heights[in_level], weights=areas[in_level]))
+
+
+def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
+    """A building from any mesh file trimesh reads (OBJ, GLB, PLY, ...), e.g. a scanned home.
+
+    ``up_axis`` is "z" or "y"; by default glTF files (y-up by their standard) are turned z-up and
+    other files are taken as z-up. The whole mesh is one part labelled ``unlabeled``; its navigable
+    floor is derived from the geometry by :mod:`midbench.envs.navgrid`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"mesh file {str(path)!r} does not exist")
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise ValueError(f"mesh file {str(path)!r} has suffix {path.suffix!r}; allowed: {', '.join(MESH_SUFFIXES)}")
+    if up_axis is None:
+        up_axis = "y" if path.suffix.lower() in (".glb", ".gltf") else "z"
+    if up_axis not in ("y", "z"):
+        raise ValueError(f"up_axis {up_axis!r} is not allowed; allowed: 'y', 'z'")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as error:  # trimesh raises many types for unreadable files
+        raise ValueError(f"mesh file {str(path)!r} could not be read: {error}") from error
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError(f"mesh file {str(path)!r} holds no triangles")
+    if up_axis == "y":
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
+    floor_z = _floor_height(mesh)
+    if floor_z is None:
+        raise ValueError(f"mesh file {str(path)!r} holds no floor (no upward-facing area of 1 m^2 or more)")
+    uvs, texture, images = np.zeros((len(mesh.vertices), 2)), None, {}
+    visual = mesh.visual
+    if isinstance(visual, trimesh.visual.TextureVisuals) and visual.uv is not None:
+        image = getattr(visual.material, "baseColorTexture", None) or getattr(visual.material, "image", None)
+        if image is not None:
+            texture = f"mesh:{path.stem}"
+            images[texture] = np.asarray(image.convert("RGB"))
+            uvs = np.asarray(visual.uv, float)
+    part = Part(path.stem, "unlabeled", -1, texture, mesh, uvs)
+    return Scene(path.stem, [part], floor_z, [], images)

@@ -1,0 +1,223 @@
+"""MidBench's CPU rasteriser: textured triangles, z-buffer, one fixed light, compiled by numba.
+
+Why not pybullet's TinyRenderer (still available as ``renderer="tiny"``): on a 2-core machine of
+this project's kind it costs about 0.2 us per covered pixel, so one full-screen layer at 64x64
+already takes about 0.85 ms and a room with its usual overdraw 1.6-2 ms a frame; no scene
+simplification brings an environment to 1,000 steps/s with it (``midbench bench`` shows the
+split). This rasteriser does the same job, pinhole camera, near-plane clipping, back-face culling,
+perspective-correct texture coordinates, nearest-texel sampling, in a few nanoseconds a pixel.
+
+Determinism: float64 arithmetic with no fast-math, so the same scene and pose give the same bytes
+in every process; pixel centres are sampled at (i + 0.5, j + 0.5).
+
+Conventions: world z up; the camera looks along its yaw in the ground plane. Camera frame:
+x right, y up, z forward (depth). Triangles are counter-clockwise seen from their front.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+BACKGROUND = 255
+LIGHT = np.array([0.35, 0.55, 0.76])  # unit vector towards the light
+AMBIENT, DIFFUSE = 0.62, 0.38
+
+
+def face_shades(normals: np.ndarray) -> np.ndarray:
+    """Fixed directional light: ambient plus Lambert, per triangle (world-space unit normals)."""
+    return AMBIENT + DIFFUSE * np.abs(normals @ LIGHT)
+
+
+@njit(cache=True)
+def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_size, rgb, depth, ids, n):
+    """Rasterise one screen-space triangle (already clipped, front-facing)."""
+    x0, y0, x1, y1, x2, y2 = p[0], q[0], p[1], q[1], p[2], q[2]
+    area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    if area <= 0.0:
+        return
+    inv_area = 1.0 / area
+    c0 = max(0, int(math.floor(min(x0, min(x1, x2)))))
+    c1 = min(n - 1, int(math.ceil(max(x0, max(x1, x2)))))
+    r0 = max(0, int(math.floor(min(y0, min(y1, y2)))))
+    r1 = min(n - 1, int(math.ceil(max(y0, max(y1, y2)))))
+    for r in range(r0, r1 + 1):
+        py = r + 0.5
+        for c in range(c0, c1 + 1):
+            px = c + 0.5
+            w0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1)
+            w1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2)
+            w2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)
+            if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                continue
+            b0, b1, b2 = w0 * inv_area, w1 * inv_area, w2 * inv_area
+            inv_z = b0 * iz[0] + b1 * iz[1] + b2 * iz[2]
+            z = 1.0 / inv_z
+            if z >= depth[r, c]:
+                continue
+            depth[r, c] = z
+            ids[r, c] = tri
+            if tex_id >= 0:
+                size = tex_size[tex_id]
+                u = (b0 * uz[0] + b1 * uz[1] + b2 * uz[2]) * z
+                v = (b0 * vz[0] + b1 * vz[1] + b2 * vz[2]) * z
+                tu = int(math.floor(u * size[1])) % size[1]
+                tv = int(math.floor(v * size[0])) % size[0]
+                for k in range(3):
+                    rgb[r, c, k] = np.uint8(min(255.0, textures[tex_id, tv, tu, k] * shade))
+            else:
+                for k in range(3):
+                    rgb[r, c, k] = np.uint8(min(255.0, color[k] * shade))
+
+
+@njit(cache=True)
+def _clip_near(cam, uv, near, out_cam, out_uv):
+    """Sutherland-Hodgman clip of a triangle against z >= near; returns the vertex count (0-4)."""
+    count = 0
+    for i in range(3):
+        j = (i + 1) % 3
+        zi, zj = cam[i, 2], cam[j, 2]
+        if zi >= near:
+            out_cam[count] = cam[i]
+            out_uv[count] = uv[i]
+            count += 1
+        if (zi >= near) != (zj >= near):
+            t = (near - zi) / (zj - zi)
+            out_cam[count] = cam[i] + t * (cam[j] - cam[i])
+            out_uv[count] = uv[i] + t * (uv[j] - uv[i])
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, eye, yaw, n, tan_half_fov, near, far):
+    """Render the triangles (T, 3, 3) from a camera at ``eye`` facing ``yaw``.
+
+    Returns rgb (n, n, 3) uint8, depth (n, n) float64 (distance along the view axis, inf where
+    nothing was hit) and ids (n, n) int32 (triangle index, -1 where nothing was hit).
+    """
+    rgb = np.full((n, n, 3), BACKGROUND, np.uint8)
+    depth = np.full((n, n), np.inf)
+    ids = np.full((n, n), -1, np.int32)
+    focal = 0.5 * n / tan_half_fov
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cam = np.empty((3, 3))
+    clipped = np.empty((4, 3))
+    clipped_uv = np.empty((4, 2))
+    sx = np.empty(3)
+    syy = np.empty(3)
+    iz = np.empty(3)
+    uz = np.empty(3)
+    vz = np.empty(3)
+    for t in range(vertices.shape[0]):
+        for i in range(3):
+            dx = vertices[t, i, 0] - eye[0]
+            dy = vertices[t, i, 1] - eye[1]
+            cam[i, 0] = dx * sy - dy * cy  # right
+            cam[i, 1] = vertices[t, i, 2] - eye[2]  # up
+            cam[i, 2] = dx * cy + dy * sy  # forward
+        # Frustum culling: skip a triangle wholly beyond one plane.
+        if cam[0, 2] < near and cam[1, 2] < near and cam[2, 2] < near:
+            continue
+        if cam[0, 2] > far and cam[1, 2] > far and cam[2, 2] > far:
+            continue
+        outside = False
+        for axis in range(2):
+            for sign in (-1.0, 1.0):
+                if (sign * cam[0, axis] > tan_half_fov * cam[0, 2] and sign * cam[1, axis] > tan_half_fov * cam[1, 2]
+                        and sign * cam[2, axis] > tan_half_fov * cam[2, 2]):
+                    outside = True
+        if outside:
+            continue
+        count = _clip_near(cam, uvs[t], near, clipped, clipped_uv)
+        for k in range(1, count - 1):
+            for m, vi in enumerate((0, k, k + 1)):
+                z = clipped[vi, 2]
+                sx[m] = 0.5 * n + focal * clipped[vi, 0] / z
+                syy[m] = 0.5 * n - focal * clipped[vi, 1] / z
+                iz[m] = 1.0 / z
+                uz[m] = clipped_uv[vi, 0] / z
+                vz[m] = clipped_uv[vi, 1] / z
+            # Counter-clockwise in the world is clockwise on screen (rows grow downwards).
+            sx[1], sx[2] = sx[2], sx[1]
+            syy[1], syy[2] = syy[2], syy[1]
+            iz[1], iz[2] = iz[2], iz[1]
+            uz[1], uz[2] = uz[2], uz[1]
+            vz[1], vz[2] = vz[2], vz[1]
+            _raster_triangle(sx, syy, iz, uz, vz, t, tex_ids[t], colors[t], shades[t], textures, tex_size,
+                             rgb, depth, ids, n)
+    return rgb, depth, ids
+
+
+class RasterScene:
+    """The triangles, textures and per-triangle body ids that :func:`render` draws."""
+
+    def __init__(self):
+        self._chunks = []  # (vertices, uvs, texture index, colour, shades, body)
+        self._texture_list: list[np.ndarray] = []
+        self._texture_index: dict[str, int] = {}
+        self._arrays = None
+        self._body_slices: dict[int, slice] = {}
+        self._body_local: dict[int, np.ndarray] = {}
+
+    def texture(self, name: str, image: np.ndarray) -> int:
+        if name not in self._texture_index:
+            self._texture_index[name] = len(self._texture_list)
+            self._texture_list.append(np.ascontiguousarray(image[..., :3], np.uint8))
+            self._arrays = None
+        return self._texture_index[name]
+
+    def add_mesh(self, body: int, mesh, uvs: np.ndarray, texture: int, color) -> None:
+        faces = np.asarray(mesh.faces)
+        self._chunks.append((np.asarray(mesh.vertices, float)[faces], np.asarray(uvs, float)[faces], texture,
+                             np.asarray(color[:3], float) * 255, face_shades(np.asarray(mesh.face_normals)), body))
+        self._body_local[body] = np.asarray(mesh.vertices, float)[faces]
+        self._arrays = None
+
+    def move_body(self, body: int, position, yaw: float) -> None:
+        """Place a body's mesh (given in its own frame) at ``position`` turned by ``yaw``."""
+        arrays = self._build()
+        c, s = math.cos(yaw), math.sin(yaw)
+        rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        world = self._body_local[body] @ rotation.T + np.asarray(position, float)
+        arrays["vertices"][self._body_slices[body]] = world
+        normals = np.cross(world[:, 1] - world[:, 0], world[:, 2] - world[:, 0])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        arrays["shades"][self._body_slices[body]] = face_shades(normals)
+
+    def _build(self) -> dict:
+        if self._arrays is None:
+            sizes = np.array([t.shape[:2] for t in self._texture_list] or [(1, 1)], np.int64)
+            atlas = np.zeros((max(1, len(self._texture_list)), *sizes.max(0), 3), np.uint8)
+            for k, image in enumerate(self._texture_list):
+                atlas[k, :image.shape[0], :image.shape[1]] = image
+            start = 0
+            for chunk in self._chunks:
+                self._body_slices[chunk[5]] = slice(start, start + len(chunk[0]))
+                start += len(chunk[0])
+            self._arrays = {
+                "vertices": np.ascontiguousarray(np.concatenate([c[0] for c in self._chunks])),
+                "uvs": np.ascontiguousarray(np.concatenate([c[1] for c in self._chunks])),
+                "tex_ids": np.concatenate([np.full(len(c[0]), c[2], np.int64) for c in self._chunks]),
+                "colors": np.concatenate([np.tile(c[3], (len(c[0]), 1)) for c in self._chunks]),
+                "shades": np.concatenate([c[4] for c in self._chunks]),
+                "bodies": np.concatenate([np.full(len(c[0]), c[5], np.int64) for c in self._chunks]),
+                "textures": atlas,
+                "tex_size": sizes,
+            }
+        return self._arrays
+
+    def draw(self, eye, yaw: float, n: int, tan_half_fov: float, near: float, far: float):
+        a = self._build()
+        return render(a["vertices"], a["uvs"], a["tex_ids"], a["colors"], a["shades"], a["textures"], a["tex_size"],
+                      np.asarray(eye, float), float(yaw), n, tan_half_fov, near, far)
+
+    def triangle_bodies(self) -> np.ndarray:
+        return self._build()["bodies"]
+
+    def triangle_normals(self) -> np.ndarray:
+        v = self._build()["vertices"]
+        normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        return normals / (np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12)

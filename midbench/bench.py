@@ -1,0 +1,104 @@
+"""Environment speed: steps per second, and where a step's time goes (``midbench bench``)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections import defaultdict
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+
+def _run_single(env_id: str, resolution: int, steps: int, seed: int) -> float:
+    env = gym.make(f"midbench:{env_id}", resolution=resolution)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: int) -> float:
+    envs = gym.make_vec(f"midbench:{env_id}", num_envs=workers, vectorization_mode="async",
+                        vector_kwargs={"context": "spawn"}, resolution=resolution)
+    envs.action_space.seed(seed)
+    envs.reset(seed=seed)
+    batches = max(1, steps // workers)
+    start = time.perf_counter()
+    for _ in range(batches):
+        envs.step(envs.action_space.sample())  # vector envs reset finished episodes themselves
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return batches * workers / elapsed
+
+
+def steps_per_second(env_ids, resolutions, steps, repeats, workers) -> list[dict]:
+    """Median steps/s over ``repeats`` for every env x resolution x (1 process, make_vec)."""
+    jobs = [(e, r, mode) for e in env_ids for r in resolutions for mode in ("single", "vector")]
+    rows = []
+    for env_id, resolution, mode in tqdm(jobs, desc="bench", unit="config"):
+        runs = [_run_single(env_id, resolution, steps, seed) if mode == "single"
+                else _run_vector(env_id, resolution, steps, seed, workers) for seed in range(repeats)]
+        rows.append({"env": env_id, "resolution": resolution, "mode": mode, "median": statistics.median(runs),
+                     "runs": [round(r, 1) for r in runs]})
+    return rows
+
+
+def table(rows: list[dict], workers: int) -> str:
+    lines = [f"| env | resolution | 1 process (steps/s) | make_vec async, {workers} workers (steps/s) |",
+             "|---|---|---|---|"]
+    by_key = {(r["env"], r["resolution"], r["mode"]): r["median"] for r in rows}
+    for env_id, resolution in dict.fromkeys((r["env"], r["resolution"]) for r in rows):
+        lines.append(f"| {env_id} | {resolution}x{resolution} | {by_key[env_id, resolution, 'single']:,.0f} | "
+                     f"{by_key[env_id, resolution, 'vector']:,.0f} |")
+    return "\n".join(lines)
+
+
+def _timed(bucket: list, fn):
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        result = fn(*args, **kwargs)
+        bucket.append(time.perf_counter() - start)
+        return result
+    return wrapper
+
+
+def profile_step(env_ids, resolution: int, steps: int, seed: int = 0) -> dict:
+    """Mean microseconds per step spent rendering, checking collisions, scanning, in the rest, and in all."""
+    report = {}
+    for env_id in env_ids:
+        env = gym.make(f"midbench:{env_id}", resolution=resolution)
+        sim = env.unwrapped.sim
+        buckets = defaultdict(list)
+        for method, bucket in (("render_rgb", "render"), ("render_rgb_depth", "render"), ("collides", "collisions"),
+                               ("scan", "scan")):
+            setattr(sim, method, _timed(buckets[bucket], getattr(sim, method)))
+        env.action_space.seed(seed)
+        env.reset(seed=seed)
+        totals = []
+        for _ in range(steps):
+            for bucket in buckets.values():
+                bucket.clear()
+            start = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            totals.append(time.perf_counter() - start)
+            report.setdefault(env_id, defaultdict(list))
+            for name, bucket in buckets.items():
+                report[env_id][name].append(sum(bucket))
+            if terminated or truncated:
+                env.reset()
+        env.close()
+        # Means, not medians: a part that runs on some steps only (collision checks on forward
+        # moves) has a median of zero.
+        parts = {name: float(np.mean(v)) * 1e6 for name, v in report[env_id].items()}
+        parts["step"] = float(np.mean(totals)) * 1e6
+        parts["other"] = parts["step"] - sum(v for k, v in parts.items() if k != "step")
+        report[env_id] = {k: round(v, 1) for k, v in parts.items()}
+    return report

@@ -1,0 +1,130 @@
+"""The ``midbench`` command line."""
+
+from __future__ import annotations
+
+import filecmp
+import json
+import tempfile
+from pathlib import Path
+
+import click
+
+from . import ENV_IDS
+
+
+@click.group()
+@click.version_option(package_name="midbench")
+def main():
+    """MidBench: mid-level visual representations for visuomotor policies."""
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("midbench-demo"),
+              show_default=True, help="Directory for the pictures.")
+@click.option("--steps", type=click.IntRange(1), default=200, show_default=True, help="Steps per environment.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--split", type=click.Choice(["train", "val", "test"]), default="train", show_default=True)
+def demo(out: Path, steps: int, seed: int, split: str):
+    """A short random-agent episode in each environment: prints its return, saves a picture."""
+    import gymnasium as gym
+    from PIL import Image
+
+    out.mkdir(parents=True, exist_ok=True)
+    for env_id in ENV_IDS:
+        env = gym.make(f"midbench:{env_id}", split=split, render_mode="rgb_array")
+        env.action_space.seed(seed)
+        _, info = env.reset(seed=seed)
+        total, length = 0.0, 0
+        for length in range(1, steps + 1):
+            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            total += reward
+            if terminated or truncated:
+                break
+        picture = out / f"{env_id}.png"
+        Image.fromarray(env.render()).save(picture)
+        env.close()
+        extra = {k: info[k] for k in ("success", "spl", "coverage_cells", "coverage_m2") if k in info}
+        click.echo(f"{env_id:14s} building {info['building']:15s} steps {length:4d}  return {total:8.3f}  "
+                   f"collisions {info['collisions']:3d}  {extra}  -> {picture}")
+
+
+@main.command()
+@click.option("--envs", "env_ids", default=",".join(ENV_IDS), show_default=True, help="Comma-separated env ids.")
+@click.option("--resolutions", default="64,128", show_default=True, help="Comma-separated resolutions.")
+@click.option("--steps", type=click.IntRange(10), default=2000, show_default=True, help="Steps per measurement.")
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True, help="Repeats; the median is reported.")
+@click.option("--workers", type=click.IntRange(1), default=2, show_default=True, help="Workers of the make_vec rows.")
+@click.option("--profile/--no-profile", default=True, show_default=True, help="Also time the parts of a step.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), help="Also write the results here.")
+def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
+    """Steps per second of each environment: one process, and make_vec (async) with N workers."""
+    from .bench import profile_step, steps_per_second, table
+
+    ids = [e.strip() for e in env_ids.split(",") if e.strip()]
+    unknown = [e for e in ids if e not in ENV_IDS]
+    if unknown:
+        raise click.BadParameter(f"{unknown} not allowed; allowed: {', '.join(ENV_IDS)}", param_hint="--envs")
+    try:
+        sizes = [int(r) for r in resolutions.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"{resolutions!r} is not a list of integers", param_hint="--resolutions") from None
+    rows = steps_per_second(ids, sizes, steps, repeats, workers)
+    click.echo(table(rows, workers))
+    result = {"steps_per_second": rows}
+    if profile:
+        parts = profile_step(ids, sizes[0], steps)
+        click.echo("\nWhere one-process step time goes (mean microseconds per step):")
+        for env_id, timing in parts.items():
+            click.echo(f"  {env_id:14s} " + "  ".join(f"{k} {v:7.1f}" for k, v in timing.items()))
+        result["profile_us"] = parts
+    if json_path:
+        json_path.write_text(json.dumps(result, indent=1) + "\n")
+
+
+@main.command("make-splits")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), help="Write the data here (default: a temporary directory).")
+@click.option("--check", is_flag=True, help="Compare the result with the shipped data; exit 1 on any difference.")
+def make_splits(out: Path | None, check: bool):
+    """Regenerate the frozen benchmark data (textures, buildings, episodes, manifest)."""
+    from .envs.buildings import sha256_file
+    from .envs.freeze import freeze
+    from .envs.simulator import data_path
+
+    with tempfile.TemporaryDirectory() as scratch:
+        target = out or Path(scratch) / "data"
+        freeze(target, log=click.echo)
+        click.echo(f"manifest SHA-256 {sha256_file(target / 'splits.json')}  ({target})")
+        if check:
+            differences = _tree_differences(target, data_path())
+            for line in differences:
+                click.echo(f"differs: {line}")
+            if differences:
+                raise SystemExit(1)
+            click.echo("identical to the shipped data")
+
+
+def _tree_differences(a: Path, b: Path) -> list[str]:
+    files_a = {p.relative_to(a) for p in a.rglob("*") if p.is_file()}
+    files_b = {p.relative_to(b) for p in b.rglob("*") if p.is_file()}
+    differ = [str(p) for p in sorted(files_a ^ files_b)]
+    differ += [str(p) for p in sorted(files_a & files_b) if not filecmp.cmp(a / p, b / p, shallow=False)]
+    return differ
+
+
+@main.command()
+def splits():
+    """The frozen splits: buildings per task and split, their areas and the split hashes."""
+    from .envs import splits as frozen
+
+    manifest = frozen.manifest()
+    click.echo(f"benchmark version {manifest['benchmark_version']}")
+    for task in frozen.TASKS:
+        for split in frozen.SPLITS:
+            names = frozen.buildings(task, split)
+            area = sum(manifest["buildings"][n]["area_m2"] for n in names)
+            click.echo(f"{task:10s} {split:5s} {len(names):2d} buildings {area:7.1f} m^2  "
+                       f"hash {frozen.split_hash(task, split)[:16]}  {', '.join(names)}")
+
+
+if __name__ == "__main__":
+    main()
