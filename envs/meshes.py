@@ -187,5 +187,22 @@ def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
             texture = f"mesh:{path.stem}"
             images[texture] = np.asarray(image.convert("RGB"))
             uvs = np.asarray(visual.uv, float)
-    part = Part(path.stem, "unlabeled", -1, texture, mesh, uvs)
+    part = Part(path.stem, "unlabeled", -1, texture, mesh, uvs, closed_component_ids(mesh))
     return Scene(path.stem, [part], floor_z, [], images)
+
+
+def closed_component_ids(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Per face, the id of its connected component if that component is closed (watertight), else -1.
+
+    Closed pieces of a mesh file (modelled furniture, say) are filled in floor-plan sections;
+    open surfaces (most scans) only block where they are drawn.
+    """
+    merged = mesh.copy()
+    merged.merge_vertices(merge_tex=True, merge_norm=True)
+    labels = trimesh.graph.connected_component_labels(merged.face_adjacency, node_count=len(merged.faces))
+    edges = np.sort(merged.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, inverse, counts = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+    open_edge = counts[inverse.ravel()] != 2
+    edge_label = np.repeat(labels, 3)
+    is_open = np.bincount(edge_label[open_edge], minlength=labels.max() + 1) > 0
+    return np.where(is_open[labels], -1, labels)

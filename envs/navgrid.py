@@ -1,7 +1,7 @@
 """The navigable floor of a building, derived from its meshes, and geodesic distances on it.
 
-A 0.1 m grid over the building's footprint. A cell is *floor* when a short downward ray from just
-above the floor height hits an upward-facing surface at that height; it is *blocked* when any
+A 0.1 m grid over the building's footprint. A cell is *floor* when a downward ray from the agent's
+height first hits an upward-facing surface at the floor height; it is *blocked* when any
 geometry crosses the agent's height band above it, found by slicing the meshes with horizontal
 planes (closed solids are filled, open surfaces such as scans block where they are drawn). The
 agent fits where the distance to the nearest non-free cell exceeds its radius. This works the same
@@ -150,11 +150,9 @@ def _blocked_cells(parts, floor_z, agent_height, origin, shape) -> np.ndarray:
     meshes, solid_ids, offset = [], [], 0
     for part in parts:
         meshes.append(part.mesh)
-        if part.solid_ids is None:
-            solid_ids.append(np.full(len(part.mesh.faces), -1))
-        else:
-            solid_ids.append(part.solid_ids + offset)
-            offset += int(part.solid_ids.max()) + 1
+        ids = np.full(len(part.mesh.faces), -1) if part.solid_ids is None else np.asarray(part.solid_ids)
+        solid_ids.append(np.where(ids >= 0, ids + offset, -1))
+        offset += int(ids.max()) + 1 if (ids >= 0).any() else 0
     mesh = trimesh.util.concatenate(meshes)
     solid_ids = np.concatenate(solid_ids)
     # Offset so that no plane runs exactly through the typical box faces of the generator.
@@ -187,7 +185,8 @@ def build_navgrid(parts, floor_z: float, ray_hits, agent_radius: float, agent_he
     shape = tuple(np.ceil((hi - lo) / CELL).astype(int)[::-1])
     rows, cols = np.indices(shape)
     xy = (lo + (np.stack([cols, rows], -1) + 0.5) * CELL).reshape(-1, 2)
-    starts = np.column_stack([xy, np.full(len(xy), floor_z + 0.4)])
+    # From the top of the agent down: a first hit above the floor (a table top, a bed) is no floor.
+    starts = np.column_stack([xy, np.full(len(xy), floor_z + agent_height)])
     ends = np.column_stack([xy, np.full(len(xy), floor_z - 0.3)])
     hit, normal = ray_hits(starts, ends)
     floor = (np.abs(hit[:, 2] - floor_z) < 0.1) & (normal[:, 2] > 0.7)

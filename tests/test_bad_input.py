@@ -1,0 +1,86 @@
+"""Bad input fails at construction (or at the call) with a ValueError naming the value and what is allowed."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"split": "validation"}, r"split 'validation' is not allowed; allowed: train, val, test"),
+    ({"building": "nav_test_00"}, r"building 'nav_test_00' is not in the train split of MidNav; allowed: nav_train_00"),
+    ({"split": "test", "building": "atlantis"}, r"'atlantis' .* allowed: nav_test_00, nav_test_01"),
+    ({"resolution": 15}, r"resolution 15 is not allowed; allowed: an integer from 16 to 512"),
+    ({"resolution": 513}, r"resolution 513 is not allowed"),
+    ({"resolution": 64.0}, r"resolution 64.0 is not allowed"),
+    ({"resolution": "64"}, r"resolution '64' is not allowed"),
+    ({"render_mode": "ansi"}, r"render_mode 'ansi' is not allowed; allowed: None, 'rgb_array'"),
+    ({"renderer": "opengl"}, r"renderer 'opengl' is not allowed; allowed: 'raster', 'tiny'"),
+    ({"building": "/no/such/home.obj"}, r"mesh file '/no/such/home.obj' does not exist"),
+])
+def test_bad_constructor_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("MidNav-v0", **kwargs)
+
+
+def test_mesh_without_floor(tmp_path):
+    pillar = trimesh.creation.box(extents=[0.3, 0.3, 2.0])
+    pillar.apply_transform(trimesh.transformations.rotation_matrix(0.4, [1, 0, 0]))  # no level face
+    path = tmp_path / "pillar.obj"
+    pillar.export(path)
+    with pytest.raises(ValueError, match="holds no floor"):
+        gym.make("MidExplore-v0", building=str(path))
+
+
+def test_mesh_of_an_unknown_format(tmp_path):
+    path = tmp_path / "home.xyz"
+    path.write_text("1 2 3\n")
+    with pytest.raises(ValueError, match=r"suffix '.xyz'; allowed: .obj, .glb"):
+        gym.make("MidExplore-v0", building=str(path))
+
+
+def test_unreadable_mesh(tmp_path):
+    path = tmp_path / "broken.glb"
+    path.write_bytes(b"not a glb file")
+    with pytest.raises(ValueError, match="could not be read|holds no triangles"):
+        gym.make("MidPlan-v0", building=str(path))
+
+
+@pytest.mark.parametrize("action", [3, -1, 1.5, "0", None, np.int64(7)])
+def test_bad_actions(action, make_env):
+    env = make_env("MidNav-v0", resolution=16)
+    env.reset(seed=0)
+    with pytest.raises((ValueError, AssertionError), match="action|Discrete"):
+        env.step(action)
+
+
+def test_numpy_actions_are_fine(make_env):
+    env = make_env("MidNav-v0", resolution=16)
+    env.reset(seed=0)
+    env.step(np.int64(0))
+    env.step(np.array(2))
+
+
+@pytest.mark.parametrize("options,message", [
+    ({"episode_idx": 3}, r"reset options \['episode_idx'\] are not allowed; allowed: \['episode', 'episode_index'\]"),
+    ({"episode_index": 100}, r"episode_index 100 is not allowed; allowed: 0 to 99"),
+    ({"episode_index": -1}, r"episode_index -1 is not allowed"),
+    ({"episode": {"start": [1, 2]}}, r"episode start must be \[x, y, yaw\]"),
+    ({"episode": {"begin": [1, 2, 0]}}, r"an episode needs 'start'"),
+])
+def test_bad_reset_options(options, message, make_env):
+    env = make_env("MidPlan-v0", split="test", resolution=16)
+    with pytest.raises(ValueError, match=message):
+        env.reset(options=options)
+
+
+def test_episode_index_on_the_sampled_train_split(make_env):
+    env = make_env("MidPlan-v0", resolution=16)
+    with pytest.raises(ValueError, match="episode_index needs a frozen episode list"):
+        env.reset(options={"episode_index": 0})
+
+
+def test_step_before_reset(make_env):
+    env = make_env("MidPlan-v0", resolution=16, disable_env_checker=True)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(0)

@@ -1,0 +1,49 @@
+"""The command line, run for real (click's runner in-process, and the installed script)."""
+
+import json
+import shutil
+import subprocess
+
+from click.testing import CliRunner
+from PIL import Image
+
+from midbench.cli import main
+
+
+def test_demo_prints_returns_and_writes_pictures(tmp_path):
+    result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path), "--steps", "30", "--seed", "1"])
+    assert result.exit_code == 0, result.output
+    for env_id in ("MidNav-v0", "MidExplore-v0", "MidPlan-v0"):
+        assert env_id in result.output
+        picture = Image.open(tmp_path / f"{env_id}.png")
+        assert picture.height == 256 and picture.width > 400
+    assert result.output.count("  return ") == 3
+
+
+def test_bench_writes_a_table_and_json(tmp_path):
+    out = tmp_path / "bench.json"
+    result = CliRunner().invoke(main, ["bench", "--envs", "MidNav-v0", "--resolutions", "16", "--steps", "40",
+                                       "--repeats", "1", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "| MidNav-v0 | 16x16 |" in result.output
+    data = json.loads(out.read_text())
+    modes = {row["mode"]: row["median"] for row in data["steps_per_second"]}
+    assert modes["single"] > 0 and modes["vector"] > 0
+    assert data["profile_us"]["MidNav-v0"]["render"] > 0
+
+
+def test_bench_refuses_unknown_envs():
+    result = CliRunner().invoke(main, ["bench", "--envs", "MidFly-v0"])
+    assert result.exit_code == 2 and "MidFly-v0" in result.output and "allowed: MidNav-v0" in result.output
+
+
+def test_splits_lists_every_task_and_split():
+    result = CliRunner().invoke(main, ["splits"])
+    assert result.exit_code == 0
+    assert result.output.count("buildings") == 9 and "nav_test_09" in result.output
+
+
+def test_console_script_is_installed():
+    exe = shutil.which("midbench")
+    assert exe, "the midbench console script is not on PATH"
+    assert "make-splits" in subprocess.run([exe, "--help"], capture_output=True, text=True, check=True).stdout

@@ -1,0 +1,96 @@
+"""The rasteriser against pybullet's TinyRenderer, and the label renders."""
+
+import numpy as np
+import pytest
+
+from midbench.envs import splits
+from midbench.envs.buildings import SEMANTIC_CLASSES
+from midbench.envs.episodes import sample_start
+from midbench.envs.meshes import scene_from_spec
+from midbench.envs.simulator import FAR, Pose, Simulator
+
+
+@pytest.fixture(scope="module")
+def sims():
+    scene = scene_from_spec(splits.load_spec("large_val_01"))
+    made = {r: Simulator(scene, 96, renderer=r) for r in ("raster", "tiny")}
+    for sim in made.values():
+        sim.add_crate()
+        sim.place_crate(*scene.rooms[0].rect[:2], 0.3)
+    yield made
+    for sim in made.values():
+        sim.close()
+
+
+def _poses(sim, count=25):
+    rng = np.random.default_rng(4)
+    return [sample_start(rng, sim) for _ in range(count)]
+
+
+def test_raster_and_tinyrenderer_see_the_same_scene(sims):
+    """Two independent renderers agree on what each pixel shows and how far it is."""
+    agreement, depth_error = [], []
+    for pose in _poses(sims["raster"]):
+        a, b = sims["raster"].render_labels(pose), sims["tiny"].render_labels(pose)
+        agreement.append((a["segment_semantic"] == b["segment_semantic"]).mean())
+        depth_error.append(np.median(np.abs(a["depth_zbuffer"] - b["depth_zbuffer"]) / b["depth_zbuffer"]))
+        # colours: same textures, similar light (the two shade differently)
+        assert np.abs(a["rgb"].astype(int) - b["rgb"].astype(int)).mean() < 40
+    assert np.median(agreement) > 0.97 and min(agreement) > 0.9
+    assert max(depth_error) < 0.03
+
+
+def test_rgb_is_a_fresh_deterministic_array(sims):
+    sim = sims["raster"]
+    pose = _poses(sim, 1)[0]
+    first = sim.render_rgb(pose)
+    second = sim.render_rgb(pose)
+    assert first is not second and (first == second).all()
+    first[:] = 0
+    assert (sim.render_rgb(pose) == second).all()
+    assert first.shape == (96, 96, 3) and first.dtype == np.uint8
+
+
+def test_labels_are_consistent(sims):
+    sim = sims["raster"]
+    bottom_row_floor = []
+    for pose in _poses(sim, 10):
+        labels = sim.render_labels(pose)
+        depth, normal, semantic = labels["depth_zbuffer"], labels["normal"], labels["segment_semantic"]
+        assert (depth > 0).all() and (depth <= FAR).all()
+        assert (labels["depth_euclidean"] >= depth - 1e-5).all()
+        hit = depth < FAR
+        assert np.allclose(np.linalg.norm(normal[hit], axis=-1), 1.0, atol=1e-5)
+        floor = semantic == SEMANTIC_CLASSES.index("floor")
+        ceiling = semantic == SEMANTIC_CLASSES.index("ceiling")
+        bottom_row_floor.append(floor[-1].mean())
+        assert np.allclose(normal[floor], [0, 1, 0], atol=1e-6)  # floors face up
+        assert np.allclose(normal[ceiling], [0, -1, 0], atol=1e-6)
+        assert semantic.max() < len(SEMANTIC_CLASSES)
+        assert labels["room"].min() >= -1 and labels["room"].max() < len(sim.scene.rooms)
+        assert labels["camera_room_type"] >= 0
+        # floor pixels lie in a room, and the room type image follows the room image
+        assert not floor.any() or (labels["room"][floor] >= 0).mean() > 0.95
+        assert ((labels["room"] >= 0) == (labels["room_type"] >= 0)).all()
+    assert np.median(bottom_row_floor) > 0.5  # looking level from 0.8 m, the image bottom is mostly floor
+
+
+def test_crate_moves_in_both_renderers(sims):
+    for sim in sims.values():
+        pose = Pose(*_poses(sims["raster"], 1)[0].as_array())
+        ahead = pose.forward(1.2)
+        sim.place_crate(ahead.x, ahead.y, 0.0)
+        labels = sim.render_labels(pose)
+        assert (labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).mean() > 0.05
+        sim.place_crate(-1000, -1000, 0.0)
+        assert not (sim.render_labels(pose)["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).any()
+
+
+def test_the_agent_body_is_invisible(sims):
+    """Collision checks move the agent's cylinder around; no renderer may show it."""
+    for sim in sims.values():
+        pose = _poses(sims["raster"], 1)[0]
+        before = sim.render_rgb(pose)
+        ahead = pose.forward(0.8)
+        sim.collides(ahead.x, ahead.y)
+        assert (sim.render_rgb(pose) == before).all()

@@ -1,0 +1,142 @@
+"""Each task's reward, termination and info on scripted episodes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from midbench.envs.episodes import SUCCESS_DISTANCE
+from midbench.envs.simulator import CRATE_SIZE, FORWARD_STEP, TURN_STEP
+
+
+def _free_line(env, length, clearance=0.45, seed=0):
+    """A start pose with a straight, wide free corridor of ``length`` metres ahead of it."""
+    sim = env.unwrapped.sim
+    grid = sim.navgrid
+    rng = np.random.default_rng(seed)
+    rows, cols = np.nonzero(grid.fits & (grid.clearance > clearance))
+    for k in rng.permutation(len(rows)):
+        start = grid.cell_centers(rows[k], cols[k])
+        for yaw in np.linspace(-math.pi, math.pi, 16, endpoint=False):
+            direction = np.array([math.cos(yaw), math.sin(yaw)])
+            points = start + np.linspace(0, length, int(length / 0.05) + 1)[:, None] * direction
+            if all(grid.inside(p) and grid.clearance[grid.to_cell(p)] > clearance for p in points):
+                return start, yaw
+    raise AssertionError("no free line found")
+
+
+def test_midnav_driving_straight_into_the_crate(make_env):
+    env = make_env("MidNav-v0")
+    start, yaw = _free_line(env, 2.3)
+    crate = start + 2.0 * np.array([math.cos(yaw), math.sin(yaw)])
+    episode = {"start": [*start, yaw], "goal": list(crate), "goal_yaw": yaw, "geodesic_distance": 2.0 - CRATE_SIZE / 2 - SUCCESS_DISTANCE}
+    obs, info = env.reset(seed=0, options={"episode": episode})
+    assert not info["success"] and info["distance_to_goal"] == pytest.approx(2.0 - CRATE_SIZE / 2)
+    rewards, terminated = [], False
+    while not terminated:
+        obs, reward, terminated, truncated, info = env.step(0)
+        rewards.append(reward)
+        assert not truncated
+    # 2.0 m to the crate centre, 0.25 m to its face, success within 0.5 m of the face: 13 steps
+    assert len(rewards) == math.ceil((2.0 - CRATE_SIZE / 2 - SUCCESS_DISTANCE) / FORWARD_STEP - 1e-9)
+    assert rewards[:-1] == pytest.approx([-0.025] * (len(rewards) - 1))
+    assert rewards[-1] == pytest.approx(10 - 0.025)
+    assert info["success"] and info["collisions"] == 0
+    assert info["spl"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_midnav_crate_blocks_and_is_visible(make_env):
+    env = make_env("MidNav-v0", resolution=64)
+    start, yaw = _free_line(env, 2.3)
+    crate = start + 1.2 * np.array([math.cos(yaw), math.sin(yaw)])
+    env.reset(options={"episode": {"start": [*start, yaw], "goal": list(crate), "goal_yaw": 0.0}})
+    labels = env.unwrapped.render_labels()
+    from midbench.envs.buildings import SEMANTIC_CLASSES
+    assert (labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).mean() > 0.05
+
+
+def test_midnav_times_out_after_400_steps(make_env):
+    env = make_env("MidNav-v0")
+    env.reset(seed=3)
+    total, steps = 0.0, 0
+    while True:
+        _, reward, terminated, truncated, info = env.step(1)  # turning in place never reaches the crate
+        total, steps = total + reward, steps + 1
+        if terminated or truncated:
+            break
+    assert truncated and not terminated and steps == 400
+    assert total == pytest.approx(-10.0)  # r_min of the calibration
+
+
+def test_midplan_progress_success_and_collision_penalty(make_env):
+    env = make_env("MidPlan-v0")
+    start, yaw = _free_line(env, 3.0)
+    goal = start + 2.05 * np.array([math.cos(yaw), math.sin(yaw)])
+    obs, info = env.reset(options={"episode": {"start": [*start, yaw], "goal": list(goal), "geodesic_distance": 1.55}})
+    assert obs["target"] == pytest.approx([2.05, 1.0, 0.0], abs=1e-5)
+    env.step(1)  # turn left: the goal is now to the right
+    obs, reward, *_ = env.step(2)
+    assert reward == pytest.approx(-0.05)
+    obs, reward, *_ = env.step(1)
+    obs, reward, *_ = env.step(2)
+    rewards = []
+    terminated = False
+    while not terminated:
+        obs, reward, terminated, truncated, info = env.step(0)
+        rewards.append(reward)
+    assert rewards[0] == pytest.approx(FORWARD_STEP - 0.05)
+    assert rewards[-1] == pytest.approx(FORWARD_STEP - 0.05 + 20.0, abs=1e-6)
+    assert len(rewards) == 16  # from 2.05 m to within 0.5 m in 0.1 m steps
+    assert info["success"] and info["spl"] == pytest.approx(1.55 / 1.6)
+
+
+def test_midplan_wall_collision_costs_and_does_not_move(make_env):
+    env = make_env("MidPlan-v0")
+    sim = env.unwrapped.sim
+    env.reset(seed=0)
+    # turn and push forward until blocked
+    for _ in range(200):
+        _, reward, terminated, truncated, info = env.step(0)
+        if info["collisions"]:
+            break
+    assert info["collisions"] == 1
+    pose = info["pose"].copy()
+    _, reward, *_, info = env.step(0)
+    assert reward == pytest.approx(-0.05 - 0.25)
+    assert (info["pose"] == pose).all() and info["collisions"] == 2
+    assert sim.collides(*(pose[:2] + FORWARD_STEP * np.array([math.cos(pose[2]), math.sin(pose[2])])))
+
+
+def test_midexplore_rewards_new_cells_only(make_env):
+    env = make_env("MidExplore-v0")
+    obs, info = env.reset(seed=2)
+    assert info["coverage_cells"] >= 0
+    seen = info["coverage_cells"]
+    for _ in range(round(2 * math.pi / TURN_STEP) + 1):  # a full turn in place
+        obs, reward, _, _, info = env.step(1)
+        assert reward == pytest.approx(0.1 * (info["coverage_cells"] - seen))
+        assert info["coverage_cells"] >= seen
+        seen = info["coverage_cells"]
+    assert seen >= 3
+    # turning again sees nothing new
+    for _ in range(round(2 * math.pi / TURN_STEP)):
+        _, reward, _, _, info = env.step(1)
+        assert reward == 0.0
+    assert info["coverage_m2"] <= info["coverage_cells"] + 1e-9
+    # the map shows the revealed cells around the agent, nothing beyond the scanner's reach
+    revealed = obs["map"][..., 0] > 0
+    rows, cols = np.nonzero(revealed)
+    metres_per_pixel = 30 / 64
+    distance = np.hypot(rows + 0.5 - 32, cols + 0.5 - 32) * metres_per_pixel
+    assert revealed.any() and distance.max() < 1.5 + 2 * math.sqrt(2)
+
+
+def test_midexplore_runs_1000_steps(make_env):
+    env = make_env("MidExplore-v0", resolution=16)
+    env.reset(seed=0)
+    for step in range(1, 1001):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        if truncated:
+            break
+    assert step == 1000
