@@ -41,6 +41,8 @@ class MidBenchEnv(gym.Env):
         self.building, scene, self.episodes = self._load_building(building)
         self.sim = Simulator(scene, self.resolution, renderer)
         self._setup_simulator()
+        if self.episodes is None:
+            self._check_episodes_exist(building)
         self.action_space = spaces.Discrete(3)
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (self.resolution, self.resolution, 3), np.uint8),
@@ -63,11 +65,20 @@ class MidBenchEnv(gym.Env):
         looks_like_path = isinstance(building, Path) or (isinstance(building, str) and ("/" in building or "." in building))
         if looks_like_path:
             scene = scene_from_mesh(building)
-            return scene.name, scene, None
+            return str(building), scene, None
         raise ValueError(
             f"building {building!r} is not in the {self.split} split of {self.task}; "
             f"allowed: {', '.join(names)}, or a path to a mesh file"
         )
+
+    def _check_episodes_exist(self, building) -> None:
+        """Fail now, not at some later reset, when a mesh building cannot hold this task's episodes."""
+        try:
+            SAMPLERS[self.task](np.random.default_rng(0), self.sim, self.split, "check")
+        except RuntimeError as error:
+            self.sim.close()
+            raise ValueError(f"building {str(building)!r} has no room for {self.task} episodes "
+                             f"({error}); it needs more floor the agent fits on") from None
 
     def _setup_simulator(self) -> None:
         """Hook for tasks that add bodies (the MidNav crate)."""
@@ -86,8 +97,9 @@ class MidBenchEnv(gym.Env):
         self.collisions = 0
         self.path_length = 0.0
         self.path = [(self.pose.x, self.pose.y)]
-        self._render_frame()
         self._begin_episode()
+        self._render_frame()
+        self._first_frame_rendered()
         return self._observation(), self._info()
 
     def _choose_episode(self, options: dict) -> Episode:
@@ -165,7 +177,10 @@ class MidBenchEnv(gym.Env):
 
     # --- task hooks ----------------------------------------------------------------------------
     def _begin_episode(self) -> None:
-        pass
+        """Set the task's episode state (place the target) before the first frame is rendered."""
+
+    def _first_frame_rendered(self) -> None:
+        """Hook for tasks that read the first frame (the exploration scanner)."""
 
     def _side_observation(self) -> dict:
         return {}

@@ -25,7 +25,7 @@ from pathlib import Path
 
 SPEC_FORMAT = 1
 
-ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room")
+ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room", "corridor")
 FURNITURE_CATEGORIES = (
     "chair", "table", "desk", "sofa", "bed", "shelf", "cabinet", "plant", "fridge", "bathtub",
     "toilet", "tv",

@@ -68,7 +68,7 @@ def _random_cell_point(rng, mask) -> np.ndarray:
 def sample_start(rng: np.random.Generator, sim: Simulator) -> Pose:
     """A pose uniform over the floor the agent fits on, clear of all geometry."""
     grid = sim.navgrid
-    for _ in range(1000):
+    for _ in range(1000 if grid.fits.any() else 0):
         xy = grid.origin + (_random_cell_point(rng, grid.fits) + rng.random(2)) * CELL
         if grid.fits_at(xy) and not sim.collides(*xy):
             return Pose(float(xy[0]), float(xy[1]), float(rng.uniform(-math.pi, math.pi)))
@@ -93,7 +93,7 @@ def sample_nav(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
     # The last episode's crate must not block this episode's start: same seed, same episode.
     sim.place_crate(-1000.0, -1000.0, 0.0)
     crate_cells = grid.free & (grid.clearance >= CRATE_CLEARANCE)
-    for _ in range(1000):
+    for _ in range(1000 if crate_cells.any() else 0):
         start = sample_start(rng, sim)
         xy = grid.origin + (_random_cell_point(rng, crate_cells) + rng.random(2)) * CELL
         distance = math.hypot(xy[0] - start.x, xy[1] - start.y)

@@ -58,7 +58,9 @@ class MidExploreEnv(MidBenchEnv):
 
     def _begin_episode(self) -> None:
         self.revealed = np.zeros(self.cell_floor_m2.shape, bool)
-        self._reveal()
+
+    def _first_frame_rendered(self) -> None:
+        self._reveal()  # what the start pose shows is revealed, without reward
 
     def _reveal(self) -> int:
         """Reveal the cells the scanner hits; returns how many are new."""

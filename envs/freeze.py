@@ -32,7 +32,7 @@ SPLIT_AREA = {
 BUILDINGS_PER_SPLIT = {"train": 1, "val": 3, "test": 10}
 MAX_ROOM_AREA = {"nav": 16.0, "large": 22.0}
 EPISODES_PER_BUILDING = {"val": 50, "test": 100}
-FOOTPRINT_PER_REGION = 1.1  # walls take about a tenth of a footprint
+FOOTPRINT_PER_REGION = 1.07  # walls take about a tenth of a footprint
 SEED = 20190211
 
 

@@ -2,8 +2,10 @@
 
 The floor plan is a binary space partition of a rectangular footprint. Every split line becomes a
 wall with one door (sometimes two) placed between the T-junctions that later splits make on it, so
-each split connects its two halves and the whole plan is connected by construction. Rooms get a
-type, a floor texture and furniture of the categories their type calls for, kept off doorways.
+each split connects its two halves and the whole plan is connected by construction. Large regions
+are sometimes split by a corridor instead: two parallel walls, each with its doors, around a
+narrow room of type "corridor". Rooms get a type, a floor texture and furniture of the categories
+their type calls for, kept off doorways.
 
 This module only writes specs. ``midbench make-splits`` runs it once for the frozen splits; the
 benchmark itself reads the frozen files, so editing this code cannot move the benchmark.
@@ -23,6 +25,8 @@ WALL_HEIGHT = 2.6
 DOOR_WIDTH = 1.0
 DOOR_HEIGHT = 2.1
 MIN_ROOM_SIDE = 2.6
+CORRIDOR_WIDTH = (1.3, 1.7)  # m
+CORRIDOR_CHANCE = 0.4  # of splitting a region of over twice the largest room area by a corridor
 DOOR_KEEP_OUT = 1.1  # furniture keeps this far (m) from a door centre
 FURNITURE_GAP = 0.55  # free space kept between two pieces of furniture (m)
 
@@ -33,6 +37,7 @@ ROOM_FURNITURE = {
     "living_room": ("sofa", "table", "shelf", "plant", "tv"),
     "bathroom": ("cabinet", "bathtub", "toilet"),
     "dining_room": ("table", "chair", "cabinet", "plant"),
+    "corridor": ("plant", "shelf"),
 }
 
 # Footprint (width along the wall, depth away from it) in metres, per category.
@@ -73,24 +78,31 @@ class Split:
 
 
 def _partition(rng, rect, max_room_area, splits, rooms):
+    """Split ``rect`` recursively; appends the split lines and the leaf cells (with corridor flags)."""
     x0, y0, x1, y1 = rect
     w, d = x1 - x0, y1 - y0
     can_split = max(w, d) >= 2 * MIN_ROOM_SIDE
     wants_split = w * d > max_room_area * rng.uniform(0.7, 1.3)
     if not (can_split and wants_split):
-        rooms.append(rect)
+        rooms.append((rect, False))
         return
     axis = 0 if w >= d else 1
     lo, hi = (x0, x1) if axis == 0 else (y0, y1)
-    cut = round(float(rng.uniform(lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE)), 1)
-    if axis == 0:
-        splits.append(Split(0, cut, y0, y1))
-        halves = [(x0, y0, cut, y1), (cut, y0, x1, y1)]
+    corridor = round(float(rng.uniform(*CORRIDOR_WIDTH)), 1)
+    if w * d > 2 * max_room_area and hi - lo >= 2 * MIN_ROOM_SIDE + corridor and rng.random() < CORRIDOR_CHANCE:
+        cut = round(float(rng.uniform(lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE - corridor)), 1)
+        cuts = [cut, round(cut + corridor, 1)]
     else:
-        splits.append(Split(1, cut, x0, x1))
-        halves = [(x0, y0, x1, cut), (x0, cut, x1, y1)]
-    for half in halves:
-        _partition(rng, half, max_room_area, splits, rooms)
+        cuts = [round(float(rng.uniform(lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE)), 1)]
+    bounds = [lo] + cuts + [hi]
+    for cut in cuts:
+        splits.append(Split(axis, cut, y0, y1) if axis == 0 else Split(axis, cut, x0, x1))
+    for k, (a, b) in enumerate(zip(bounds, bounds[1:])):
+        piece = (a, y0, b, y1) if axis == 0 else (x0, a, x1, b)
+        if len(cuts) == 2 and k == 1:
+            rooms.append((piece, True))  # the corridor is one room
+        else:
+            _partition(rng, piece, max_room_area, splits, rooms)
 
 
 def _junctions(split: Split, splits: list[Split]) -> list[float]:
@@ -145,7 +157,10 @@ def _object_boxes(category, cx, cy, yaw) -> list[list[float]]:
 def _place_furniture(rng, room_id, room: Room, doors_xy, textures, placed) -> list[SceneObject]:
     x0, y0, x1, y1 = room.rect
     objects = []
-    count = int(rng.integers(1, 4 if room.area < 15 else 5))
+    if room.type == "corridor":
+        count = int(rng.integers(0, 2))
+    else:
+        count = int(rng.integers(1, 4 if room.area < 15 else 5))
     for _ in range(count * 6):  # a few tries per piece
         if len(objects) == count:
             break
@@ -187,8 +202,10 @@ def generate_building(name: str, split: str, family: str, area: float, max_room_
     _partition(rng, (0.0, 0.0, width, depth), max_room_area, splits, cells)
 
     half = WALL_THICKNESS / 2
-    rooms = [Room(str(rng.choice(ROOM_TYPES)), [round(x0 + half, 4), round(y0 + half, 4), round(x1 - half, 4), round(y1 - half, 4)],
-                  str(rng.choice(textures))) for x0, y0, x1, y1 in cells]
+    room_types = [t for t in ROOM_TYPES if t != "corridor"]
+    rooms = [Room("corridor" if is_corridor else str(rng.choice(room_types)),
+                  [round(x0 + half, 4), round(y0 + half, 4), round(x1 - half, 4), round(y1 - half, 4)],
+                  str(rng.choice(textures))) for (x0, y0, x1, y1), is_corridor in cells]
     walls, doors_xy = [], []
     for s in splits:
         doors = _doors(rng, s, splits)

@@ -21,7 +21,7 @@ from .simulator import data_path
 SPLITS = ("train", "val", "test")
 TASKS = ("MidNav", "MidExplore", "MidPlan")
 # The SHA-256 of envs/data/splits.json; `midbench make-splits` prints the new value.
-MANIFEST_SHA256 = "f38564729b3a526f39c77e52d3729e5787fc890143f5c7c05ff853a683ae3e7d"
+MANIFEST_SHA256 = "d7f9b15129018468bdd431f9c808a00e3d0a85e5888904b6a30b58c6aedd20a0"
 
 
 class FrozenDataError(RuntimeError):

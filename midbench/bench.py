@@ -10,6 +10,8 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+MODES = ("single", "sync", "async")  # one env in this process; make_vec with N envs, in process or in workers
+
 
 def _run_single(env_id: str, resolution: int, steps: int, seed: int) -> float:
     env = gym.make(f"midbench:{env_id}", resolution=resolution)
@@ -25,9 +27,10 @@ def _run_single(env_id: str, resolution: int, steps: int, seed: int) -> float:
     return steps / elapsed
 
 
-def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: int) -> float:
-    envs = gym.make_vec(f"midbench:{env_id}", num_envs=workers, vectorization_mode="async",
-                        vector_kwargs={"context": "spawn"}, resolution=resolution)
+def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: int, mode: str) -> float:
+    kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
+    envs = gym.make_vec(f"midbench:{env_id}", num_envs=workers, vectorization_mode=mode, resolution=resolution,
+                        **kwargs)
     envs.action_space.seed(seed)
     envs.reset(seed=seed)
     batches = max(1, steps // workers)
@@ -40,24 +43,24 @@ def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: in
 
 
 def steps_per_second(env_ids, resolutions, steps, repeats, workers) -> list[dict]:
-    """Median steps/s over ``repeats`` for every env x resolution x (1 process, make_vec)."""
-    jobs = [(e, r, mode) for e in env_ids for r in resolutions for mode in ("single", "vector")]
+    """Median steps/s over ``repeats`` for every env x resolution x (1 process, make_vec sync and async)."""
+    jobs = [(e, r, mode) for e in env_ids for r in resolutions for mode in MODES]
     rows = []
     for env_id, resolution, mode in tqdm(jobs, desc="bench", unit="config"):
         runs = [_run_single(env_id, resolution, steps, seed) if mode == "single"
-                else _run_vector(env_id, resolution, steps, seed, workers) for seed in range(repeats)]
+                else _run_vector(env_id, resolution, steps, seed, workers, mode) for seed in range(repeats)]
         rows.append({"env": env_id, "resolution": resolution, "mode": mode, "median": statistics.median(runs),
                      "runs": [round(r, 1) for r in runs]})
     return rows
 
 
 def table(rows: list[dict], workers: int) -> str:
-    lines = [f"| env | resolution | 1 process (steps/s) | make_vec async, {workers} workers (steps/s) |",
-             "|---|---|---|---|"]
+    lines = [f"| env | resolution | 1 process | make_vec sync, {workers} envs | make_vec async, {workers} workers |",
+             "|---|---|---|---|---|"]
     by_key = {(r["env"], r["resolution"], r["mode"]): r["median"] for r in rows}
     for env_id, resolution in dict.fromkeys((r["env"], r["resolution"]) for r in rows):
-        lines.append(f"| {env_id} | {resolution}x{resolution} | {by_key[env_id, resolution, 'single']:,.0f} | "
-                     f"{by_key[env_id, resolution, 'vector']:,.0f} |")
+        cells = " | ".join(f"{by_key[env_id, resolution, mode]:,.0f}" for mode in MODES)
+        lines.append(f"| {env_id} | {resolution}x{resolution} | {cells} |")
     return "\n".join(lines)
 
 

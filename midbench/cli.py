@@ -53,11 +53,13 @@ def demo(out: Path, steps: int, seed: int, split: str):
 @click.option("--resolutions", default="64,128", show_default=True, help="Comma-separated resolutions.")
 @click.option("--steps", type=click.IntRange(10), default=2000, show_default=True, help="Steps per measurement.")
 @click.option("--repeats", type=click.IntRange(1), default=3, show_default=True, help="Repeats; the median is reported.")
-@click.option("--workers", type=click.IntRange(1), default=2, show_default=True, help="Workers of the make_vec rows.")
+@click.option("--workers", type=click.IntRange(1), default=2, show_default=True, help="Sub-envs of the make_vec columns.")
 @click.option("--profile/--no-profile", default=True, show_default=True, help="Also time the parts of a step.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), help="Also write the results here.")
 def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
-    """Steps per second of each environment: one process, and make_vec (async) with N workers."""
+    """Steps per second of each environment (env steps, all sub-envs counted): one env in one
+    process, make_vec sync with N envs, and make_vec async with N worker processes. Medians of
+    repeats; each step is a uniformly random action, resetting as episodes end."""
     from .bench import profile_step, steps_per_second, table
 
     ids = [e.strip() for e in env_ids.split(",") if e.strip()]

@@ -84,3 +84,14 @@ def test_step_before_reset(make_env):
     env = make_env("MidPlan-v0", resolution=16, disable_env_checker=True)
     with pytest.raises(RuntimeError, match="reset"):
         env.unwrapped.step(0)
+
+
+def test_mesh_too_small_for_the_task_fails_at_construction(tmp_path):
+    """A 1.2 m x 1.2 m closet has floor, but no MidPlan goal 5 m away: refused now, not at reset."""
+    floor = trimesh.creation.box(extents=[1.2, 1.2, 0.1])
+    floor.apply_translation([0, 0, -0.05])
+    path = tmp_path / "closet.obj"
+    floor.export(path)
+    with pytest.raises(ValueError, match=r"closet.obj' has no room for MidPlan episodes"):
+        gym.make("MidPlan-v0", building=str(path))
+    gym.make("MidExplore-v0", building=str(path)).close()  # exploring a closet is possible

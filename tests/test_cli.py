@@ -28,7 +28,7 @@ def test_bench_writes_a_table_and_json(tmp_path):
     assert "| MidNav-v0 | 16x16 |" in result.output
     data = json.loads(out.read_text())
     modes = {row["mode"]: row["median"] for row in data["steps_per_second"]}
-    assert modes["single"] > 0 and modes["vector"] > 0
+    assert modes["single"] > 0 and modes["sync"] > 0 and modes["async"] > 0
     assert data["profile_us"]["MidNav-v0"]["render"] > 0
 
 

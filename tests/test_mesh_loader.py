@@ -53,7 +53,7 @@ def test_every_task_runs_in_a_mesh_building(env_id, room_obj, make_env):
     env = make_env(env_id, building=str(room_obj), resolution=32)
     sim = env.unwrapped.sim
     obs, info = env.reset(seed=0)
-    assert info["building"] == "room"
+    assert info["building"] == str(room_obj)
     for _ in range(300):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert np.isfinite(reward) and not sim.collides(*info["pose"][:2])

@@ -16,7 +16,7 @@ from midbench.envs.meshes import scene_from_spec
 from midbench.envs.simulator import Simulator, data_path
 
 # Pinned here as well as in the package: changing the frozen data takes two deliberate edits.
-FROZEN_MANIFEST_SHA256 = "f38564729b3a526f39c77e52d3729e5787fc890143f5c7c05ff853a683ae3e7d"
+FROZEN_MANIFEST_SHA256 = "d7f9b15129018468bdd431f9c808a00e3d0a85e5888904b6a30b58c6aedd20a0"
 
 
 def test_manifest_is_the_pinned_one():
@@ -64,8 +64,8 @@ def test_buildings_and_textures_are_disjoint_across_splits():
                                                        ("MidPlan", 154.9, 1270.1)])
 def test_split_areas_are_the_papers(task, train_area, test_area):
     area = {split: sum(splits.load_spec(n).area for n in splits.buildings(task, split)) for split in splits.SPLITS}
-    assert area["train"] == pytest.approx(train_area, rel=0.06)
-    assert area["test"] == pytest.approx(test_area, rel=0.06)
+    assert area["train"] == pytest.approx(train_area, rel=0.02)
+    assert area["test"] == pytest.approx(test_area, rel=0.02)
     assert len(splits.buildings(task, "test")) >= 10 and len(splits.buildings(task, "val")) >= 3
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import SUCCESS_DISTANCE
 from midbench.envs.simulator import CRATE_SIZE, FORWARD_STEP, TURN_STEP
 
@@ -45,14 +46,24 @@ def test_midnav_driving_straight_into_the_crate(make_env):
     assert info["spl"] == pytest.approx(1.0, abs=0.05)
 
 
-def test_midnav_crate_blocks_and_is_visible(make_env):
+def test_midnav_first_observation_shows_the_crate(make_env):
     env = make_env("MidNav-v0", resolution=64)
     start, yaw = _free_line(env, 2.3)
-    crate = start + 1.2 * np.array([math.cos(yaw), math.sin(yaw)])
-    env.reset(options={"episode": {"start": [*start, yaw], "goal": list(crate), "goal_yaw": 0.0}})
-    labels = env.unwrapped.render_labels()
-    from midbench.envs.buildings import SEMANTIC_CLASSES
-    assert (labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).mean() > 0.05
+    for distance in (1.2, 1.6):  # a second episode must not show the first one's crate
+        crate = start + distance * np.array([math.cos(yaw), math.sin(yaw)])
+        obs, _ = env.reset(options={"episode": {"start": [*start, yaw], "goal": list(crate), "goal_yaw": 0.0}})
+        labels = env.unwrapped.render_labels()
+        assert (obs["rgb"] == labels["rgb"]).all()
+        crate_pixels = labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")
+        assert crate_pixels.mean() > 0.03
+        assert np.median(labels["depth_zbuffer"][crate_pixels]) == pytest.approx(distance - CRATE_SIZE / 2, abs=0.15)
+
+
+def test_midnav_test_episodes_show_their_crate(make_env):
+    env = make_env("MidNav-v0", split="test", resolution=32)
+    for index in range(20):
+        obs, info = env.reset(options={"episode_index": index})
+        assert (obs["rgb"] == env.unwrapped.render_labels()["rgb"]).all()
 
 
 def test_midnav_times_out_after_400_steps(make_env):
