@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 from . import splits
 from .episodes import SAMPLERS, Episode
-from .meshes import scene_from_mesh, scene_from_spec
+from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
 from .simulator import FORWARD_STEP, Pose, Simulator, check_resolution
 from .topdown import TopDownView
 
@@ -30,6 +30,12 @@ class MidBenchEnv(gym.Env):
     task: str = ""
     max_episode_steps: int = 0
     living_penalty: float = 0.0
+    needs_goal = True  # MidNav's crate and MidPlan's goal; MidExplore has none
+
+    @classmethod
+    def r_min(cls) -> float:
+        """The calibration floor: the living penalty over a whole episode (MidNav -10, MidPlan -20)."""
+        return -cls.living_penalty * cls.max_episode_steps
 
     def __init__(self, split: str = "train", building: str | Path | None = None, resolution: int = 64,
                  render_mode: str | None = None, renderer: str = "raster"):
@@ -62,8 +68,8 @@ class MidBenchEnv(gym.Env):
         if isinstance(building, str) and building in names:
             episodes = None if self.split == "train" else splits.load_episodes(self.task, building)
             return building, scene_from_spec(splits.load_spec(building)), episodes
-        looks_like_path = isinstance(building, Path) or (isinstance(building, str) and ("/" in building or "." in building))
-        if looks_like_path:
+        if isinstance(building, Path) or (isinstance(building, str) and (
+                Path(building).exists() or building.lower().endswith(MESH_SUFFIXES))):
             scene = scene_from_mesh(building)
             return str(building), scene, None
         raise ValueError(
@@ -104,11 +110,12 @@ class MidBenchEnv(gym.Env):
 
     def _choose_episode(self, options: dict) -> Episode:
         allowed = {"episode", "episode_index"}
-        if set(options) - allowed:
-            raise ValueError(f"reset options {sorted(set(options) - allowed)} are not allowed; allowed: {sorted(allowed)}")
+        unknown = sorted(set(options) - allowed)
+        if unknown:
+            raise ValueError(f"reset options {unknown} are not allowed; allowed: {sorted(allowed)}")
         if "episode" in options:
             episode = options["episode"]
-            return episode if isinstance(episode, Episode) else Episode.from_dict(dict(episode))
+            return self._checked_episode(episode if isinstance(episode, Episode) else Episode.from_dict(dict(episode)))
         if self.episodes is not None:
             count = len(self.episodes)
             index = options.get("episode_index", None)
@@ -121,6 +128,15 @@ class MidBenchEnv(gym.Env):
             raise ValueError(f"episode_index needs a frozen episode list; the {self.split} split samples episodes")
         self._sampled += 1
         return SAMPLERS[self.task](self.np_random, self.sim, self.split, f"{self.building}/sampled-{self._sampled:06d}")
+
+    def _checked_episode(self, episode: Episode) -> Episode:
+        """A hand-made episode must start clear of geometry and, where the task has one, name a goal."""
+        x, y, _ = episode.start
+        if not self.sim.navgrid.inside([x, y]) or self.sim.collides(x, y):
+            raise ValueError(f"episode start ({x}, {y}) is inside geometry or outside building {self.building!r}")
+        if self.needs_goal and len(episode.goal) != 2:
+            raise ValueError(f"{self.task} episodes need goal [x, y], got {episode.goal!r}")
+        return episode
 
     def step(self, action):
         if not self.action_space.contains(action):

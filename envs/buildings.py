@@ -82,7 +82,7 @@ class BuildingSpec:
         return json.dumps(asdict(self), indent=1, sort_keys=True) + "\n"
 
     @classmethod
-    def from_dict(cls, data: dict) -> "BuildingSpec":
+    def from_dict(cls, data: dict) -> BuildingSpec:
         if data.get("format") != SPEC_FORMAT:
             raise ValueError(
                 f"building spec format {data.get('format')!r} is not supported; "
@@ -94,7 +94,7 @@ class BuildingSpec:
         return cls(**data)
 
     @classmethod
-    def load(cls, path: str | Path) -> "BuildingSpec":
+    def load(cls, path: str | Path) -> BuildingSpec:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 

@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .simulator import CRATE_SIZE, Pose, Simulator
 from .navgrid import CELL
+from .simulator import CRATE_SIZE, Pose, Simulator
 
 SUCCESS_DISTANCE = 0.5  # m (paper)
 NAV_DISTANCE = {"train": (1.0, 3.0), "val": (1.5, 3.5), "test": (1.5, 3.5)}  # agent-crate, m (released code)
@@ -39,7 +39,7 @@ class Episode:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Episode":
+    def from_dict(cls, data: dict) -> Episode:
         allowed = set(cls.__dataclass_fields__)
         unknown = set(data) - allowed
         if unknown or "start" not in data:

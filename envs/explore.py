@@ -42,6 +42,7 @@ class MidExploreEnv(MidBenchEnv):
     task = "MidExplore"
     max_episode_steps = 1000
     needs_depth = True
+    needs_goal = False
 
     def _side_spaces(self) -> dict:
         return {"map": spaces.Box(0, 255, (MAP_PIXELS, MAP_PIXELS, 1), np.uint8)}

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .buildings import sha256_file
+from .buildings import BuildingSpec, sha256_file
 from .episodes import SAMPLERS
 from .generator import generate_building
 from .meshes import scene_from_spec
@@ -88,8 +88,6 @@ def freeze(out: Path, log=print) -> dict:
     for task, family in FAMILY_OF_TASK.items():
         for split, count in EPISODES_PER_BUILDING.items():
             for b, name in enumerate(names[family, split]):
-                from .buildings import BuildingSpec
-
                 sim = Simulator(scene_from_spec(BuildingSpec.load(out / "buildings" / f"{name}.json")), 16)
                 if task == "MidNav":
                     sim.add_crate()
@@ -99,7 +97,8 @@ def freeze(out: Path, log=print) -> dict:
                 _write(out / "episodes" / task / f"{name}.json", json.dumps(episodes, indent=0) + "\n")
             log(f"{task} {split}: {count} episodes in each of {len(names[family, split])} buildings")
 
-    files = {str(p.relative_to(out)): sha256_file(p) for p in sorted(out.rglob("*")) if p.is_file() and p.name != "splits.json"}
+    data_files = [p for p in sorted(out.rglob("*")) if p.is_file() and p.name != "splits.json"]
+    files = {str(p.relative_to(out)): sha256_file(p) for p in data_files}
     manifest = {
         "benchmark_version": BENCHMARK_VERSION,
         "tasks": {task: {split: names[family, split] for split in BUILDINGS_PER_SPLIT}

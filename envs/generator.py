@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -97,7 +98,7 @@ def _partition(rng, rect, max_room_area, splits, rooms):
     bounds = [lo] + cuts + [hi]
     for cut in cuts:
         splits.append(Split(axis, cut, y0, y1) if axis == 0 else Split(axis, cut, x0, x1))
-    for k, (a, b) in enumerate(zip(bounds, bounds[1:])):
+    for k, (a, b) in enumerate(pairwise(bounds)):
         piece = (a, y0, b, y1) if axis == 0 else (x0, a, x1, b)
         if len(cuts) == 2 and k == 1:
             rooms.append((piece, True))  # the corridor is one room
@@ -121,7 +122,7 @@ def _doors(rng, split: Split, splits: list[Split]) -> list[float]:
     """Door centres along a split wall, one per split plus an occasional second one."""
     junctions = _junctions(split, splits)
     margin = DOOR_WIDTH / 2 + 0.3
-    spans = [(a + margin, b - margin) for a, b in zip(junctions, junctions[1:]) if b - a > 2 * margin]
+    spans = [(a + margin, b - margin) for a, b in pairwise(junctions) if b - a > 2 * margin]
     if not spans:
         raise RuntimeError("no room for a door on a split wall")
     order = rng.permutation(len(spans))

@@ -53,10 +53,10 @@ class Pose:
     y: float
     yaw: float
 
-    def forward(self, distance: float) -> "Pose":
+    def forward(self, distance: float) -> Pose:
         return Pose(self.x + distance * math.cos(self.yaw), self.y + distance * math.sin(self.yaw), self.yaw)
 
-    def turned(self, angle: float) -> "Pose":
+    def turned(self, angle: float) -> Pose:
         return Pose(self.x, self.y, math.remainder(self.yaw + angle, 2 * math.pi))
 
     def as_array(self) -> np.ndarray:
@@ -145,7 +145,8 @@ class Simulator:
 
         v, f, n, uv = box_arrays(np.zeros(3), [CRATE_SIZE] * 3)
         mesh = trimesh.Trimesh(v, f, vertex_normals=n, process=False)
-        self.crate = self._load_body(mesh, uv / CRATE_SIZE + 0.5, "crate", (1, 1, 1, 1), SEMANTIC_CLASSES.index("crate"))
+        crate_class = SEMANTIC_CLASSES.index("crate")
+        self.crate = self._load_body(mesh, uv / CRATE_SIZE + 0.5, "crate", (1, 1, 1, 1), crate_class)
         self._class_lut = None
         self.place_crate(-1000.0, -1000.0, 0.0)  # out of the way until an episode places it
 
@@ -267,7 +268,10 @@ class Simulator:
         n = self.resolution
         rows = np.arange(n) if rows is None else rows
         cols = np.arange(n) if cols is None else cols
-        u, v = np.meshgrid(((cols + 0.5) / n * 2 - 1) * self._tan_half_fov, -((rows + 0.5) / n * 2 - 1) * self._tan_half_fov)
+        def tangents(index):  # of the pixel centres' view angles, from -tan(fov / 2) to tan(fov / 2)
+            return ((index + 0.5) / n * 2 - 1) * self._tan_half_fov
+
+        u, v = np.meshgrid(tangents(cols), -tangents(rows))
         return np.stack([u * depth, v * depth, -depth], -1)
 
     def render_labels(self, pose: Pose) -> dict[str, np.ndarray]:

@@ -41,15 +41,16 @@ class TopDownView:
         draw = ImageDraw.Draw(image, "RGBA")
         if revealed is not None:
             cells, size = revealed
-            for r, c in zip(*np.nonzero(cells)):
+            for r, c in np.argwhere(cells):
                 x0, y0 = self._px(self.grid.origin + np.array([c, r + 1]) * size)
                 x1, y1 = self._px(self.grid.origin + np.array([c + 1, r]) * size)
                 draw.rectangle([x0, y0, x1, y1], fill=(60, 200, 90, 90))
         if crate is not None:
             (cx, cy), yaw = crate
             h = CRATE_SIZE / 2
-            corners = [(cx + h * (math.cos(yaw) * a - math.sin(yaw) * b), cy + h * (math.sin(yaw) * a + math.cos(yaw) * b))
-                       for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            c, s = math.cos(yaw), math.sin(yaw)
+            unit_square = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+            corners = [(cx + h * (c * a - s * b), cy + h * (s * a + c * b)) for a, b in unit_square]
             draw.polygon([self._px(p) for p in corners], fill=(150, 95, 40, 255))
         if goal is not None:
             gx, gy = self._px(goal)

@@ -34,12 +34,10 @@ def demo(out: Path, steps: int, seed: int, split: str):
         env = gym.make(f"midbench:{env_id}", split=split, render_mode="rgb_array")
         env.action_space.seed(seed)
         _, info = env.reset(seed=seed)
-        total, length = 0.0, 0
-        for length in range(1, steps + 1):
+        total, length, done = 0.0, 0, False
+        while length < steps and not done:
             _, reward, terminated, truncated, info = env.step(env.action_space.sample())
-            total += reward
-            if terminated or truncated:
-                break
+            total, length, done = total + reward, length + 1, terminated or truncated
         picture = out / f"{env_id}.png"
         Image.fromarray(env.render()).save(picture)
         env.close()
@@ -52,10 +50,13 @@ def demo(out: Path, steps: int, seed: int, split: str):
 @click.option("--envs", "env_ids", default=",".join(ENV_IDS), show_default=True, help="Comma-separated env ids.")
 @click.option("--resolutions", default="64,128", show_default=True, help="Comma-separated resolutions.")
 @click.option("--steps", type=click.IntRange(10), default=2000, show_default=True, help="Steps per measurement.")
-@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True, help="Repeats; the median is reported.")
-@click.option("--workers", type=click.IntRange(1), default=2, show_default=True, help="Sub-envs of the make_vec columns.")
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True,
+              help="Repeats; the median is reported.")
+@click.option("--workers", type=click.IntRange(1), default=2, show_default=True,
+              help="Sub-envs of the make_vec columns.")
 @click.option("--profile/--no-profile", default=True, show_default=True, help="Also time the parts of a step.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), help="Also write the results here.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write the results here.")
 def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
     """Steps per second of each environment (env steps, all sub-envs counted): one env in one
     process, make_vec sync with N envs, and make_vec async with N worker processes. Medians of
@@ -84,7 +85,8 @@ def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
 
 
 @main.command("make-splits")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), help="Write the data here (default: a temporary directory).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Write the data here (default: a temporary directory).")
 @click.option("--check", is_flag=True, help="Compare the result with the shipped data; exit 1 on any difference.")
 def make_splits(out: Path | None, check: bool):
     """Regenerate the frozen benchmark data (textures, buildings, episodes, manifest)."""

@@ -67,11 +67,28 @@ def test_numpy_actions_are_fine(make_env):
     ({"episode_index": -1}, r"episode_index -1 is not allowed"),
     ({"episode": {"start": [1, 2]}}, r"episode start must be \[x, y, yaw\]"),
     ({"episode": {"begin": [1, 2, 0]}}, r"an episode needs 'start'"),
+    ({"episode": {"start": [-50.0, 2.0, 0.0], "goal": [1, 1]}},
+     r"episode start \(-50.0, 2.0\) is inside geometry or outside"),
+    ({"episode": {"start": [0.0, 0.0, 0.0], "goal": [1, 1]}}, r"episode start \(0.0, 0.0\) is inside geometry"),
 ])
 def test_bad_reset_options(options, message, make_env):
     env = make_env("MidPlan-v0", split="test", resolution=16)
     with pytest.raises(ValueError, match=message):
         env.reset(options=options)
+
+
+def test_hand_made_episode_needs_a_goal(make_env):
+    env = make_env("MidNav-v0", resolution=16)
+    _, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"MidNav episodes need goal \[x, y\], got \[\]"):
+        env.reset(options={"episode": {"start": list(info["pose"])}})
+
+
+def test_calibration_floors_are_the_papers():
+    from midbench.envs.explore import MidExploreEnv
+    from midbench.envs.nav import MidNavEnv
+    from midbench.envs.plan import MidPlanEnv
+    assert (MidNavEnv.r_min(), MidExploreEnv.r_min(), MidPlanEnv.r_min()) == (-10.0, 0.0, -20.0)
 
 
 def test_episode_index_on_the_sampled_train_split(make_env):

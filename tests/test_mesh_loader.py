@@ -2,7 +2,6 @@
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import trimesh
@@ -13,8 +12,9 @@ def _room(width=6.0, depth=4.0, wall=0.15, height=2.5, with_table=True) -> trime
     """A closed room with a 1 m crate-like block and, optionally, a table (top at 0.75 m)."""
     parts = [trimesh.creation.box(extents=[width + 2 * wall, depth + 2 * wall, 0.1])]
     parts[0].apply_translation([0, 0, -0.05])
-    for dx, dy, ex, ey in [(0, depth / 2 + wall / 2, width + 2 * wall, wall), (0, -depth / 2 - wall / 2, width + 2 * wall, wall),
-                           (width / 2 + wall / 2, 0, wall, depth), (-width / 2 - wall / 2, 0, wall, depth)]:
+    walls = [(0, depth / 2 + wall / 2, width + 2 * wall, wall), (0, -depth / 2 - wall / 2, width + 2 * wall, wall),
+             (width / 2 + wall / 2, 0, wall, depth), (-width / 2 - wall / 2, 0, wall, depth)]
+    for dx, dy, ex, ey in walls:
         box = trimesh.creation.box(extents=[ex, ey, height])
         box.apply_translation([dx, dy, height / 2])
         parts.append(box)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from midbench.envs import splits
 from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import sample_start

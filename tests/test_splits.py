@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from midbench.envs import splits
 from midbench.envs.buildings import BuildingSpec, sha256_file
 from midbench.envs.episodes import NAV_DISTANCE, SUCCESS_DISTANCE, crate_distance
@@ -48,7 +47,7 @@ def test_a_tampered_building_is_refused(tmp_path, monkeypatch):
 def test_buildings_and_textures_are_disjoint_across_splits():
     manifest = splits.manifest()
     owner_of_building, owner_of_texture = {}, {}
-    for task, by_split in manifest["tasks"].items():
+    for by_split in manifest["tasks"].values():
         for split, names in by_split.items():
             for name in names:
                 assert owner_of_building.setdefault(name, split) == split

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import SUCCESS_DISTANCE
 from midbench.envs.simulator import CRATE_SIZE, FORWARD_STEP, TURN_STEP
@@ -30,7 +29,8 @@ def test_midnav_driving_straight_into_the_crate(make_env):
     env = make_env("MidNav-v0")
     start, yaw = _free_line(env, 2.3)
     crate = start + 2.0 * np.array([math.cos(yaw), math.sin(yaw)])
-    episode = {"start": [*start, yaw], "goal": list(crate), "goal_yaw": yaw, "geodesic_distance": 2.0 - CRATE_SIZE / 2 - SUCCESS_DISTANCE}
+    shortest = 2.0 - CRATE_SIZE / 2 - SUCCESS_DISTANCE
+    episode = {"start": [*start, yaw], "goal": list(crate), "goal_yaw": yaw, "geodesic_distance": shortest}
     obs, info = env.reset(seed=0, options={"episode": episode})
     assert not info["success"] and info["distance_to_goal"] == pytest.approx(2.0 - CRATE_SIZE / 2)
     rewards, terminated = [], False
@@ -145,9 +145,9 @@ def test_midexplore_rewards_new_cells_only(make_env):
 def test_midexplore_runs_1000_steps(make_env):
     env = make_env("MidExplore-v0", resolution=16)
     env.reset(seed=0)
-    for step in range(1, 1001):
+    steps, truncated = 0, False
+    while not truncated:
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        assert not terminated
-        if truncated:
-            break
-    assert step == 1000
+        steps += 1
+        assert not terminated and steps <= 1000
+    assert steps == 1000
