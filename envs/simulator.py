@@ -4,9 +4,10 @@ One ``pybullet.DIRECT`` client per simulator (so several live in one process). E
 is one static body whose visual and collision shapes are the same mesh. The agent is a collision
 cylinder moved kinematically: a move is tried, checked against the bodies whose bounding boxes it
 touches (``getClosestPoints``), and undone when it would intersect them; a blocked move counts as a
-collision. The camera renders with TinyRenderer, pybullet's CPU rasteriser, so pixels are the same
-on every machine. Label renders (depth, normals, semantics, rooms) are for the feature bank and
-never part of a policy's observation.
+collision. The camera renders with MidBench's CPU rasteriser (:mod:`.raster`, the default and the
+benchmark's pixels) or pybullet's TinyRenderer (``renderer="tiny"``); both are CPU-only and
+deterministic. Label renders (depth, normals, semantics, rooms) are for the feature bank and never
+part of a policy's observation.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet
+import trimesh
 from PIL import Image
 
 from .buildings import ROOM_TYPES, SEMANTIC_CLASSES
@@ -86,7 +88,7 @@ class Simulator:
         self.client = pybullet.connect(pybullet.DIRECT)
         self._texture_dir = tempfile.TemporaryDirectory(prefix="midbench-textures-")
         self._textures: dict[str, int] = {}
-        self.body_class = {}  # pybullet body id -> semantic class id
+        self.body_class: dict[int, int] = {}  # pybullet body id -> semantic class id
         self.bodies = [self._load_part(part) for part in scene.parts]
         self.crate = None
         self.agent = -1  # created after the navigable floor is found, so floor rays cannot hit it
@@ -141,8 +143,6 @@ class Simulator:
 
     def add_crate(self) -> None:
         """The MidNav target: a wooden crate, identical in every building."""
-        import trimesh
-
         v, f, n, uv = box_arrays(np.zeros(3), [CRATE_SIZE] * 3)
         mesh = trimesh.Trimesh(v, f, vertex_normals=n, process=False)
         crate_class = SEMANTIC_CLASSES.index("crate")
