@@ -130,5 +130,69 @@ def splits():
                        f"hash {frozen.split_hash(task, split)[:16]}  {', '.join(names)}")
 
 
+@main.command("select-features")
+@click.option("--k", "k", type=int, required=True, help="The largest number of features in the set (k >= 1).")
+@click.option("--affinity", "affinity_spec", default="taskonomy", show_default=True,
+              help="taskonomy, midbench (the bank's transfer matrix) or a square affinity FILE (TSV/CSV).")
+@click.option("--multi-source", "multi_source", type=click.Path(dir_okay=False),
+              help="JSON list of multi-source transfers {sources, target, affinity} (the supplement's variant).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def select_features(k, affinity_spec, multi_source, as_json):
+    """The max-coverage feature set of size at most K: its features, its covering distance, and
+    which feature covers which target."""
+    from .features import FEATURES
+    from .features import affinity as affinities
+    from .features.selection import select
+
+    if k < 1:
+        raise click.BadParameter(f"{k} is not allowed; allowed: an integer of at least 1", param_hint="--k")
+    try:
+        affinity = affinities.load(affinity_spec)
+        transfers = affinity.transfers()
+        if multi_source:
+            transfers += affinities.multi_source_transfers(multi_source, affinity)
+        chosen = select(transfers, affinity.sources, affinity.targets, k)
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
+    cover = {t: {"sources": list(e.sources), "distance": round(e.distance, 6)} for t, e in sorted(chosen.cover.items())}
+    if as_json:
+        click.echo(json.dumps({"k": k, "affinity": affinity.name, "features": list(chosen.features),
+                               "delta": chosen.delta, "cover": cover}, indent=1))
+        return
+    click.echo(f"max-coverage set (k = {k}, affinity {affinity.name}): {', '.join(chosen.features)}")
+    click.echo(f"covering distance delta = {chosen.delta:.4f}")
+    click.echo(f"  {'target':18s} {'covered by':36s} distance")
+    for target, edge in cover.items():
+        click.echo(f"  {target:18s} {' + '.join(edge['sources']):36s} {edge['distance']:.4f}")
+    outside = [f for f in FEATURES if f not in affinity.sources and f not in affinity.targets]
+    sources_only = [f for f in affinity.sources if f not in affinity.targets]
+    if outside or sources_only:
+        click.echo(f"not in these affinities: {', '.join(outside) or '-'}; "
+                   f"sources only: {', '.join(sources_only) or '-'}")
+
+
+@main.command("bench-selector")
+@click.option("--repeats", type=click.IntRange(1), default=5, show_default=True)
+def bench_selector(repeats):
+    """Time the max-coverage selector on Taskonomy's affinities for k = 1..4 (median of repeats)."""
+    import statistics
+    import time
+
+    from .features import affinity as affinities
+    from .features.selection import select
+
+    aff = affinities.taskonomy()
+    transfers = aff.transfers()
+    runs = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        sets = {k: select(transfers, aff.sources, aff.targets, k).features for k in range(1, 5)}
+        runs.append(time.perf_counter() - start)
+    for k, features in sets.items():
+        click.echo(f"k = {k}: {', '.join(features)}")
+    click.echo(f"k = 1..4 in all: median {statistics.median(runs):.3f} s over {repeats} repeats "
+               f"({len(aff.sources)} sources, {len(aff.targets)} targets, {len(transfers)} transfers)")
+
+
 if __name__ == "__main__":
     main()
