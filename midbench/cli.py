@@ -130,6 +130,67 @@ def splits():
                        f"hash {frozen.split_hash(task, split)[:16]}  {', '.join(names)}")
 
 
+@main.group()
+def features():
+    """The feature bank: train the encoders."""
+
+
+@features.command("train")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("bank"), show_default=True,
+              help="Weights, cards, checkpoints and the frame cache go here.")
+@click.option("--features", "names", default="all", show_default=True, help="Comma-separated features, or all.")
+@click.option("--steps", type=click.IntRange(1), default=1500, show_default=True)
+@click.option("--train-frames", type=click.IntRange(1), default=6000, show_default=True)
+@click.option("--val-frames", type=click.IntRange(1), default=1000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def features_train(out, names, steps, train_frames, val_frames, seed):
+    """Train the bank's encoders on train-split renders (seeded, resumable: finished features are skipped)."""
+    import torch
+
+    from .features import FEATURES, check_feature
+    from .features.train import Recipe, train_bank
+
+    try:
+        chosen = list(FEATURES) if names == "all" else [check_feature(n.strip()) for n in names.split(",")]
+    except ValueError as error:
+        raise click.BadParameter(str(error), param_hint="--features") from None
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    recipe = Recipe(steps=steps, train_frames=train_frames, val_frames=val_frames, seed=seed)
+    for card in train_bank(chosen, recipe, out):
+        verdict = "beats" if card["beats_random_projection"] else "does NOT beat"
+        click.echo(f"{card['feature']:18s} val loss {card['val_loss']:.4f}  random projection "
+                   f"{card['random_projection_val_loss']:.4f}  {verdict} random projection")
+
+
+@features.command("bench")
+@click.option("--batch", type=click.IntRange(1), default=512, show_default=True)
+@click.option("--repeats", type=click.IntRange(1), default=10, show_default=True)
+def features_bench(batch, repeats):
+    """Feature extraction speed: frames per second for one feature, batched (the encoder's cost does
+    not depend on its weights, so a freshly initialised one is timed)."""
+    import statistics
+    import time
+
+    import numpy as np
+    import torch
+
+    from .features.bank import FeatureBank
+    from .features.networks import Encoder
+
+    with tempfile.TemporaryDirectory() as scratch:
+        torch.save(Encoder().state_dict(), Path(scratch) / "normal.pt")
+        bank = FeatureBank(["normal"], scratch)
+    frames = np.random.default_rng(0).integers(0, 256, (batch, 64, 64, 3), dtype=np.uint8)
+    bank.encode(frames)
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        bank.encode(frames)
+        rates.append(batch / (time.perf_counter() - start))
+    click.echo(f"one feature, batches of {batch} frames of 64 x 64 on {torch.get_num_threads()} threads: "
+               f"median {statistics.median(rates):,.0f} frames/s over {repeats} repeats")
+
+
 @main.command("select-features")
 @click.option("--k", "k", type=int, required=True, help="The largest number of features in the set (k >= 1).")
 @click.option("--affinity", "affinity_spec", default="taskonomy", show_default=True,

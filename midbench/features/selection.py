@@ -106,7 +106,7 @@ def _covers_with_at_most(transfers, candidates, targets, delta, k) -> bool:
     problem = pulp.LpProblem("set_cover", pulp.LpMinimize)
     x = {f: _binary(problem, f"x{i}") for i, f in enumerate(candidates)}
     problem += pulp.lpSum(x.values())
-    for t, sources in sources_of.items():
+    for sources in sources_of.values():
         problem += pulp.lpSum(x[s] for s in sources) >= 1
     with _native_stdout_silenced():
         problem.solve(_solver())

@@ -1,0 +1,57 @@
+"""A bank of frozen feature encoders: load them, and encode frames in batches.
+
+``FeatureBank(["normal", "depth_zbuffer"])`` loads ``<feature>.pt`` files written by
+``midbench features train`` from ``directory`` (by default the bank shipped in the package,
+``midbench/data/bank``). Encoders are frozen: evaluation mode, no parameter requires a gradient,
+and every call runs under ``torch.no_grad``.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional
+
+from . import check_feature
+from .networks import FEATURE_SHAPE, INPUT_SIZE, Encoder
+
+
+def shipped_bank() -> Path:
+    return Path(str(resources.files("midbench"))) / "data" / "bank"
+
+
+class FeatureBank:
+    def __init__(self, names: list[str], directory: str | Path | None = None):
+        if not names:
+            raise ValueError("a feature bank needs at least one feature")
+        self.names = [check_feature(n) for n in names]
+        self.directory = Path(directory) if directory is not None else shipped_bank()
+        self.encoders = [self._load(n) for n in self.names]
+
+    def _load(self, name: str) -> Encoder:
+        path = self.directory / f"{name}.pt"
+        if not path.is_file():
+            raise ValueError(f"no weights for feature {name!r}: {path.name} is not in {self.directory} "
+                             "(train them with `midbench features train`)")
+        encoder = Encoder()
+        try:
+            encoder.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+        except (RuntimeError, OSError, ValueError) as error:
+            raise ValueError(f"{path} does not hold {name!r} encoder weights of this bank's architecture: "
+                             f"{error}") from None
+        return encoder.eval().requires_grad_(False)
+
+    @property
+    def channels(self) -> int:
+        return FEATURE_SHAPE[0] * len(self.names)
+
+    @torch.no_grad()
+    def encode(self, rgb: np.ndarray) -> np.ndarray:
+        """Frames (n, H, W, 3) uint8 -> features (n, 8 x features, 16, 16) float32."""
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float()
+        if x.shape[-1] != INPUT_SIZE or x.shape[-2] != INPUT_SIZE:
+            x = functional.interpolate(x, size=(INPUT_SIZE, INPUT_SIZE), mode="area")
+        return torch.cat([encoder(x) for encoder in self.encoders], 1).numpy()

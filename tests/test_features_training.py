@@ -1,0 +1,102 @@
+"""Labels for every feature, and the training recipe on a tiny run (resume, cards, seeds)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from midbench.envs.buildings import SEMANTIC_CLASSES
+
+from midbench.features import FEATURES
+from midbench.features.frames import Frames, render_frames
+from midbench.features.labels import LABELS, _reshading, inputs_and_targets
+from midbench.features.networks import FEATURE_SHAPE, Encoder, random_projection, readout
+from midbench.features.train import Recipe, train_feature
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return render_frames("train", 24, seed=0, progress=False)
+
+
+def test_frames_come_from_train_buildings_and_are_seeded(frames, tmp_path):
+    assert set(frames.building) == {"nav_train_00", "large_train_00"}
+    assert frames.rgb.shape == (24, 64, 64, 3) and frames.rgb.dtype == np.uint8
+    again = render_frames("train", 24, seed=0, progress=False)
+    assert (again.rgb == frames.rgb).all() and (again.yaw == frames.yaw).all()
+    frames.save(tmp_path / "f.npz")
+    loaded = Frames.load(tmp_path / "f.npz")
+    assert (loaded.normal == frames.normal).all() and list(loaded.building) == list(frames.building)
+
+
+@pytest.mark.parametrize("name", FEATURES)
+def test_every_label_has_targets_of_its_kind(name, frames):
+    label = LABELS[name]
+    inputs, targets = inputs_and_targets(name, frames, np.random.default_rng(0))
+    assert inputs.shape == frames.rgb.shape and inputs.dtype == np.uint8
+    assert len(targets) == len(frames) and np.isfinite(targets).all()
+    if label.kind == "dense":
+        assert targets.shape[1:] == (label.channels, 32, 32) and targets.dtype == np.float32
+        assert targets.min() >= -1.0 - 1e-6 and targets.max() <= 1.0 + 1e-6
+        assert targets.std() > 0  # not a constant
+    elif label.kind == "dense_classes":
+        assert targets.shape[1:] == (32, 32) and targets.max() < label.channels
+    elif label.kind in ("classes",):
+        assert targets.shape == (len(frames),) and 0 <= targets.min() and targets.max() < label.channels
+    else:
+        assert targets.shape == (len(frames), label.channels)
+
+
+def test_labels_mean_what_they_say(frames):
+    rng = np.random.default_rng(0)
+    # denoising: the input is noisy, the target is the clean frame
+    noisy, clean = inputs_and_targets("denoising", frames, rng)
+    assert np.abs(noisy.astype(int) - frames.rgb).mean() > 10
+    assert np.allclose(clean, LABELS["autoencoding"].target(frames))
+    # jigsaw: order 0 is the identity permutation, and the tiles are a permutation of the frame
+    shuffled, orders = inputs_and_targets("jigsaw", frames, rng)
+    assert (np.sort(shuffled.reshape(len(frames), -1), 1) == np.sort(frames.rgb.reshape(len(frames), -1), 1)).all()
+    identity = orders == 0
+    assert (shuffled[identity] == frames.rgb[identity]).all()
+    # reshading: floors are lit the same everywhere
+    shade = _reshading(frames)
+    floor = frames.semantic == SEMANTIC_CLASSES.index("floor")
+    assert floor.any() and np.ptp(shade[floor]) < 1e-4
+    # depth targets grow with depth
+    depth = LABELS["depth_zbuffer"].target(frames)[:, 0]
+    pooled = frames.depth.reshape(len(frames), 32, 2, 32, 2).mean((2, 4))
+    assert np.corrcoef(depth.ravel(), pooled.ravel())[0, 1] > 0.9
+
+
+def test_encoder_shape_and_random_projection_is_frozen_and_seeded():
+    x = torch.randint(0, 256, (5, 3, 64, 64), dtype=torch.uint8)
+    assert Encoder()(x).shape == (5, *FEATURE_SHAPE)
+    a, b = random_projection(3), random_projection(3)
+    assert torch.equal(a(x), b(x)) and not torch.equal(a(x), random_projection(4)(x))
+    assert not any(p.requires_grad for p in a.parameters())
+    out = a(x)
+    assert out.mean().abs() < 1e-4 and (out.std() - 1).abs() < 0.05  # normalised maps
+
+
+def test_tiny_training_run_writes_a_card_and_resumes(frames, tmp_path):
+    train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
+    recipe = Recipe(steps=6, batch=4, checkpoint_every=3, train_frames=16, val_frames=8)
+    card = train_feature("normal", train, val, recipe, tmp_path)
+    assert card["feature"] == "normal" and card["loss"] == "L1"
+    assert np.isfinite(card["val_loss"]) and np.isfinite(card["random_projection_val_loss"])
+    assert (tmp_path / "normal.pt").is_file() and not (tmp_path / "normal.ckpt").exists()
+    weights = torch.load(tmp_path / "normal.pt")
+    Encoder().load_state_dict(weights)
+    assert json.loads((tmp_path / "normal.json").read_text()) == card
+    # a finished feature is not trained again
+    assert train_feature("normal", train, val, recipe, tmp_path) == card
+
+
+def test_training_is_seeded(frames, tmp_path):
+    train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
+    recipe = Recipe(steps=4, batch=4, train_frames=16, val_frames=8)
+    a = train_feature("vanishing_point", train, val, recipe, tmp_path / "a")
+    b = train_feature("vanishing_point", train, val, recipe, tmp_path / "b")
+    assert a["val_loss"] == b["val_loss"] and a["random_projection_val_loss"] == b["random_projection_val_loss"]
+    head = readout("vector", 2)
+    assert head(torch.zeros(1, *FEATURE_SHAPE)).shape == (1, 2)
