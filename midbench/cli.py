@@ -158,8 +158,8 @@ def features_train(out, names, steps, train_frames, val_frames, seed):
     recipe = Recipe(steps=steps, train_frames=train_frames, val_frames=val_frames, seed=seed)
     for card in train_bank(chosen, recipe, out):
         verdict = "beats" if card["beats_random_projection"] else "does NOT beat"
-        click.echo(f"{card['feature']:18s} val loss {card['val_loss']:.4f}  random projection "
-                   f"{card['random_projection_val_loss']:.4f}  {verdict} random projection")
+        click.echo(f"{card['feature']:18s} val {card['score']} {card['val_error']:.4f}  random projection "
+                   f"{card['random_projection_val_error']:.4f}  {verdict} random projection")
 
 
 @features.command("bench")

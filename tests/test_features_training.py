@@ -83,7 +83,7 @@ def test_tiny_training_run_writes_a_card_and_resumes(frames, tmp_path):
     recipe = Recipe(steps=6, batch=4, checkpoint_every=3, train_frames=16, val_frames=8)
     card = train_feature("normal", train, val, recipe, tmp_path)
     assert card["feature"] == "normal" and card["loss"] == "L1"
-    assert np.isfinite(card["val_loss"]) and np.isfinite(card["random_projection_val_loss"])
+    assert np.isfinite(card["val_error"]) and np.isfinite(card["random_projection_val_error"])
     assert (tmp_path / "normal.pt").is_file() and not (tmp_path / "normal.ckpt").exists()
     weights = torch.load(tmp_path / "normal.pt")
     Encoder().load_state_dict(weights)
@@ -97,6 +97,6 @@ def test_training_is_seeded(frames, tmp_path):
     recipe = Recipe(steps=4, batch=4, train_frames=16, val_frames=8)
     a = train_feature("vanishing_point", train, val, recipe, tmp_path / "a")
     b = train_feature("vanishing_point", train, val, recipe, tmp_path / "b")
-    assert a["val_loss"] == b["val_loss"] and a["random_projection_val_loss"] == b["random_projection_val_loss"]
+    assert a["val_error"] == b["val_error"] and a["random_projection_val_error"] == b["random_projection_val_error"]
     head = readout("vector", 2)
     assert head(torch.zeros(1, *FEATURE_SHAPE)).shape == (1, 2)

@@ -52,6 +52,16 @@ def loss_fn(kind: str):
     return nn.functional.cross_entropy  # classes, dense_classes
 
 
+def error_fn(kind: str):
+    """The held-out score of a head's predictions, lower is better: L1 for maps and vectors, the
+    error rate for classes (per pixel for dense classes), the Hamming error for multi-label."""
+    if kind in ("dense", "vector"):
+        return nn.functional.l1_loss
+    if kind == "multilabel":
+        return lambda logits, y: ((logits > 0).float() - y).abs().mean()
+    return lambda logits, y: (logits.argmax(1) != y).float().mean()
+
+
 def random_projection(seed: int) -> Encoder:
     """A randomly initialised, frozen encoder of the bank's architecture (its seed recorded by callers)."""
     generator_state = torch.random.get_rng_state()

@@ -2,8 +2,9 @@
 
 For each feature: the encoder and a readout head train together on train-split frames (Adam, the
 same steps, batch and learning rate for all); then a head of the same shape trains on a frozen
-random-projection encoder, and both are scored on val-building frames with the training loss.
-The card (``<feature>.json``) records data, loss, both scores and the seeds; the encoder weights
+random-projection encoder, and both are scored on val-building frames (:func:`~.networks.error_fn`).
+Frames get random colour changes while training (:func:`augment_colours`). The card
+(``<feature>.json``) records data, loss, score, both val errors and the seeds; the encoder weights
 go to ``<feature>.pt``. Training resumes from ``<feature>.ckpt`` and skips finished features.
 """
 
@@ -19,7 +20,7 @@ from tqdm import tqdm
 
 from .frames import Frames, render_frames
 from .labels import LABELS, inputs_and_targets
-from .networks import Encoder, loss_fn, random_projection, readout
+from .networks import Encoder, error_fn, loss_fn, random_projection, readout
 
 
 @dataclass
@@ -47,15 +48,28 @@ def _to_tensor(targets: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(targets))
 
 
-def _batch(name, frames, index, rng):
-    inputs, targets = inputs_and_targets(name, frames.subset(index), rng)
+def augment_colours(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Random brightness, per-channel gain and channel order per frame: val and test buildings use
+    textures train never shows, so the encoders must not lean on the train textures' colours."""
+    n = len(rgb)
+    gain = rng.uniform(0.6, 1.4, (n, 1, 1, 1)) * rng.uniform(0.8, 1.2, (n, 1, 1, 3))
+    out = np.clip(rgb * gain, 0, 255).astype(np.uint8)
+    orders = rng.permuted(np.tile(np.arange(3), (n, 1)), axis=1)
+    return np.take_along_axis(out, orders[:, None, None, :], axis=3)
+
+
+def _batch(name, frames, index, rng, augment=False):
+    batch = frames.subset(index)
+    if augment:
+        batch.rgb = augment_colours(batch.rgb, rng)  # targets derived from colour follow the new frames
+    inputs, targets = inputs_and_targets(name, batch, rng)
     return torch.from_numpy(np.ascontiguousarray(inputs.transpose(0, 3, 1, 2))), _to_tensor(targets)
 
 
 def score(name: str, encoder: Encoder, head: torch.nn.Module, frames: Frames, seed: int) -> float:
-    """Mean loss of ``encoder`` + ``head`` on ``frames`` (val frames: lower is better)."""
+    """Mean error of ``encoder`` + ``head`` on ``frames`` (:func:`error_fn`, lower is better)."""
     rng = np.random.default_rng([seed, 99])
-    loss = loss_fn(LABELS[name].kind)
+    loss = error_fn(LABELS[name].kind)
     total, count = 0.0, 0
     with torch.no_grad():
         for start in range(0, len(frames), 256):
@@ -81,7 +95,7 @@ def _fit(name, encoder, head, frames, recipe, rng, checkpoint: Path | None, desc
         start = state["step"]
     steps = tqdm(range(start, recipe.steps), desc=desc, initial=start, total=recipe.steps, unit="step", leave=False)
     for step in steps:
-        x, y = _batch(name, frames, rng.integers(len(frames), size=recipe.batch), rng)
+        x, y = _batch(name, frames, rng.integers(len(frames), size=recipe.batch), rng, augment=True)
         value = loss(head(encoder(x)), y)
         optimizer.zero_grad()
         value.backward()
@@ -118,10 +132,11 @@ def train_feature(name: str, train: Frames, val: Frames, recipe: Recipe, out: Pa
     card = {
         "feature": name, "target": label.kind, "channels": label.channels,
         "loss": {"dense": "L1", "vector": "L1", "multilabel": "binary cross-entropy"}.get(label.kind, "cross-entropy"),
+        "score": {"dense": "L1", "vector": "L1", "multilabel": "Hamming error"}.get(label.kind, "error rate"),
         "data": {"train": f"{len(train)} frames of the train buildings {sorted(set(train.building))}",
                  "val": f"{len(val)} frames of the val buildings {sorted(set(val.building))}"},
         "recipe": asdict(recipe),
-        "val_loss": feature_score, "random_projection_val_loss": control_score,
+        "val_error": feature_score, "random_projection_val_error": control_score,
         "random_projection_seed": projection_seed,
         "beats_random_projection": feature_score < control_score,
     }
