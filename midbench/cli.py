@@ -162,6 +162,40 @@ def features_train(out, names, steps, train_frames, val_frames, seed):
                    f"{card['random_projection_val_error']:.4f}  {verdict} random projection")
 
 
+@features.command("transfer")
+@click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("bank"),
+              show_default=True, help="The trained bank (weights and the frame cache of `features train`).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The TSV to write.")
+@click.option("--train-frames", type=click.IntRange(1), default=3000, show_default=True)
+@click.option("--val-frames", type=click.IntRange(1), default=1000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def features_transfer(bank_dir, out, train_frames, val_frames, seed):
+    """Measure the bank's transfer matrix: a linear readout from every frozen encoder to every
+    feature's target, scored on val-building frames and normalised by random projection."""
+    import sys
+
+    import numpy as np
+
+    from .features import FEATURES
+    from .features.bank import FeatureBank
+    from .features.networks import random_projection
+    from .features.train import load_or_render
+    from .features.transfer import transfer_matrix, write_matrix
+
+    try:
+        bank = FeatureBank(list(FEATURES), bank_dir)
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
+    train = load_or_render("train", train_frames, seed, bank_dir / "frames")
+    val = load_or_render("val", val_frames, seed, bank_dir / "frames")
+    errors, random_errors = transfer_matrix(dict(zip(FEATURES, bank.encoders, strict=True)),
+                                            random_projection(seed + 7), train, val, seed)
+    write_matrix(out, list(FEATURES), errors, random_errors, "midbench " + " ".join(sys.argv[1:]))
+    diagonal = np.diag(random_errors[None, :] / errors)
+    click.echo(f"wrote {out}; own-target quality (random projection = 1): median {np.median(diagonal):.3f}, "
+               f"min {diagonal.min():.3f} ({FEATURES[int(np.argmin(diagonal))]})")
+
+
 @features.command("bench")
 @click.option("--batch", type=click.IntRange(1), default=512, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=10, show_default=True)

@@ -100,3 +100,20 @@ def test_training_is_seeded(frames, tmp_path):
     assert a["val_error"] == b["val_error"] and a["random_projection_val_error"] == b["random_projection_val_error"]
     head = readout("vector", 2)
     assert head(torch.zeros(1, *FEATURE_SHAPE)).shape == (1, 2)
+
+
+def test_transfer_matrix_on_a_tiny_bank(frames, tmp_path):
+    from midbench.features.affinity import from_file
+    from midbench.features.transfer import transfer_matrix, write_matrix
+
+    torch.manual_seed(0)
+    encoders = {name: random_projection(k) for k, name in enumerate(FEATURES)}
+    train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
+    errors, random_errors = transfer_matrix(encoders, random_projection(99), train, val, steps=2, progress=False)
+    assert errors.shape == (20, 20) and random_errors.shape == (20,)
+    assert np.isfinite(errors).all() and (errors >= 0).all()
+    path = tmp_path / "transfer.tsv"
+    write_matrix(path, list(FEATURES), errors, random_errors, "test")
+    affinity = from_file(path)
+    assert affinity.sources == list(FEATURES) and affinity.values.shape == (20, 20)
+    assert np.allclose(affinity.values, random_errors[None, :] / np.maximum(errors, 1e-12), rtol=1e-5)
