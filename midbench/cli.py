@@ -196,6 +196,28 @@ def features_transfer(bank_dir, out, train_frames, val_frames, seed):
                f"min {diagonal.min():.3f} ({FEATURES[int(np.argmin(diagonal))]})")
 
 
+@features.command("cards")
+@click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="A bank directory (default: the bank shipped in the package).")
+def features_cards(bank_dir):
+    """The bank's cards as a Markdown table: each feature's val error next to random projection's."""
+    from .features import FEATURES
+    from .features.bank import shipped_bank
+
+    directory = bank_dir or shipped_bank()
+    click.echo("| feature | target | score | val error | random projection | beats it |")
+    click.echo("|---|---|---|---|---|---|")
+    for name in FEATURES:
+        path = directory / f"{name}.json"
+        if not path.is_file():
+            click.echo(f"| {name} | (not trained) | | | | |")
+            continue
+        card = json.loads(path.read_text())
+        verdict = "yes" if card["beats_random_projection"] else "NO"
+        click.echo(f"| {name} | {card['target']} | {card['score']} | {card['val_error']:.4f} | "
+                   f"{card['random_projection_val_error']:.4f} | {verdict} |")
+
+
 @features.command("bench")
 @click.option("--batch", type=click.IntRange(1), default=512, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=10, show_default=True)
