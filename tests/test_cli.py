@@ -47,3 +47,18 @@ def test_console_script_is_installed():
     exe = shutil.which("midbench")
     assert exe, "the midbench console script is not on PATH"
     assert "make-splits" in subprocess.run([exe, "--help"], capture_output=True, text=True, check=True).stdout
+
+
+def test_features_cards_table(tmp_path):
+    card = {"feature": "normal", "target": "dense", "score": "L1", "val_error": 0.2, "random_projection_val_error": 0.3,
+            "beats_random_projection": True}
+    (tmp_path / "normal.json").write_text(json.dumps(card))
+    result = CliRunner().invoke(main, ["features", "cards", "--bank", str(tmp_path)])
+    assert result.exit_code == 0
+    assert "| normal | dense | L1 | 0.2000 | 0.3000 | yes |" in result.output
+    assert "| depth_zbuffer | (not trained) |" in result.output
+
+
+def test_features_train_refuses_unknown_features(tmp_path):
+    result = CliRunner().invoke(main, ["features", "train", "--out", str(tmp_path), "--features", "normal,xray"])
+    assert result.exit_code == 2 and "feature 'xray' is not in the bank" in result.output
