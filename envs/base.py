@@ -205,7 +205,14 @@ class MidBenchEnv(gym.Env):
         raise NotImplementedError
 
     def _task_info(self) -> dict:
-        return {}
+        """The goal-reaching tasks' info (MidExplore overrides it)."""
+        success = getattr(self, "success", False)
+        return {"success": success, "distance_to_goal": self._distance(),
+                "geodesic_distance": self.episode.geodesic_distance, "spl": self._spl(success)}
+
+    def _distance(self) -> float:
+        """Metres from the agent to the goal (the crate's footprint for MidNav)."""
+        raise NotImplementedError
 
     def _render_marks(self) -> dict:
         return {}

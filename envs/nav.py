@@ -56,10 +56,5 @@ class MidNavEnv(MidBenchEnv):
         reward = -LIVING_PENALTY + (SUCCESS_REWARD if self.success else 0.0)
         return reward, self.success or left_region
 
-    def _task_info(self) -> dict:
-        success = getattr(self, "success", False)
-        return {"success": success, "distance_to_goal": self._distance(),
-                "geodesic_distance": self.episode.geodesic_distance, "spl": self._spl(success)}
-
     def _render_marks(self) -> dict:
         return {"crate": (self.crate_xy, self.episode.goal_yaw)}

@@ -67,10 +67,5 @@ class MidPlanEnv(MidBenchEnv):
         reward = PROGRESS_REWARD_PER_METRE * progress - LIVING_PENALTY - COLLISION_PENALTY * collided
         return reward + (SUCCESS_REWARD if self.success else 0.0), self.success
 
-    def _task_info(self) -> dict:
-        success = getattr(self, "success", False)
-        return {"success": success, "distance_to_goal": self._distance(),
-                "geodesic_distance": self.episode.geodesic_distance, "spl": self._spl(success)}
-
     def _render_marks(self) -> dict:
         return {"goal": self.goal}
