@@ -13,8 +13,8 @@ from tqdm import tqdm
 MODES = ("single", "sync", "async")  # one env in this process; make_vec with N envs, in process or in workers
 
 
-def _run_single(env_id: str, resolution: int, steps: int, seed: int) -> float:
-    env = gym.make(f"midbench:{env_id}", resolution=resolution)
+def _run_single(env_id: str, resolution: int, steps: int, seed: int, renderer: str = "raster") -> float:
+    env = gym.make(f"midbench:{env_id}", resolution=resolution, renderer=renderer)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     start = time.perf_counter()
@@ -27,10 +27,11 @@ def _run_single(env_id: str, resolution: int, steps: int, seed: int) -> float:
     return steps / elapsed
 
 
-def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: int, mode: str) -> float:
+def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: int, mode: str,
+                renderer: str = "raster") -> float:
     kwargs = {"vector_kwargs": {"context": "spawn"}} if mode == "async" else {}
     envs = gym.make_vec(f"midbench:{env_id}", num_envs=workers, vectorization_mode=mode, resolution=resolution,
-                        **kwargs)
+                        renderer=renderer, **kwargs)
     envs.action_space.seed(seed)
     envs.reset(seed=seed)
     batches = max(1, steps // workers)
@@ -42,13 +43,13 @@ def _run_vector(env_id: str, resolution: int, steps: int, seed: int, workers: in
     return batches * workers / elapsed
 
 
-def steps_per_second(env_ids, resolutions, steps, repeats, workers) -> list[dict]:
+def steps_per_second(env_ids, resolutions, steps, repeats, workers, renderer="raster") -> list[dict]:
     """Median steps/s over ``repeats`` for every env x resolution x (1 process, make_vec sync and async)."""
     jobs = [(e, r, mode) for e in env_ids for r in resolutions for mode in MODES]
     rows = []
     for env_id, resolution, mode in tqdm(jobs, desc="bench", unit="config"):
-        runs = [_run_single(env_id, resolution, steps, seed) if mode == "single"
-                else _run_vector(env_id, resolution, steps, seed, workers, mode) for seed in range(repeats)]
+        runs = [_run_single(env_id, resolution, steps, seed, renderer) if mode == "single"
+                else _run_vector(env_id, resolution, steps, seed, workers, mode, renderer) for seed in range(repeats)]
         rows.append({"env": env_id, "resolution": resolution, "mode": mode, "median": statistics.median(runs),
                      "runs": [round(r, 1) for r in runs]})
     return rows
@@ -73,11 +74,11 @@ def _timed(bucket: list, fn):
     return wrapper
 
 
-def profile_step(env_ids, resolution: int, steps: int, seed: int = 0) -> dict:
+def profile_step(env_ids, resolution: int, steps: int, seed: int = 0, renderer: str = "raster") -> dict:
     """Mean microseconds per step spent rendering, checking collisions, scanning, in the rest, and in all."""
     report = {}
     for env_id in env_ids:
-        env = gym.make(f"midbench:{env_id}", resolution=resolution)
+        env = gym.make(f"midbench:{env_id}", resolution=resolution, renderer=renderer)
         sim = env.unwrapped.sim
         buckets = defaultdict(list)
         for method, bucket in (("render_rgb", "render"), ("render_rgb_depth", "render"), ("collides", "collisions"),

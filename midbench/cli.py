@@ -57,7 +57,9 @@ def demo(out: Path, steps: int, seed: int, split: str):
 @click.option("--profile/--no-profile", default=True, show_default=True, help="Also time the parts of a step.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the results here.")
-def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
+@click.option("--renderer", type=click.Choice(["raster", "tiny"]), default="raster", show_default=True,
+              help="raster (the benchmark's) or tiny (pybullet's TinyRenderer), for comparison.")
+def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path, renderer):
     """Steps per second of each environment (env steps, all sub-envs counted): one env in one
     process, make_vec sync with N envs, and make_vec async with N worker processes. Medians of
     repeats; each step is a uniformly random action, resetting as episodes end."""
@@ -71,11 +73,11 @@ def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path):
         sizes = [int(r) for r in resolutions.split(",")]
     except ValueError:
         raise click.BadParameter(f"{resolutions!r} is not a list of integers", param_hint="--resolutions") from None
-    rows = steps_per_second(ids, sizes, steps, repeats, workers)
+    rows = steps_per_second(ids, sizes, steps, repeats, workers, renderer)
     click.echo(table(rows, workers))
     result = {"steps_per_second": rows}
     if profile:
-        parts = profile_step(ids, sizes[0], steps)
+        parts = profile_step(ids, sizes[0], steps, renderer=renderer)
         click.echo("\nWhere one-process step time goes (mean microseconds per step):")
         for env_id, timing in parts.items():
             click.echo(f"  {env_id:14s} " + "  ".join(f"{k} {v:7.1f}" for k, v in timing.items()))
