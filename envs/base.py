@@ -207,11 +207,12 @@ class MidBenchEnv(gym.Env):
     def _task_info(self) -> dict:
         """The goal-reaching tasks' info (MidExplore overrides it)."""
         success = getattr(self, "success", False)
-        return {"success": success, "distance_to_goal": self._distance(),
+        return {"success": success, "distance_to_goal": self.distance,
                 "geodesic_distance": self.episode.geodesic_distance, "spl": self._spl(success)}
 
     def _distance(self) -> float:
-        """Metres from the agent to the goal (the crate's footprint for MidNav)."""
+        """Metres from the agent to the goal (the crate's footprint for MidNav); tasks keep the
+        current value in ``self.distance``, updated once a step."""
         raise NotImplementedError
 
     def _render_marks(self) -> dict:

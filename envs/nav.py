@@ -45,14 +45,16 @@ class MidNavEnv(MidBenchEnv):
         self.crate_xy = np.asarray(self.episode.goal, float)
         self.sim.place_crate(*self.crate_xy, self.episode.goal_yaw)
         self.success = False
+        self.distance = self._distance()
 
     def _distance(self) -> float:
         return float(crate_distance([self.pose.x, self.pose.y], self.crate_xy, self.episode.goal_yaw))
 
     def _task_step(self, collided: bool) -> tuple[float, bool]:
-        self.success = self._distance() <= SUCCESS_DISTANCE
-        left_region = not self.sim.navgrid.inside([self.pose.x, self.pose.y]) or not self.sim.navgrid.floor[
-            self.sim.navgrid.to_cell([self.pose.x, self.pose.y])]
+        self.distance = self._distance()
+        self.success = self.distance <= SUCCESS_DISTANCE
+        grid, xy = self.sim.navgrid, [self.pose.x, self.pose.y]
+        left_region = not grid.inside(xy) or not grid.floor[grid.to_cell(xy)]
         reward = -LIVING_PENALTY + (SUCCESS_REWARD if self.success else 0.0)
         return reward, self.success or left_region
 

@@ -1,11 +1,11 @@
 """MidBench's CPU rasteriser: textured triangles, z-buffer, one fixed light, compiled by numba.
 
-Why not pybullet's TinyRenderer (still available as ``renderer="tiny"``): on a 2-core machine of
-this project's kind it costs about 0.2 us per covered pixel, so one full-screen layer at 64x64
-already takes about 0.85 ms and a room with its usual overdraw 1.6-2 ms a frame; no scene
-simplification brings an environment to 1,000 steps/s with it (``midbench bench`` shows the
-split). This rasteriser does the same job, pinhole camera, near-plane clipping, back-face culling,
-perspective-correct texture coordinates, nearest-texel sampling, in a few nanoseconds a pixel.
+Why not pybullet's TinyRenderer (still available as ``renderer="tiny"``): it pays for every
+covered pixel, overdraw included, and on this project's 2-core machine
+``midbench bench --envs MidNav-v0 --resolutions 64 --renderer tiny`` spends about ten times
+longer rendering a step than ``--renderer raster`` (the README has the figures). This rasteriser
+does the same job: pinhole camera, near-plane clipping, back-face culling, perspective-correct
+texture coordinates, nearest-texel sampling.
 
 Determinism: float64 arithmetic with no fast-math, so the same scene and pose give the same bytes
 in every process; pixel centres are sampled at (i + 0.5, j + 0.5).
@@ -186,6 +186,7 @@ class RasterScene:
         normals = np.cross(world[:, 1] - world[:, 0], world[:, 2] - world[:, 0])
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
         arrays["shades"][self._body_slices[body]] = face_shades(normals)
+        arrays["normals"][self._body_slices[body]] = normals
 
     def _build(self) -> dict:
         if self._arrays is None:
@@ -207,6 +208,9 @@ class RasterScene:
                 "textures": atlas,
                 "tex_size": sizes,
             }
+            v = self._arrays["vertices"]
+            normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+            self._arrays["normals"] = normals / (np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12)
         return self._arrays
 
     def draw(self, eye, yaw: float, n: int, tan_half_fov: float, near: float, far: float):
@@ -218,6 +222,5 @@ class RasterScene:
         return self._build()["bodies"]
 
     def triangle_normals(self) -> np.ndarray:
-        v = self._build()["vertices"]
-        normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        return normals / (np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12)
+        """World-space unit normals per triangle, kept up to date as bodies move."""
+        return self._build()["normals"]
