@@ -106,3 +106,70 @@ def profile_step(env_ids, resolution: int, steps: int, seed: int = 0, renderer: 
         parts["other"] = parts["step"] - sum(v for k, v in parts.items() if k != "step")
         report[env_id] = {k: round(v, 1) for k, v in parts.items()}
     return report
+
+
+def synthetic_results(agents: int, seeds: int, seed: int = 0):
+    """Results of ``agents`` made-up agents on every frozen test episode of the three tasks, with
+    returns drawn at random (for timing the harness only: they measure nothing)."""
+    from .envs import splits
+    from .results import Results, expected_episodes
+
+    rng = np.random.default_rng(seed)
+    names = ["scratch", "blind"] + [f"agent_{k:03d}" for k in range(agents - 2)]
+    out = []
+    for task in splits.TASKS:
+        episodes = expected_episodes(task, "test")
+        goal = task != "MidExplore"
+        for name in names:
+            skill = rng.normal()
+            records = [{"seed": s, "building": b, "episode_id": e, "return": float(rng.normal(skill, 1)),
+                        "success": bool(rng.random() < 0.3) if goal else None,
+                        "spl": float(rng.random()) if goal else None,
+                        "coverage_m2": None if goal else float(rng.random() * 50), "length": int(rng.integers(1, 400)),
+                        "collisions": int(rng.integers(0, 20))} for s in range(seeds) for b, e in episodes]
+            out.append(Results(task, "test", name, records, list(range(seeds))))
+    return out
+
+
+def bench_compare(agents: int, seeds: int, repeats: int) -> dict:
+    """Median seconds to load and check the results files, and to compute every comparison."""
+    import tempfile
+    from pathlib import Path
+
+    from . import compare as cmp
+    from .results import load, save
+
+    with tempfile.TemporaryDirectory() as directory:
+        paths = [save(r, Path(directory) / f"{k}.json") for k, r in enumerate(synthetic_results(agents, seeds))]
+        load_times, compare_times = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            board = cmp.collect([load(p) for p in paths])
+            middle = time.perf_counter()
+            for (task, split), entries in board.items():
+                cmp.compare_task(entries, task, split)
+            cmp.aggregate_iqm(board, "test")
+            cmp.rank_reversals(board, "MidNav", "MidExplore", "test")
+            load_times.append(middle - start)
+            compare_times.append(time.perf_counter() - middle)
+    return {"load": statistics.median(load_times), "compare": statistics.median(compare_times)}
+
+
+def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None) -> dict:
+    """Median seconds of evaluating the agent's first seed on the first test building."""
+    from .agents import load_agent_file
+    from .envs import splits
+    from .evaluate import evaluate
+
+    building = splits.buildings(task, "test")[0]
+    first_seed = load_agent_file(agent_file).seeds[0]
+    times, steps, episodes = [], 0, 0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        results = evaluate(agent_file, task, "test", seeds=[first_seed], buildings=[building], bank_dir=bank_dir,
+                           progress=False)
+        times.append(time.perf_counter() - start)
+        first = results.seeds[0]
+        steps = sum(e["length"] for e in results.episodes if e["seed"] == first)
+        episodes = sum(1 for e in results.episodes if e["seed"] == first)
+    return {"building": building, "episodes": episodes, "steps": steps, "seconds": statistics.median(times)}

@@ -143,9 +143,11 @@ def features():
 @click.option("--features", "names", default="all", show_default=True, help="Comma-separated features, or all.")
 @click.option("--steps", type=click.IntRange(1), default=1500, show_default=True)
 @click.option("--train-frames", type=click.IntRange(1), default=6000, show_default=True)
+@click.option("--select-frames", type=click.IntRange(1), default=500, show_default=True,
+              help="Val-building frames (another seed) that choose the training step kept.")
 @click.option("--val-frames", type=click.IntRange(1), default=1000, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
-def features_train(out, names, steps, train_frames, val_frames, seed):
+def features_train(out, names, steps, train_frames, select_frames, val_frames, seed):
     """Train the bank's encoders on train-split renders (seeded, resumable: finished features are skipped)."""
     import torch
 
@@ -157,7 +159,8 @@ def features_train(out, names, steps, train_frames, val_frames, seed):
     except ValueError as error:
         raise click.BadParameter(str(error), param_hint="--features") from None
     torch.set_num_threads(max(1, torch.get_num_threads()))
-    recipe = Recipe(steps=steps, train_frames=train_frames, val_frames=val_frames, seed=seed)
+    recipe = Recipe(steps=steps, train_frames=train_frames, select_frames=select_frames, val_frames=val_frames,
+                    seed=seed)
     for card in train_bank(chosen, recipe, out):
         verdict = "beats" if card["beats_random_projection"] else "does NOT beat"
         click.echo(f"{card['feature']:18s} val {card['score']} {card['val_error']:.4f}  random projection "
@@ -312,6 +315,15 @@ def bench_selector(repeats):
     click.echo(f"k = 1..4 in all: median {statistics.median(runs):.3f} s over {repeats} repeats "
                f"({len(aff.sources)} sources, {len(aff.targets)} targets, {len(transfers)} transfers)")
 
+
+def _add_scoring_commands():
+    from .cli_scoring import COMMANDS
+
+    for command in COMMANDS:
+        main.add_command(command)
+
+
+_add_scoring_commands()
 
 if __name__ == "__main__":
     main()

@@ -11,7 +11,7 @@ from midbench.features import FEATURES
 from midbench.features.frames import Frames, render_frames
 from midbench.features.labels import LABELS, _reshading, inputs_and_targets
 from midbench.features.networks import FEATURE_SHAPE, Encoder, random_projection, readout
-from midbench.features.train import Recipe, train_feature
+from midbench.features.train import BankFrames, Recipe, train_feature
 
 
 @pytest.fixture(scope="module")
@@ -79,24 +79,25 @@ def test_encoder_shape_and_random_projection_is_frozen_and_seeded():
 
 
 def test_tiny_training_run_writes_a_card_and_resumes(frames, tmp_path):
-    train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
-    recipe = Recipe(steps=6, batch=4, checkpoint_every=3, train_frames=16, val_frames=8)
-    card = train_feature("normal", train, val, recipe, tmp_path)
+    data = BankFrames(frames.subset(np.arange(16)), frames.subset(np.arange(16, 20)), frames.subset(np.arange(20, 24)))
+    recipe = Recipe(steps=6, batch=4, eval_every=2, checkpoint_every=3, train_frames=16, val_frames=4)
+    card = train_feature("normal", data, recipe, tmp_path)
     assert card["feature"] == "normal" and card["loss"] == "L1"
     assert np.isfinite(card["val_error"]) and np.isfinite(card["random_projection_val_error"])
+    assert card["kept_step"] in (2, 4, 6) and np.isfinite(card["train_error"])
     assert (tmp_path / "normal.pt").is_file() and not (tmp_path / "normal.ckpt").exists()
     weights = torch.load(tmp_path / "normal.pt")
     Encoder().load_state_dict(weights)
     assert json.loads((tmp_path / "normal.json").read_text()) == card
     # a finished feature is not trained again
-    assert train_feature("normal", train, val, recipe, tmp_path) == card
+    assert train_feature("normal", data, recipe, tmp_path) == card
 
 
 def test_training_is_seeded(frames, tmp_path):
-    train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
-    recipe = Recipe(steps=4, batch=4, train_frames=16, val_frames=8)
-    a = train_feature("vanishing_point", train, val, recipe, tmp_path / "a")
-    b = train_feature("vanishing_point", train, val, recipe, tmp_path / "b")
+    data = BankFrames(frames.subset(np.arange(16)), frames.subset(np.arange(16, 20)), frames.subset(np.arange(20, 24)))
+    recipe = Recipe(steps=4, batch=4, eval_every=2, train_frames=16, val_frames=4)
+    a = train_feature("vanishing_point", data, recipe, tmp_path / "a")
+    b = train_feature("vanishing_point", data, recipe, tmp_path / "b")
     assert a["val_error"] == b["val_error"] and a["random_projection_val_error"] == b["random_projection_val_error"]
     head = readout("vector", 2)
     assert head(torch.zeros(1, *FEATURE_SHAPE)).shape == (1, 2)

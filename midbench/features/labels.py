@@ -55,6 +55,7 @@ class Label:
     channels: int  # maps, vector length or number of classes
     target: Callable[[Frames], np.ndarray] | None  # None: the target comes with the corrupted input
     corrupt: Callable[[np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]] | None = None
+    from_rgb: bool = False  # the target is computed from the frame's colours, so it follows colour augmentation
 
 
 def _pool(maps: np.ndarray) -> np.ndarray:
@@ -150,7 +151,7 @@ def _shuffled_tiles(rgb, rng):
 
 
 LABELS: dict[str, Label] = {
-    "autoencoding": Label("dense", 3, lambda f: _pool(f.rgb.astype(np.float32) / 255.0)),
+    "autoencoding": Label("dense", 3, lambda f: _pool(f.rgb.astype(np.float32) / 255.0), from_rgb=True),
     "class_object": Label("multilabel", len(OBJECT_CLASSES), lambda f: object_presence(f.semantic)),
     "class_scene": Label("classes", len(ROOM_TYPES), lambda f: np.maximum(f.room_type, 0)),
     "curvature": Label("dense", 2, lambda f: _pool(_curvature(f))),
@@ -158,10 +159,10 @@ LABELS: dict[str, Label] = {
     "depth_euclidean": Label("dense", 1, lambda f: _pool(_log_depth(f.depth_euclidean))),
     "depth_zbuffer": Label("dense", 1, lambda f: _pool(_log_depth(f.depth))),
     "edge_occlusion": Label("dense", 1, lambda f: _pool(np.clip(_sobel_magnitude(_log_depth(f.depth)) * 4, 0, 1))),
-    "edge_texture": Label("dense", 1, lambda f: _pool(np.clip(_sobel_magnitude(_grey(f)), 0, 1))),
+    "edge_texture": Label("dense", 1, lambda f: _pool(np.clip(_sobel_magnitude(_grey(f)), 0, 1)), from_rgb=True),
     "inpainting": Label("dense", 3, None, _with_hole),
     "jigsaw": Label("classes", len(JIGSAW_ORDERS), None, _shuffled_tiles),
-    "keypoints2d": Label("dense", 1, lambda f: _pool(np.clip(_harris(_grey(f)) * 2, 0, 1))),
+    "keypoints2d": Label("dense", 1, lambda f: _pool(np.clip(_harris(_grey(f)) * 2, 0, 1)), from_rgb=True),
     "keypoints3d": Label("dense", 1, lambda f: _pool(np.clip(_harris(_log_depth(f.depth)) * 4, 0, 1))),
     "normal": Label("dense", 3, lambda f: _pool(f.normal)),
     "reshading": Label("dense", 1, lambda f: _pool(_reshading(f))),
@@ -169,7 +170,7 @@ LABELS: dict[str, Label] = {
     "segment_semantic": Label("dense_classes", len(SEMANTIC_CLASSES),
                               lambda f: f.semantic[:, ::2, ::2].astype(np.int64)),
     "segment_unsup25d": Label("dense", 1, lambda f: _pool(_segments_25d(f))),
-    "segment_unsup2d": Label("dense", 1, lambda f: _pool(_segments_2d(f))),
+    "segment_unsup2d": Label("dense", 1, lambda f: _pool(_segments_2d(f)), from_rgb=True),
     "vanishing_point": Label("vector", 2,
                              lambda f: np.stack([np.cos(4 * f.yaw), np.sin(4 * f.yaw)], 1).astype(np.float32)),
 }

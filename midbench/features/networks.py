@@ -44,22 +44,56 @@ def readout(kind: str, channels: int) -> nn.Module:
     )
 
 
-def loss_fn(kind: str):
+def class_weights(kind: str, targets: torch.Tensor, channels: int) -> torch.Tensor | None:
+    """Loss weights that give every class the same total weight in the training targets: the val
+    and test buildings mix room types and objects in other proportions than the two train buildings,
+    so a head should not learn the train buildings' priors. None for regression kinds."""
+    if kind in ("classes", "dense_classes"):
+        counts = torch.bincount(targets.reshape(-1), minlength=channels).double()
+        return (counts.sum() / (channels * counts.clamp(min=1))).float()
+    if kind == "multilabel":
+        positive = targets.reshape(-1, channels).double().mean(0).clamp(1e-3, 1 - 1e-3)
+        return ((1 - positive) / positive).float()  # pos_weight: positives weigh as much as negatives
+    return None
+
+
+def loss_fn(kind: str, weights: torch.Tensor | None = None):
     if kind in ("dense", "vector"):
         return nn.functional.l1_loss
     if kind == "multilabel":
-        return nn.functional.binary_cross_entropy_with_logits
-    return nn.functional.cross_entropy  # classes, dense_classes
+        return lambda logits, y: nn.functional.binary_cross_entropy_with_logits(logits, y, pos_weight=weights)
+    return lambda logits, y: nn.functional.cross_entropy(logits, y, weight=weights)  # classes, dense_classes
+
+
+def _balanced_error(predicted: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """1 - mean recall over the classes present in ``y`` (a constant guess scores 1 - 1/classes)."""
+    classes = torch.unique(y)
+    recalls = torch.stack([(predicted[y == c] == c).float().mean() for c in classes])
+    return 1 - recalls.mean()
+
+
+def _balanced_multilabel_error(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """1 - mean over labels of (true-positive rate + true-negative rate) / 2, over the labels with
+    both values in ``y`` (a constant guess scores 0.5)."""
+    predicted = logits > 0
+    positive = y > 0.5
+    scores = [((predicted[:, k] & positive[:, k]).float().sum() / positive[:, k].sum()
+               + (~predicted[:, k] & ~positive[:, k]).float().sum() / (~positive[:, k]).sum()) / 2
+              for k in range(y.shape[1]) if 0 < positive[:, k].sum() < len(y)]
+    return 1 - torch.stack(scores).mean()
 
 
 def error_fn(kind: str):
-    """The held-out score of a head's predictions, lower is better: L1 for maps and vectors, the
-    error rate for classes (per pixel for dense classes), the Hamming error for multi-label."""
+    """The held-out score of a head's predictions on a whole scoring set, lower is better: L1 for
+    maps and vectors; for classes (per pixel for dense classes) the balanced error rate, and for
+    multi-label the balanced error averaged over labels. Balanced, because class priors differ
+    between buildings (the train buildings have no living room, the val buildings do): a plain error
+    rate would reward guessing the most common class rather than seeing it."""
     if kind in ("dense", "vector"):
         return nn.functional.l1_loss
     if kind == "multilabel":
-        return lambda logits, y: ((logits > 0).float() - y).abs().mean()
-    return lambda logits, y: (logits.argmax(1) != y).float().mean()
+        return _balanced_multilabel_error
+    return lambda logits, y: _balanced_error(logits.argmax(1), y)
 
 
 def random_projection(seed: int) -> Encoder:

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from . import FEATURES
 from .frames import Frames
 from .labels import LABELS, inputs_and_targets
-from .networks import FEATURE_SHAPE, error_fn, loss_fn
+from .networks import FEATURE_SHAPE, class_weights, error_fn, loss_fn
 
 READOUT_STEPS = 300
 READOUT_BATCH = 128
@@ -48,7 +48,7 @@ def _readout_error(kind, channels, train_x, train_y, val_x, val_y, seed, steps) 
     torch.manual_seed(seed)
     head = linear_readout(kind, channels)
     optimizer = torch.optim.Adam(head.parameters(), lr=READOUT_LR)
-    loss = loss_fn(kind)
+    loss = loss_fn(kind, class_weights(kind, train_y, channels))
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         index = torch.from_numpy(rng.integers(len(train_x), size=READOUT_BATCH))

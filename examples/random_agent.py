@@ -1,0 +1,23 @@
+"""A random agent: uniform over the three actions (the benchmark's `random_actions` control).
+
+    midbench evaluate examples/random_agent.py --task MidNav --split val
+
+One policy per seed: the seed fixes the agent's random generator, so each seed is reproducible.
+"""
+
+import numpy as np
+
+NAME = "random_actions"
+SEEDS = [0, 1, 2]
+
+
+class RandomAgent:
+    def __init__(self, seed: int):
+        self.rng = np.random.default_rng(seed)
+
+    def act_batch(self, observations, episode_starts):
+        return self.rng.integers(3, size=len(episode_starts))
+
+
+def make_agent(seed):
+    return RandomAgent(seed)

@@ -1,0 +1,121 @@
+"""The agent protocol: what a Python file must define for `midbench evaluate AGENT.py`.
+
+An agent file defines, at module level:
+
+- ``make_agent(seed: int)`` returning an agent (one trained policy per seed), or ``agent``, one
+  agent object used as seed 0. One of the two is required.
+- ``SEEDS`` (optional): the seeds (checkpoints) ``make_agent`` has; ``--seeds`` picks among them.
+  Default ``[0]``.
+- ``NAME`` (optional): the name on results and the leaderboard. Default: the file's stem.
+- ``FEATURES`` (optional): bank feature names; the harness then wraps each env with
+  :class:`~midbench.features.wrapper.FeatureObservation`, so observations carry ``features``
+  (8 channels per feature, 16 x 16) instead of ``rgb``.
+
+An agent object has:
+
+- ``act(observation) -> action``: one step of one episode (required unless ``act_batch`` is given).
+- ``reset()`` (optional): called before each episode of ``act``.
+- ``act_batch(observations, episode_starts) -> actions`` (optional): one step of several episodes
+  at once. ``observations`` is a dict of arrays with a leading batch axis (as a gymnasium vector
+  env gives), ``episode_starts[i]`` is True where slot i has just begun a new episode (reset that
+  slot's memory). The harness then runs several episodes in lockstep, so a neural agent encodes
+  them in one batch.
+
+Examples: ``examples/random_agent.py``, ``examples/scripted_agent.py``, ``examples/sb3_agent.py``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+from midbench.features import check_feature
+
+
+class AgentError(RuntimeError):
+    """A broken agent file or agent, with the file, the line where known, and the episode."""
+
+
+@dataclass
+class AgentFile:
+    path: Path
+    module: ModuleType
+    name: str
+    seeds: list[int]
+    features: list[str]
+
+    def make(self, seed: int):
+        """The agent of ``seed``, checked to have an act method."""
+        if seed not in self.seeds:
+            raise AgentError(f"{self.path}: seed {seed} is not one of the file's SEEDS {self.seeds}")
+        if hasattr(self.module, "make_agent"):
+            agent = self.call(lambda: self.module.make_agent(seed), f"make_agent({seed})")
+        else:
+            agent = self.module.agent
+        if not callable(getattr(agent, "act", None)) and not callable(getattr(agent, "act_batch", None)):
+            raise AgentError(f"{self.path}: the agent ({type(agent).__name__}) has neither act(observation) "
+                             "nor act_batch(observations, episode_starts)")
+        return agent
+
+    def call(self, function, what: str):
+        """Run ``function``; an exception becomes an AgentError naming the agent file's line."""
+        try:
+            return function()
+        except Exception as error:
+            raise AgentError(f"{self.where(error)}: {what} raised {type(error).__name__}: {error}") from error
+
+    def where(self, error: BaseException) -> str:
+        """``path:line`` of the deepest frame of ``error`` inside the agent file, or just the path."""
+        lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == self.path]
+        return f"{self.path}:{lines[-1]}" if lines else str(self.path)
+
+
+def load_agent_file(path: str | Path) -> AgentFile:
+    """Import an agent file and read its protocol attributes; AgentError on anything wrong."""
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise AgentError(f"agent file {path} does not exist")
+    if path.suffix != ".py":
+        raise AgentError(f"agent file {path} is not a Python file (.py)")
+    spec = importlib.util.spec_from_file_location(f"midbench_agent_{abs(hash(str(path)))}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(path.parent))  # the file may import its neighbours
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as error:
+        raise AgentError(f"{path}:{error.lineno}: syntax error: {error.msg}") from None
+    except Exception as error:
+        lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == path]
+        where = f"{path}:{lines[-1]}" if lines else str(path)
+        raise AgentError(f"{where}: importing the agent file raised {type(error).__name__}: {error}") from error
+    finally:
+        sys.path.remove(str(path.parent))
+    return AgentFile(path, module, *_protocol_attributes(path, module))
+
+
+def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int], list[str]]:
+    if not hasattr(module, "make_agent") and not hasattr(module, "agent"):
+        raise AgentError(f"{path} defines no agent: it needs make_agent(seed) or a module-level `agent`")
+    if hasattr(module, "make_agent") and not callable(module.make_agent):
+        raise AgentError(f"{path}: make_agent must be a function of the seed")
+    name = getattr(module, "NAME", path.stem)
+    if not isinstance(name, str) or not name or len(name) > 80 or not name.isprintable():
+        raise AgentError(f"{path}: NAME must be 1 to 80 printable characters, not {name!r}")
+    seeds = getattr(module, "SEEDS", [0])
+    if (not isinstance(seeds, (list, tuple)) or not seeds or len(set(seeds)) != len(seeds)
+            or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
+        raise AgentError(f"{path}: SEEDS must be a non-empty list of distinct integers, not {seeds!r}")
+    if not hasattr(module, "make_agent") and list(seeds) != [0]:
+        raise AgentError(f"{path}: a module-level `agent` is seed 0; define make_agent(seed) for SEEDS {seeds}")
+    features = getattr(module, "FEATURES", [])
+    if not isinstance(features, (list, tuple)) or not all(isinstance(f, str) for f in features):
+        raise AgentError(f"{path}: FEATURES must be a list of feature names, not {features!r}")
+    try:
+        features = [check_feature(f) for f in features]
+    except ValueError as error:
+        raise AgentError(f"{path}: FEATURES: {error}") from None
+    return name, list(seeds), features

@@ -1,0 +1,235 @@
+"""The scoring harness's commands: ``evaluate``, ``compare``, ``plot`` and ``bench-scoring``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+TASK_CHOICE = click.Choice(["MidNav", "MidExplore", "MidPlan"])
+
+
+def _seeds(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise click.BadParameter(f"{text!r} is not a comma-separated list of integers", param_hint="--seeds") from None
+
+
+@click.command()
+@click.argument("agent_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--task", type=TASK_CHOICE, required=True)
+@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--seeds", help="Comma-separated seeds of the agent file (default: all its SEEDS).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
+              help="The results file (default: results/<agent>_<task>_<split>.json).")
+@click.option("--buildings", help="Comma-separated buildings of the split (a partial evaluation).")
+@click.option("--episodes", "episodes_per_building", type=click.IntRange(1),
+              help="Only the first N episodes of each building (a partial evaluation).")
+@click.option("--workers", type=click.IntRange(1), default=1, show_default=True,
+              help="Worker processes (each loads the agent once).")
+@click.option("--batch", type=click.IntRange(1), default=8, show_default=True,
+              help="Episodes an act_batch agent steps in lockstep.")
+@click.option("--step-limit", type=click.FloatRange(min=0, min_open=True), default=2.0, show_default=True,
+              help="Seconds an agent may take per observation.")
+@click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Feature bank directory for agents with FEATURES (default: the shipped bank).")
+def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_building, workers, batch, step_limit,
+             bank_dir):
+    """Run AGENT_FILE on the frozen episodes of a split and write a results file."""
+    from .agents import AgentError
+    from .evaluate import evaluate as run_evaluation
+    from .results import save
+
+    try:
+        results = run_evaluation(agent_file, task, split, _seeds(seeds),
+                                 buildings.split(",") if buildings else None, episodes_per_building, batch, workers,
+                                 step_limit, bank_dir)
+    except (AgentError, ValueError) as error:
+        raise click.ClickException(str(error)) from None
+    out = out or Path("results") / f"{_file_safe(results.agent)}_{task}_{split}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save(results, out)
+    returns = [e["return"] for e in results.episodes]
+    click.echo(f"{results.agent} on {task} {split}: {len(returns)} episodes, seeds {results.seeds}, "
+               f"mean return {sum(returns) / len(returns):.3f} -> {out}")
+
+
+def _file_safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def _load_board(paths, allow_partial):
+    from .compare import CompareError, collect
+    from .results import ResultsError, load
+
+    if not paths:
+        raise click.UsageError("give at least one results file")
+    try:
+        return collect([load(p, allow_partial) for p in paths])
+    except (ResultsError, CompareError) as error:
+        raise click.ClickException(str(error)) from None
+
+
+@click.command()
+@click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--control", default="scratch", show_default=True, help="The agent every other is tested against.")
+@click.option("--calibrate", default="blind", show_default=True, help="The agent RR_blind divides by.")
+@click.option("--q", type=click.FloatRange(0, 1, min_open=True), default=0.2, show_default=True,
+              help="Benjamini-Hochberg false discovery rate.")
+@click.option("--test", type=click.Choice(["seeds", "datta-satten", "pooled"]), default="seeds", show_default=True,
+              help="seeds: exact rank test on seed means; datta-satten: clustered rank sum; "
+                   "pooled: the paper's Mann-Whitney U on pooled episodes (ignores seeds).")
+@click.option("--reps", type=click.IntRange(100), default=2000, show_default=True, help="Bootstrap repetitions.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@click.option("--reversal", help="TASK_A,TASK_B: rank-reversal tests between two tasks.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--allow-partial", is_flag=True, help="Accept results that miss frozen episodes (never for claims).")
+def compare(results, control, calibrate, q, test, reps, seed, reversal, csv_path, json_path, markdown_path,
+            allow_partial):
+    """Compare agents: RR_blind with intervals and FDR-controlled one-sided tests against a control."""
+    from . import compare as cmp
+
+    board = _load_board(results, allow_partial)
+    try:
+        comparisons = [cmp.compare_task(agents, task, split, control, calibrate, q, test, reps, seed)
+                       for (task, split), agents in sorted(board.items())]
+        splits_seen = sorted({split for _, split in board})
+        aggregates = [a for split in splits_seen for a in cmp.aggregate_iqm(board, split, calibrate, reps, seed)]
+        reversals = []
+        if reversal:
+            task_a, _, task_b = reversal.partition(",")
+            reversals = [r for split in splits_seen
+                         for r in cmp.rank_reversals(board, task_a, task_b, split, test=test,
+                                                     exclude=(control, calibrate))]
+    except cmp.CompareError as error:
+        raise click.ClickException(str(error)) from None
+    for comparison in comparisons:
+        click.echo(cmp.table(comparison) + "\n")
+    if len({c.task for c in comparisons}) > 1:
+        click.echo("IQM of per-seed RR_blind across tasks (stratified bootstrap 95% interval):")
+        for a in aggregates:
+            click.echo(f"  {a.agent:24s} {a.iqm:7.3f} [{a.low:.3f}, {a.high:.3f}]  ({a.tasks} tasks)")
+    for r in reversals:
+        mark = "significant" if r.significant else "not significant"
+        click.echo(f"rank reversal {r.agent_a} ({r.task_a}) vs {r.agent_b} ({r.task_b}): p = {r.p_a:.3g} on "
+                   f"{r.task_a}, {r.p_b:.3g} on {r.task_b}: {mark}")
+    for path, text in ((csv_path, lambda: cmp.to_csv(comparisons)),
+                       (json_path, lambda: cmp.to_json(comparisons, aggregates, reversals)),
+                       (markdown_path, lambda: cmp.to_markdown(comparisons))):
+        if path is not None:
+            path.write_text(text())
+            click.echo(f"wrote {path}")
+
+
+@click.group()
+def plot():
+    """Pictures (PNG): RR_blind bars, learning curves, rank scatter, trajectories."""
+
+
+@plot.command("bars")
+@click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--control", default="scratch", show_default=True)
+@click.option("--calibrate", default="blind", show_default=True)
+@click.option("--q", type=click.FloatRange(0, 1, min_open=True), default=0.2, show_default=True)
+@click.option("--test", type=click.Choice(["seeds", "datta-satten", "pooled"]), default="seeds", show_default=True)
+def plot_bars(results, out, control, calibrate, q, test):
+    """RR_blind bars of one task with the significant agents marked."""
+    from . import compare as cmp
+    from .plots import rr_bars
+
+    board = _load_board(results, False)
+    if len(board) != 1:
+        raise click.UsageError(f"give the results of one task and split; these hold {sorted(board)}")
+    (task, split), agents = next(iter(board.items()))
+    try:
+        comparison = cmp.compare_task(agents, task, split, control, calibrate, q, test)
+    except cmp.CompareError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"wrote {rr_bars(comparison, out)}")
+
+
+@plot.command("curves")
+@click.argument("run_dirs", nargs=-1, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+def plot_curves(run_dirs, out):
+    """Train vs test learning curves from run directories (``midbench train``)."""
+    from .plots import learning_curves
+
+    if not run_dirs:
+        raise click.UsageError("give at least one run directory")
+    try:
+        click.echo(f"wrote {learning_curves(run_dirs, out)}")
+    except (ValueError, KeyError) as error:
+        raise click.ClickException(str(error)) from None
+
+
+@plot.command("ranks")
+@click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--tasks", default="MidNav,MidExplore", show_default=True, help="TASK_X,TASK_Y.")
+@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+def plot_ranks(results, tasks, split, out):
+    """The rank on one task against the rank on another (navigation vs exploration by default)."""
+    from .compare import rank_positions
+    from .plots import rank_scatter
+
+    board = _load_board(results, False)
+    task_a, _, task_b = tasks.partition(",")
+    missing = [t for t in (task_a, task_b) if (t, split) not in board]
+    if missing:
+        raise click.ClickException(f"no {split} results for {', '.join(missing)}")
+    path = rank_scatter(rank_positions(board, task_a, split), rank_positions(board, task_b, split), task_a, task_b, out)
+    click.echo(f"wrote {path}")
+
+
+@plot.command("trajectories")
+@click.argument("agent_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--task", type=TASK_CHOICE, required=True)
+@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--episodes", type=click.IntRange(1, 16), default=4, show_default=True)
+@click.option("--seed", type=int, help="The agent seed (default: its first).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+def plot_trajectories(agent_file, task, split, episodes, seed, out):
+    """Top-down trajectories of the agent's first episodes of the split's first building."""
+    from .agents import AgentError
+    from .evaluate import episode_pictures
+    from .plots import trajectories
+
+    try:
+        pictures = episode_pictures(agent_file, task, split, episodes, seed)
+    except (AgentError, ValueError) as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"wrote {trajectories(pictures, f'{agent_file.name} on {task} {split}', out)}")
+
+
+@click.command("bench-scoring")
+@click.option("--agents", type=click.IntRange(2), default=50, show_default=True)
+@click.option("--seeds", type=click.IntRange(1), default=3, show_default=True)
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)
+@click.option("--agent-file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also time `evaluate` of this agent on the 100 episodes of the first test building.")
+@click.option("--task", type=TASK_CHOICE, default="MidNav", show_default=True)
+@click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path))
+def bench_scoring(agents, seeds, repeats, agent_file, task, bank_dir):
+    """Time `compare` over synthetic results (AGENTS x 3 tasks x SEEDS on the full test split) and,
+    with --agent-file, one agent's evaluation of a test building. Medians of repeats."""
+    from .bench import bench_compare, bench_evaluate
+
+    seconds = bench_compare(agents, seeds, repeats)
+    click.echo(f"compare: {agents} agents x 3 tasks x {seeds} seeds (all test episodes, synthetic returns): "
+               f"load + check {seconds['load']:.2f} s, statistics {seconds['compare']:.2f} s, "
+               f"in all {seconds['load'] + seconds['compare']:.2f} s (median of {repeats})")
+    if agent_file is not None:
+        result = bench_evaluate(agent_file, task, repeats, bank_dir)
+        click.echo(f"evaluate {agent_file.name} on {task} {result['building']} ({result['episodes']} episodes, "
+                   f"{result['steps']} steps): {result['seconds']:.1f} s, {result['steps'] / result['seconds']:.0f} "
+                   f"steps/s (median of {repeats})")
+
+
+COMMANDS = (evaluate, compare, plot, bench_scoring)

@@ -1,0 +1,285 @@
+"""`midbench compare RESULTS...`: calibrated rewards and FDR-controlled comparisons of agents.
+
+Per task (and split): every agent's mean return over its seeds, RR_blind with a bootstrap
+interval, success and SPL (or coverage), and a one-sided test of the agent against the control
+(scratch by default) with Benjamini-Hochberg at level Q across the agents of that task. Across
+tasks: each agent's IQM of per-seed RR_blind with a stratified bootstrap interval, and
+rank-reversal tests between two tasks (the paper's Hypothesis III). Statistics: :mod:`.scoring`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from midbench.envs.explore import MidExploreEnv
+from midbench.envs.nav import MidNavEnv
+from midbench.envs.plan import MidPlanEnv
+
+from . import scoring
+from .results import Results
+
+UNSTABLE = "unstable: blind is close to r_min"
+R_MIN = {env.task: env.r_min() for env in (MidNavEnv, MidExploreEnv, MidPlanEnv)}
+
+
+class CompareError(ValueError):
+    """Results that cannot be compared, with the reason."""
+
+
+@dataclass
+class Row:
+    agent: str
+    seeds: int
+    episodes: int
+    mean_return: float
+    rr_blind: float
+    rr_low: float
+    rr_high: float
+    success: float | None
+    spl: float | None
+    coverage_m2: float | None
+    p_value: float | None = None  # one-sided, against the control
+    q_value: float | None = None  # BH-adjusted
+    significant: bool = False
+    note: str = ""
+
+
+@dataclass
+class TaskComparison:
+    task: str
+    split: str
+    control: str
+    calibrate: str
+    test: str
+    q: float
+    rows: list[Row]
+    warnings: list[str] = field(default_factory=list)
+
+
+Board = dict[tuple[str, str], dict[str, dict[int, list[dict]]]]  # (task, split) -> agent -> seed -> episodes
+
+
+def collect(results: list[Results]) -> Board:
+    """Group results by task and split, then agent and seed; the same seed of an agent twice is refused."""
+    board: Board = {}
+    for r in results:
+        agents = board.setdefault((r.task, r.split), {})
+        seeds = agents.setdefault(r.agent, {})
+        for seed in r.seeds:
+            if seed in seeds:
+                raise CompareError(f"agent {r.agent!r} has seed {seed} twice on {r.task} {r.split}: "
+                                   "each seed (trained policy) may appear in one results file only")
+            seeds[seed] = [e for e in r.episodes if e["seed"] == seed]
+    return board
+
+
+def _per_seed(seeds: dict[int, list[dict]], metric: str) -> dict[int, np.ndarray]:
+    return {s: np.array([float(e[metric]) for e in episodes]) for s, episodes in seeds.items()}
+
+
+def _mean_of(seeds: dict[int, list[dict]], metric: str) -> float | None:
+    values = [e[metric] for episodes in seeds.values() for e in episodes]
+    return None if not values or values[0] is None else float(np.mean(values))
+
+
+def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str, control: str = "scratch",
+                 calibrate: str = "blind", q: float = 0.2, test: str = "seeds", reps: int = 2000,
+                 seed: int = 0) -> TaskComparison:
+    for role, name in (("control", control), ("calibration", calibrate)):
+        if name not in agents:
+            raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}")
+    if test not in scoring.TESTS:
+        raise CompareError(f"test {test!r} is not allowed; allowed: {', '.join(scoring.TESTS)}")
+    r_min = R_MIN[task]
+    returns = {a: _per_seed(seeds, "return") for a, seeds in agents.items()}
+    blind_means = np.array([v.mean() for v in returns[calibrate].values()])
+    rows, warnings = [], _test_warnings(test, task, agents, control, q)
+    for k, (name, seeds) in enumerate(sorted(agents.items())):
+        agent_means = np.array([v.mean() for v in returns[name].values()])
+        rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, seed + k)
+        rows.append(Row(name, len(seeds), sum(len(e) for e in seeds.values()), float(agent_means.mean()),
+                        rr.estimate, rr.low, rr.high, _mean_of(seeds, "success"), _mean_of(seeds, "spl"),
+                        _mean_of(seeds, "coverage_m2"), note=UNSTABLE if rr.unstable else ""))
+    tested = [row for row in rows if row.agent != control]
+    p = [scoring.compare_agents(returns[row.agent], returns[control], test) for row in tested]
+    adjusted, rejected = scoring.benjamini_hochberg(p, q)
+    for row, p_value, q_value, significant in zip(tested, p, adjusted, rejected, strict=True):
+        row.p_value, row.q_value, row.significant = float(p_value), float(q_value), bool(significant)
+    rows.sort(key=lambda row: -row.rr_blind)
+    return TaskComparison(task, split, control, calibrate, test, q, rows, warnings)
+
+
+def _test_warnings(test: str, task: str, agents, control: str, q: float) -> list[str]:
+    warnings = []
+    m = len(agents) - 1
+    if test == "pooled":
+        warnings.append("pooled Mann-Whitney U on episodes (the paper's test) ignores that episodes of one seed are "
+                        "correlated: its false-positive rate can be far above its level; use the default for claims")
+    n_control = len(agents[control])
+    for name, seeds in sorted(agents.items()):
+        if name == control:
+            continue
+        if test == "seeds":
+            floor = scoring.min_seed_test_p(len(seeds), n_control)
+            if floor > q:
+                warnings.append(f"{task}: {name} ({len(seeds)} seeds) vs {control} ({n_control} seeds): the smallest "
+                                f"possible p is {floor:.3g} > Q = {q:g}, so it can never be significant; add seeds")
+            elif floor > q / m:
+                warnings.append(f"{task}: {name} vs {control}: the smallest possible p is {floor:.3g} > Q/m = "
+                                f"{q / m:.3g}: significant only if many agents are")
+        elif test == "datta-satten" and len(seeds) + n_control < 10:
+            warnings.append(f"{task}: {name} vs {control}: {len(seeds) + n_control} seeds in all; the Datta-Satten "
+                            "test is asymptotic and wants about ten or more")
+    return warnings
+
+
+# --- across tasks ---------------------------------------------------------------------------------
+@dataclass
+class Aggregate:
+    agent: str
+    tasks: int
+    iqm: float
+    low: float
+    high: float
+
+
+def aggregate_iqm(board: Board, split: str, calibrate: str = "blind", reps: int = 2000,
+                  seed: int = 0) -> list[Aggregate]:
+    """Per agent: IQM of per-seed RR_blind over the tasks it has, stratified bootstrap by task."""
+    scores: dict[str, list[np.ndarray]] = {}
+    for (task, s), agents in sorted(board.items()):
+        if s != split or calibrate not in agents:
+            continue
+        blind = np.mean([v.mean() for v in _per_seed(agents[calibrate], "return").values()])
+        for name, seeds in agents.items():
+            means = np.array([v.mean() for v in _per_seed(seeds, "return").values()])
+            scores.setdefault(name, []).append(scoring.relative_reward(means, blind, R_MIN[task]))
+    out = []
+    for k, (name, per_task) in enumerate(sorted(scores.items())):
+        interval = scoring.stratified_bootstrap_iqm(per_task, reps, seed + k)
+        out.append(Aggregate(name, len(per_task), interval.estimate, interval.low, interval.high))
+    return sorted(out, key=lambda a: -a.iqm)
+
+
+@dataclass
+class Reversal:
+    task_a: str
+    task_b: str
+    agent_a: str  # better on task_a
+    agent_b: str  # better on task_b
+    p_a: float  # p that agent_a beats agent_b on task_a
+    p_b: float  # p that agent_b beats agent_a on task_b
+    significant: bool  # both, at level alpha
+
+
+def rank_reversals(board: Board, task_a: str, task_b: str, split: str, top: int = 3, alpha: float = 0.05,
+                   test: str = "seeds", exclude: tuple[str, ...] = ()) -> list[Reversal]:
+    """Rank reversal (paper, Hypothesis III): for each of the ``top`` agents of task A and of task B
+    (by mean return, among agents on both tasks), test that A's agent beats B's on A and B's beats
+    A's on B, one-sided each. A reversal is significant when both tests are at ``alpha``. (Picking
+    the top agents on the same data makes these tests optimistic, as they were in the paper.)"""
+    agents_a, agents_b = board.get((task_a, split)), board.get((task_b, split))
+    if agents_a is None or agents_b is None:
+        raise CompareError(f"rank reversal needs results of both {task_a} and {task_b} on {split}")
+    common = sorted((set(agents_a) & set(agents_b)) - set(exclude))
+    ra = {a: _per_seed(agents_a[a], "return") for a in common}
+    rb = {a: _per_seed(agents_b[a], "return") for a in common}
+    best_a = sorted(common, key=lambda a: -np.mean([v.mean() for v in ra[a].values()]))[:top]
+    best_b = sorted(common, key=lambda a: -np.mean([v.mean() for v in rb[a].values()]))[:top]
+    out = []
+    for a in best_a:
+        for b in best_b:
+            if a == b:
+                continue
+            p_a = scoring.compare_agents(ra[a], ra[b], test)
+            p_b = scoring.compare_agents(rb[b], rb[a], test)
+            out.append(Reversal(task_a, task_b, a, b, p_a, p_b, bool(p_a <= alpha and p_b <= alpha)))
+    return out
+
+
+def rank_positions(board: Board, task: str, split: str) -> dict[str, int]:
+    """1-based rank of each agent on a task by mean return (1 = best)."""
+    agents = board[(task, split)]
+    means = {a: np.mean([v.mean() for v in _per_seed(s, "return").values()]) for a, s in agents.items()}
+    return {a: k + 1 for k, a in enumerate(sorted(means, key=lambda a: -means[a]))}
+
+
+# --- output formats -------------------------------------------------------------------------------
+COLUMNS = ("agent", "seeds", "episodes", "mean_return", "rr_blind", "rr_low", "rr_high", "success", "spl",
+           "coverage_m2", "p_value", "q_value", "significant", "note")
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else ""
+    if isinstance(value, float):
+        return f"{value:.3g}" if abs(value) < 1e-3 and value != 0 else f"{value:.3f}"
+    return str(value)
+
+
+def table(comparison: TaskComparison) -> str:
+    """The terminal table of one task; significant agents are marked with *."""
+    headers = ["agent", "seeds", "return", "RR_blind [95% CI]", "success", "SPL", "coverage m2", "p", "q", "sig",
+               "note"]
+    lines = []
+    for row in comparison.rows:
+        lines.append([row.agent, str(row.seeds), _fmt(row.mean_return),
+                      f"{row.rr_blind:.3f} [{row.rr_low:.3f}, {row.rr_high:.3f}]", _fmt(row.success), _fmt(row.spl),
+                      _fmt(row.coverage_m2), _fmt(row.p_value), _fmt(row.q_value),
+                      "*" if row.significant else ("control" if row.agent == comparison.control else ""), row.note])
+    widths = [max(len(h), *(len(line[i]) for line in lines)) for i, h in enumerate(headers)]
+    title = (f"{comparison.task} {comparison.split}: against {comparison.control}, calibrated by "
+             f"{comparison.calibrate}, test {comparison.test}, BH at Q = {comparison.q:g}")
+    out = [title, "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))]
+    out += ["  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in lines]
+    out += [f"warning: {w}" for w in comparison.warnings]
+    return "\n".join(out)
+
+
+def to_records(comparisons: list[TaskComparison]) -> list[dict]:
+    return [{"task": c.task, "split": c.split, "control": c.control, "test": c.test, "q": c.q, **asdict(row)}
+            for c in comparisons for row in c.rows]
+
+
+def to_csv(comparisons: list[TaskComparison]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=["task", "split", "control", "test", "q", *COLUMNS], lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(to_records(comparisons))
+    return buffer.getvalue()
+
+
+def to_json(comparisons: list[TaskComparison], aggregates: list[Aggregate], reversals: list[Reversal]) -> str:
+    return json.dumps({"comparisons": [{**{k: v for k, v in asdict(c).items() if k != "rows"},
+                                        "rows": [asdict(r) for r in c.rows]} for c in comparisons],
+                       "aggregate_iqm": [asdict(a) for a in aggregates],
+                       "rank_reversals": [asdict(r) for r in reversals]}, indent=1)
+
+
+def _markdown_escape(text: str) -> str:
+    return text.replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def to_markdown(comparisons: list[TaskComparison]) -> str:
+    out = []
+    for c in comparisons:
+        out += [f"### {c.task} ({c.split})", "",
+                f"Against {c.control}, calibrated by {c.calibrate}; test {c.test}, Benjamini-Hochberg at Q = {c.q:g}; "
+                "**bold**: significant.", "",
+                "| agent | seeds | return | RR_blind [95% CI] | success | SPL | coverage m² | p | q |",
+                "|---|---:|---:|---|---:|---:|---:|---:|---:|"]
+        for r in c.rows:
+            name = _markdown_escape(r.agent)
+            name = f"**{name}**" if r.significant else name
+            out.append(f"| {name} | {r.seeds} | {_fmt(r.mean_return)} | {r.rr_blind:.3f} [{r.rr_low:.3f}, "
+                       f"{r.rr_high:.3f}] | {_fmt(r.success)} | {_fmt(r.spl)} | {_fmt(r.coverage_m2)} | "
+                       f"{_fmt(r.p_value)} | {_fmt(r.q_value)} |")
+        out += [""] + [f"> warning: {_markdown_escape(w)}" for w in c.warnings] + [""]
+    return "\n".join(out)

@@ -1,0 +1,287 @@
+"""`midbench evaluate AGENT.py`: run an agent on the frozen episodes of a split, write its results.
+
+Every seed of the agent runs every frozen episode of every building of the split (or the chosen
+buildings, or the first episodes of each: a partial evaluation, which `compare` and the
+leaderboard refuse). Work is split into chunks of episodes of one seed and building; chunks run in
+worker processes when ``workers > 1``. Inside a chunk an agent with ``act_batch`` steps
+``batch`` episodes in lockstep; an agent with only ``act`` runs them one after the other.
+
+Each call into the agent is timed against ``step_limit`` seconds per observation; a slower step,
+an exception, or an action outside the action space stops the evaluation with an
+:class:`~midbench.agents.AgentError` naming the file, the line where known, and the episode.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from midbench.envs import splits
+
+from .agents import AgentError, AgentFile, load_agent_file
+from .results import EVALUATED_SPLITS, Results
+
+CHUNK = 25  # episodes of one seed and building per job
+DEFAULT_STEP_LIMIT = 2.0  # seconds per observation
+
+
+@dataclass(frozen=True)
+class Chunk:
+    seed: int
+    building: str
+    indices: tuple[int, ...]
+
+
+class StepTimeout(BaseException):
+    """Raised inside a call that ran past its limit (BaseException, so the agent's own
+    ``except Exception`` cannot swallow it)."""
+
+
+def plan_chunks(task: str, split: str, seeds: list[int], buildings: list[str] | None = None,
+                episodes_per_building: int | None = None) -> list[Chunk]:
+    """The jobs of an evaluation, in a fixed order (results come out in this order)."""
+    names = splits.buildings(task, split)
+    chosen = names if buildings is None else buildings
+    unknown = [b for b in chosen if b not in names]
+    if unknown:
+        raise ValueError(f"buildings {unknown} are not in the {task} {split} split; allowed: {', '.join(names)}")
+    chunks = []
+    for seed in seeds:
+        for building in chosen:
+            count = len(splits.load_episodes(task, building))
+            if episodes_per_building is not None:
+                count = min(count, episodes_per_building)
+            chunks += [Chunk(seed, building, tuple(range(start, min(start + CHUNK, count))))
+                       for start in range(0, count, CHUNK)]
+    return chunks
+
+
+class _Timer:
+    """Raises StepTimeout in the main thread when an agent call runs past its limit, so an agent
+    stuck in a loop is stopped, not waited for (elsewhere the caller checks the time afterwards)."""
+
+    def __init__(self, seconds: float):
+        self.seconds = seconds
+        self.interrupting = threading.current_thread() is threading.main_thread()
+
+    def __enter__(self):
+        if self.interrupting:
+            self.previous = signal.signal(signal.SIGALRM, self._expire)
+            signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        return self
+
+    def _expire(self, signum, frame):
+        raise StepTimeout()
+
+    def __exit__(self, *exc):
+        if self.interrupting:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self.previous)
+        return False
+
+
+class ChunkRunner:
+    """Runs the chunks of one agent file in this process (one loaded agent per seed, one bank)."""
+
+    def __init__(self, agent_file: AgentFile, task: str, split: str, batch: int, step_limit: float, bank_dir=None,
+                 render: bool = False):
+        self.file, self.task, self.split = agent_file, task, split
+        self.batch, self.step_limit = batch, step_limit
+        self.render = render
+        self.pictures: dict[tuple[int, str, str], np.ndarray] = {}  # (seed, building, episode id) -> last frame
+        self.bank = None
+        if agent_file.features:
+            from .features.bank import FeatureBank
+            try:
+                self.bank = FeatureBank(agent_file.features, bank_dir)
+            except ValueError as error:
+                raise AgentError(f"{agent_file.path}: FEATURES {agent_file.features}: {error}") from None
+        self.agents = {}
+
+    def _env(self, building: str):
+        env = gym.make(f"{self.task}-v0", split=self.split, building=building,
+                       render_mode="rgb_array" if self.render else None)
+        if self.bank is not None:
+            from .features.wrapper import FeatureObservation
+            env = FeatureObservation(env, self.bank)
+        return env
+
+    def _agent(self, seed: int):
+        if seed not in self.agents:
+            self.agents[seed] = self.file.make(seed)
+        return self.agents[seed]
+
+    def run(self, chunk: Chunk) -> list[dict]:
+        agent = self._agent(chunk.seed)
+        batched = callable(getattr(agent, "act_batch", None))
+        slots = min(self.batch, len(chunk.indices)) if batched else 1
+        envs = [self._env(chunk.building) for _ in range(slots)]
+        try:
+            return self._run_lockstep(agent, batched, envs, chunk)
+        finally:
+            for env in envs:
+                env.close()
+
+    def _run_lockstep(self, agent, batched: bool, envs, chunk: Chunk) -> list[dict]:
+        pending = list(chunk.indices)
+        records: dict[int, dict] = {}
+        state = [None] * len(envs)  # per slot: [episode index, observation, record, just started]
+        for slot, env in enumerate(envs):
+            state[slot] = self._start(agent, batched, env, pending.pop(0), chunk) if pending else None
+        while any(s is not None for s in state):
+            active = [k for k, s in enumerate(state) if s is not None]
+            actions = self._actions(agent, batched, [state[k] for k in active], chunk)
+            for k, action in zip(active, actions, strict=True):
+                index, observation, record, _ = state[k]
+                self._check_action(envs[k], action, record, chunk)
+                observation, reward, terminated, truncated, info = envs[k].step(int(action))
+                record["return"] += float(reward)
+                record["length"] += 1
+                state[k] = [index, observation, record, False]
+                if terminated or truncated:
+                    records[index] = self._finish(record, info)
+                    if self.render:
+                        self.pictures[(chunk.seed, chunk.building, record["episode_id"])] = envs[k].render()
+                    state[k] = self._start(agent, batched, envs[k], pending.pop(0), chunk) if pending else None
+        return [records[i] for i in chunk.indices]
+
+    def _start(self, agent, batched, env, index: int, chunk: Chunk):
+        observation, info = env.reset(options={"episode_index": index})
+        record = {"seed": chunk.seed, "building": chunk.building, "episode_id": info["episode_id"],
+                  "return": 0.0, "length": 0}
+        if not batched and callable(getattr(agent, "reset", None)):
+            self._timed(lambda: agent.reset(), "reset()", record, 1)
+        return [index, observation, record, True]
+
+    def _actions(self, agent, batched: bool, active: list, chunk: Chunk) -> list:
+        if not batched:
+            _, observation, record, _ = active[0]
+            return [self._timed(lambda: agent.act(observation), "act(observation)", record, 1)]
+        observations = {key: np.stack([s[1][key] for s in active]) for key in active[0][1]}
+        starts = np.array([s[3] for s in active])
+        record = active[0][2]
+        actions = self._timed(lambda: agent.act_batch(observations, starts), "act_batch(observations, episode_starts)",
+                              record, len(active))
+        actions = list(np.asarray(actions).reshape(-1)) if not isinstance(actions, (list, tuple)) else list(actions)
+        if len(actions) != len(active):
+            raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(active)} "
+                             f"observations (episode {_episode(record)})")
+        return actions
+
+    def _timed(self, call, what: str, record: dict, observations: int):
+        limit = self.step_limit * observations
+        start = time.perf_counter()
+        try:
+            with _Timer(limit):
+                result = self.file.call(call, f"{what} in episode {_episode(record)}")
+        except StepTimeout:
+            result = None
+        if time.perf_counter() - start > limit:
+            raise AgentError(f"{self.file.path}: {what} took longer than the limit of {limit:g} s "
+                             f"({self.step_limit:g} s per observation) in episode {_episode(record)}")
+        return result
+
+    def _check_action(self, env, action, record: dict, chunk: Chunk) -> None:
+        if not env.action_space.contains(action):
+            raise AgentError(f"{self.file.path}: action {action!r} in episode {_episode(record)} (step "
+                             f"{record['length']}) is outside the action space {env.action_space}; "
+                             f"allowed: the integers 0 to {env.action_space.n - 1}")
+
+    def _finish(self, record: dict, info: dict) -> dict:
+        goal_task = "success" in info
+        record.update({
+            "success": bool(info["success"]) if goal_task else None,
+            "spl": float(info["spl"]) if goal_task else None,
+            "coverage_m2": None if goal_task else float(info["coverage_m2"]),
+            "collisions": int(info["collisions"]),
+        })
+        return record
+
+
+def _episode(record: dict) -> str:
+    return f"{record['episode_id']} (seed {record['seed']})"  # frozen ids start with the building
+
+
+_worker_runner: ChunkRunner | None = None
+
+
+def _worker_init(path, task, split, batch, step_limit, bank_dir):
+    import torch
+
+    torch.set_num_threads(1)
+    global _worker_runner
+    _worker_runner = ChunkRunner(load_agent_file(path), task, split, batch, step_limit, bank_dir)
+
+
+def _worker_run(chunk: Chunk) -> list[dict]:
+    return _worker_runner.run(chunk)
+
+
+def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None = None,
+             buildings: list[str] | None = None, episodes_per_building: int | None = None, batch: int = 8,
+             workers: int = 1, step_limit: float = DEFAULT_STEP_LIMIT, bank_dir=None,
+             progress: bool = True) -> Results:
+    """Run the agent file on the split; the Results (not yet written). Raises AgentError or ValueError."""
+    if task not in splits.TASKS:
+        raise ValueError(f"task {task!r} is not allowed; allowed: {', '.join(splits.TASKS)}")
+    if split not in EVALUATED_SPLITS:
+        raise ValueError(f"split {split!r} is not allowed; allowed: {', '.join(EVALUATED_SPLITS)} "
+                         "(train samples its episodes; there is nothing frozen to score)")
+    agent_file = load_agent_file(agent_path)
+    seeds = agent_file.seeds if seeds is None else list(seeds)
+    bad = [s for s in seeds if s not in agent_file.seeds]
+    if bad or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds {seeds} are not distinct seeds of {agent_file.path.name}; allowed: {agent_file.seeds}")
+    chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building)
+    bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{agent_file.name} on {task} {split}",
+               unit="episode", disable=not progress)
+    done: dict[Chunk, list[dict]] = {}
+    if workers <= 1:
+        runner = ChunkRunner(agent_file, task, split, batch, step_limit, bank_dir)
+        for chunk in chunks:
+            done[chunk] = runner.run(chunk)
+            bar.update(len(chunk.indices))
+    else:
+        context = get_context("spawn")  # a fresh interpreter per worker: no forked torch or pybullet state
+        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context, initializer=_worker_init,
+                                 initargs=(str(agent_file.path), task, split, batch, step_limit, bank_dir)) as pool:
+            futures = {pool.submit(_worker_run, chunk): chunk for chunk in chunks}
+            try:
+                for future in as_completed(futures):
+                    done[futures[future]] = future.result()
+                    bar.update(len(futures[future].indices))
+            except BaseException:
+                for future in futures:
+                    future.cancel()
+                raise
+    bar.close()
+    episodes = [record for chunk in chunks for record in done[chunk]]
+    return Results(task, split, agent_file.name, episodes, seeds)
+
+
+def default_workers() -> int:
+    return max(1, min(4, (os.cpu_count() or 1)))
+
+
+def episode_pictures(agent_path, task: str, split: str, episodes: int, seed: int | None = None,
+                     building: str | None = None) -> list[tuple[np.ndarray, str]]:
+    """Top-down pictures (with the path) of the agent's first ``episodes`` frozen episodes of a
+    building (the split's first by default), each with a caption."""
+    agent_file = load_agent_file(agent_path)
+    seed = agent_file.seeds[0] if seed is None else seed
+    building = building or splits.buildings(task, split)[0]
+    runner = ChunkRunner(agent_file, task, split, 1, DEFAULT_STEP_LIMIT, render=True)
+    records = runner.run(Chunk(seed, building, tuple(range(episodes))))
+    return [(runner.pictures[(seed, building, r["episode_id"])],
+             f"{r['episode_id']}: return {r['return']:.2f}, {r['length']} steps"
+             + (f", success {r['success']}" if r["success"] is not None else f", {r['coverage_m2']:.1f} m2"))
+            for r in records]

@@ -1,0 +1,130 @@
+"""The harness's pictures (PNG, matplotlib): RR_blind bars, learning curves, the rank scatter of
+two tasks, and top-down trajectories of an agent's episodes.
+
+Learning curves are read from run directories: ``config.json`` (with at least ``agent``,
+``task`` and ``seed``) and ``curves.csv`` with columns ``frames,split,mean_return`` (split is
+``train`` or ``test``), as ``midbench train`` writes them.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .compare import TaskComparison  # noqa: E402
+
+SIGNIFICANT, OTHER, CONTROL = "#1b7837", "#8c8c8c", "#2166ac"
+
+
+def rr_bars(comparison: TaskComparison, path: str | Path) -> Path:
+    """Horizontal bars of RR_blind with their intervals; significant agents green and starred."""
+    rows = comparison.rows[::-1]
+    fig, ax = plt.subplots(figsize=(7, 0.35 * len(rows) + 1.5))
+    y = np.arange(len(rows))
+    colours = [CONTROL if r.agent == comparison.control else SIGNIFICANT if r.significant else OTHER for r in rows]
+    ax.barh(y, [r.rr_blind for r in rows], color=colours)
+    ax.errorbar([r.rr_blind for r in rows], y, xerr=[[r.rr_blind - r.rr_low for r in rows],
+                                                      [r.rr_high - r.rr_blind for r in rows]],
+                fmt="none", ecolor="black", capsize=2, linewidth=0.8)
+    ax.set_yticks(y, [f"{r.agent} *" if r.significant else r.agent for r in rows])
+    ax.axvline(1.0, color="black", linestyle=":", linewidth=1)
+    ax.set_xlabel("reward relative to blind (1 = blind), 95% bootstrap interval")
+    ax.set_title(f"{comparison.task} {comparison.split}: * better than {comparison.control} "
+                 f"(test {comparison.test}, BH Q = {comparison.q:g})", fontsize=9)
+    return _save(fig, path)
+
+
+def read_curves(run_dir: str | Path) -> tuple[dict, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """(config, {split: (frames, mean_return)}) of one run directory."""
+    run_dir = Path(run_dir)
+    config_path, curves_path = run_dir / "config.json", run_dir / "curves.csv"
+    for required in (config_path, curves_path):
+        if not required.is_file():
+            raise ValueError(f"{run_dir} is not a run directory: it has no {required.name}")
+    config = json.loads(config_path.read_text())
+    curves: dict[str, list[tuple[float, float]]] = {}
+    with curves_path.open() as f:
+        for row in csv.DictReader(f):
+            curves.setdefault(row["split"], []).append((float(row["frames"]), float(row["mean_return"])))
+    return config, {s: tuple(np.array(c).T) for s, c in curves.items()}
+
+
+def learning_curves(run_dirs: list[str | Path], path: str | Path) -> Path:
+    """Train (solid) and test (dashed) return against frames, one colour per agent, averaged over
+    the runs (seeds) of an agent at the frames they share."""
+    by_agent: dict[str, list] = {}
+    task = None
+    for run_dir in run_dirs:
+        config, curves = read_curves(run_dir)
+        task = config.get("task", task)
+        by_agent.setdefault(config["agent"], []).append(curves)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (agent, runs) in enumerate(sorted(by_agent.items())):
+        colour = f"C{k % 10}"
+        for split, style in (("train", "-"), ("test", "--")):
+            frames, mean = _mean_curve([r[split] for r in runs if split in r])
+            if frames is not None:
+                ax.plot(frames, mean, style, color=colour, label=f"{agent} {split} ({len(runs)} seeds)")
+    ax.set_xlabel("environment frames")
+    ax.set_ylabel("mean episode return")
+    ax.set_title(f"{task or ''}: train (solid) vs test buildings (dashed)")
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def _mean_curve(curves):
+    if not curves:
+        return None, None
+    shared = sorted(set.intersection(*(set(frames.tolist()) for frames, _ in curves)))
+    if not shared:
+        return None, None
+    values = [np.interp(shared, frames, returns) for frames, returns in curves]
+    return np.array(shared), np.mean(values, axis=0)
+
+
+def rank_scatter(ranks_a: dict[str, int], ranks_b: dict[str, int], task_a: str, task_b: str,
+                 path: str | Path) -> Path:
+    """Each agent's rank on task A (x) and task B (y); an agent near (1, 1) would be universal."""
+    common = sorted(set(ranks_a) & set(ranks_b))
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    x, y = [ranks_a[a] for a in common], [ranks_b[a] for a in common]
+    ax.scatter(x, y, color=CONTROL)
+    for a, xa, ya in zip(common, x, y, strict=True):
+        ax.annotate(a, (xa, ya), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.plot([1], [1], marker="v", color="red", markersize=10, linestyle="none", label="a universal agent")
+    ax.set_xlabel(f"rank on {task_a} (1 = best)")
+    ax.set_ylabel(f"rank on {task_b} (1 = best)")
+    ax.invert_xaxis()
+    ax.invert_yaxis()
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def trajectories(pictures: list[tuple[np.ndarray, str]], title: str, path: str | Path) -> Path:
+    """A grid of top-down episode pictures (the env's ``rgb_array`` render at episode end)."""
+    columns = min(2, len(pictures))
+    rows = -(-len(pictures) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(6 * columns, 3.3 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, (image, caption) in zip(axes.ravel(), pictures, strict=False):
+        ax.imshow(image)
+        ax.set_title(caption, fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,238 @@
+"""The results file: what `midbench evaluate` writes and what `compare` and the leaderboard read.
+
+One JSON document per evaluation (schema :data:`SCHEMA`)::
+
+    {"schema": "midbench.results/1", "benchmark_version": "1.0", "package_version": "0.1.0",
+     "task": "MidNav", "split": "test", "split_hash": "<sha256 of the frozen split>",
+     "agent": "my_agent", "seeds": [0, 1, 2], "created": "<UTC ISO time>",
+     "episodes": [{"seed": 0, "building": "...", "episode_id": "...", "return": -3.2,
+                   "success": true, "spl": 0.61, "coverage_m2": null, "length": 130,
+                   "collisions": 4}, ...],
+     "checksum": "sha256:<hex>"}
+
+Seeds are the clusters of the statistics (one seed = one trained policy). ``success`` and ``spl``
+are null for MidExplore, ``coverage_m2`` for the goal-reaching tasks. The checksum is the SHA-256
+of the canonical JSON of everything else: it catches edits and truncation, not a forger who
+recomputes it (the leaderboard's tokens are what vouch for a submitter).
+
+:func:`load` refuses, with the reason, a file of another schema or benchmark version, another
+split (hash), a bad checksum, NaN or wrong types, duplicate episodes, and, unless asked to allow
+it, an evaluation that does not cover every frozen episode of its split for every seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+import midbench
+from midbench.envs import splits
+
+SCHEMA = "midbench.results/1"
+EPISODE_FIELDS = {"seed": int, "building": str, "episode_id": str, "return": float, "success": (bool, type(None)),
+                  "spl": (float, type(None)), "coverage_m2": (float, type(None)), "length": int, "collisions": int}
+TOP_FIELDS = {"schema": str, "benchmark_version": str, "package_version": str, "task": str, "split": str,
+              "split_hash": str, "agent": str, "seeds": list, "created": str, "episodes": list, "checksum": str}
+EVALUATED_SPLITS = ("val", "test")  # the splits with frozen episode lists
+MAX_AGENT_NAME = 80
+
+
+class ResultsError(ValueError):
+    """A results file that cannot be used, with the reason."""
+
+
+@dataclass
+class Results:
+    task: str
+    split: str
+    agent: str
+    episodes: list[dict]
+    seeds: list[int] = field(default_factory=list)
+    benchmark_version: str = ""
+    split_hash: str = ""
+    package_version: str = ""
+    created: str = ""
+
+    def __post_init__(self):
+        if not self.seeds:
+            self.seeds = sorted({e["seed"] for e in self.episodes})
+
+    def values(self, metric: str = "return") -> dict[int, np.ndarray]:
+        """Per seed, the metric over that seed's episodes (in the frozen order)."""
+        return {s: np.array([float(e[metric]) for e in self.episodes if e["seed"] == s]) for s in self.seeds}
+
+    def to_document(self) -> dict:
+        document = {
+            "schema": SCHEMA, "benchmark_version": self.benchmark_version or splits.benchmark_version(),
+            "package_version": self.package_version or midbench.__version__, "task": self.task, "split": self.split,
+            "split_hash": self.split_hash or _split_hash(self.task, self.split), "agent": self.agent,
+            "seeds": list(self.seeds), "episodes": self.episodes,
+            "created": self.created or datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
+        document["checksum"] = checksum(document)
+        return document
+
+
+def checksum(document: dict) -> str:
+    """SHA-256 of the canonical JSON (sorted keys, compact, orjson's number format) of all but the checksum."""
+    body = {k: v for k, v in document.items() if k != "checksum"}
+    return "sha256:" + hashlib.sha256(orjson.dumps(body, option=orjson.OPT_SORT_KEYS)).hexdigest()
+
+
+@lru_cache(maxsize=16)
+def expected_episodes(task: str, split: str) -> tuple[tuple[str, str], ...]:
+    """(building, episode_id) of every frozen episode of ``task``'s ``split``, in order."""
+    return tuple((b, e.episode_id) for b in splits.buildings(task, split) for e in splits.load_episodes(task, b))
+
+
+@lru_cache(maxsize=16)
+def _split_hash(task: str, split: str) -> str:
+    return splits.split_hash(task, split)
+
+
+def save(results: Results, path: str | Path) -> Path:
+    """Write atomically: a temporary file renamed into place, so an interrupted write never leaves
+    a file that looks complete."""
+    path = Path(path)
+    document = results.to_document()
+    text = orjson.dumps(document, option=orjson.OPT_INDENT_2) + b"\n"
+    parse(text, str(path), allow_partial=True)  # never write a file that would be refused
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    try:
+        temporary.write_bytes(text)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return path
+
+
+def parse(text: str | bytes, source: str = "results", allow_partial: bool = False) -> Results:
+    """Check a results document and return it; :class:`ResultsError` names what is wrong."""
+    try:
+        document = orjson.loads(text)  # refuses NaN and infinities: JSON has none
+    except orjson.JSONDecodeError as error:
+        raise ResultsError(f"{source} is not JSON (results must be finite numbers): {error}") from None
+    if not isinstance(document, dict):
+        raise ResultsError(f"{source} is not a results object (got {type(document).__name__})")
+    _check_fields(document, TOP_FIELDS, source)
+    if document["schema"] != SCHEMA:
+        raise ResultsError(f"{source} has schema {document['schema']!r}; this MidBench reads {SCHEMA!r}")
+    if document["checksum"] != checksum(document):
+        raise ResultsError(f"{source} fails its checksum: the file was edited or truncated after it was written")
+    _check_benchmark(document, source)
+    episodes = document["episodes"]
+    for k, episode in enumerate(episodes):
+        if not _plain_episode(episode):  # the fast check failed: find and name what is wrong
+            if not isinstance(episode, dict):
+                raise ResultsError(f"{source}: episode {k} is not an object")
+            _check_fields(episode, EPISODE_FIELDS, f"{source}: episode {k}")
+    _check_agent_name(document["agent"], source)
+    _check_coverage(document, source, allow_partial)
+    return Results(document["task"], document["split"], document["agent"], episodes, document["seeds"],
+                   document["benchmark_version"], document["split_hash"], document["package_version"],
+                   document["created"])
+
+
+def load(path: str | Path, allow_partial: bool = False) -> Results:
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as error:
+        raise ResultsError(f"cannot read results file {path}: {error.strerror}") from None
+    return parse(text, str(path), allow_partial)
+
+
+_EPISODE_KEYS = EPISODE_FIELDS.keys()
+_EXACT_TYPES = {name: frozenset(_allowed) for name, _allowed in (
+    ("seed", (int,)), ("building", (str,)), ("episode_id", (str,)), ("return", (float, int)),
+    ("success", (bool, type(None))), ("spl", (float, int, type(None))), ("coverage_m2", (float, int, type(None))),
+    ("length", (int,)), ("collisions", (int,)))}
+
+
+def _plain_episode(episode) -> bool:
+    """True for a well-formed episode record (exact types; JSON floats are finite already)."""
+    return (type(episode) is dict and episode.keys() == _EPISODE_KEYS
+            and all(type(episode[name]) in allowed for name, allowed in _EXACT_TYPES.items()))
+
+
+def _check_fields(record: dict, fields: dict, where: str) -> None:
+    missing = sorted(set(fields) - set(record))
+    if missing:
+        raise ResultsError(f"{where} lacks the fields {missing}")
+    unknown = sorted(set(record) - set(fields))
+    if unknown:
+        raise ResultsError(f"{where} has fields this schema does not know: {unknown}")
+    for name, kinds in fields.items():
+        value = record[name]
+        kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(value, bool) and bool not in kinds:
+            raise ResultsError(f"{where}: {name} must be {_names(kinds)}, not a boolean")
+        if not isinstance(value, kinds):
+            raise ResultsError(f"{where}: {name} must be {_names(kinds)}, not {type(value).__name__}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ResultsError(f"{where}: {name} is not finite")
+
+
+def _names(kinds) -> str:
+    return " or ".join("null" if k is type(None) else k.__name__ for k in kinds)
+
+
+def _check_benchmark(document: dict, source: str) -> None:
+    if document["benchmark_version"] != splits.benchmark_version():
+        raise ResultsError(f"{source} is for benchmark version {document['benchmark_version']}; "
+                           f"this MidBench is version {splits.benchmark_version()}")
+    if document["task"] not in splits.TASKS:
+        raise ResultsError(f"{source}: task {document['task']!r} is not one of {', '.join(splits.TASKS)}")
+    if document["split"] not in EVALUATED_SPLITS:
+        raise ResultsError(f"{source}: split {document['split']!r} is not allowed; "
+                           f"allowed: {', '.join(EVALUATED_SPLITS)}")
+    if document["split_hash"] != _split_hash(document["task"], document["split"]):
+        raise ResultsError(f"{source} was made on another {document['task']} {document['split']} split "
+                           "(its split hash differs from this MidBench's frozen split)")
+
+
+def _check_agent_name(name: str, source: str) -> None:
+    if not name or len(name) > MAX_AGENT_NAME or not name.isprintable():
+        raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters")
+
+
+def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:
+    seeds = document["seeds"]
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise ResultsError(f"{source}: seeds must be a non-empty list of integers")
+    if len(set(seeds)) != len(seeds):
+        raise ResultsError(f"{source}: duplicate seeds {sorted(s for s in set(seeds) if seeds.count(s) > 1)}")
+    expected = expected_episodes(document["task"], document["split"])
+    known = _known_episodes(document["task"], document["split"])
+    seen: dict[int, set] = {seed: set() for seed in seeds}
+    for episode in document["episodes"]:
+        key = (episode["building"], episode["episode_id"])
+        if episode["seed"] not in seen:
+            raise ResultsError(f"{source}: an episode has seed {episode['seed']}, not one of the file's seeds {seeds}")
+        if key not in known:
+            raise ResultsError(f"{source}: episode {key[0]}/{key[1]} is not a frozen {document['split']} episode")
+        if key in seen[episode["seed"]]:
+            raise ResultsError(f"{source}: episode {key[0]}/{key[1]} appears twice for seed {episode['seed']}")
+        seen[episode["seed"]].add(key)
+    if not allow_partial:
+        for seed in seeds:
+            if len(seen[seed]) < len(expected):
+                missing = next(e for e in expected if e not in seen[seed])
+                raise ResultsError(f"{source}: seed {seed} lacks {len(expected) - len(seen[seed])} of the "
+                                   f"{len(expected)} frozen {document['split']} episodes (first missing: "
+                                   f"{missing[0]}/{missing[1]})")
+
+
+@lru_cache(maxsize=16)
+def _known_episodes(task: str, split: str) -> frozenset:
+    return frozenset(expected_episodes(task, split))

@@ -1,0 +1,121 @@
+"""`midbench compare` and `midbench plot` on results files of made-up agents with known effects."""
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from scoring_helpers import made_up_results
+
+from midbench import compare as cmp
+from midbench.cli import main
+from midbench.results import load, save
+
+SEEDS = range(5)
+
+
+@pytest.fixture
+def board_files(tmp_path):
+    """MidNav and MidExplore val results: 'semantic' is best on MidNav, 'geometric' on MidExplore."""
+    effects = {"MidNav": {"scratch": -6, "blind": -7, "semantic": -1, "geometric": -4, "same": -6},
+               "MidExplore": {"scratch": 5, "blind": 3, "semantic": 6, "geometric": 12, "same": 5}}
+    paths = []
+    for task, agents in effects.items():
+        for agent, mean in agents.items():
+            paths.append(save(made_up_results(task, agent, SEEDS, mean), tmp_path / f"{task}_{agent}.json"))
+    return paths
+
+
+def test_known_effects_are_found_and_calibrated(board_files):
+    board = cmp.collect([load(p) for p in board_files])
+    nav = cmp.compare_task(board[("MidNav", "val")], "MidNav", "val")
+    rows = {r.agent: r for r in nav.rows}
+    assert rows["blind"].rr_blind == pytest.approx(1.0)
+    assert rows["semantic"].significant and rows["geometric"].significant
+    assert not rows["same"].significant and rows["scratch"].p_value is None
+    assert rows["semantic"].rr_low <= rows["semantic"].rr_blind <= rows["semantic"].rr_high
+    assert rows["semantic"].p_value == pytest.approx(1 / 252)  # all 5 seeds above all of scratch's
+    assert nav.rows[0].agent == "semantic"  # sorted by RR_blind
+    reversals = cmp.rank_reversals(board, "MidNav", "MidExplore", "val", exclude=("scratch", "blind"))
+    pair = next(r for r in reversals if (r.agent_a, r.agent_b) == ("semantic", "geometric"))
+    assert pair.significant
+    aggregate = {a.agent: a for a in cmp.aggregate_iqm(board, "val")}
+    assert aggregate["blind"].iqm == pytest.approx(1.0, abs=0.2) and aggregate["blind"].tasks == 2
+
+
+def test_compare_cli_writes_table_csv_json_markdown(board_files, tmp_path):
+    out = {k: tmp_path / f"out.{k}" for k in ("csv", "json", "md")}
+    result = CliRunner().invoke(main, ["compare", *map(str, board_files), "--reversal", "MidNav,MidExplore",
+                                       "--csv", str(out["csv"]), "--json", str(out["json"]),
+                                       "--markdown", str(out["md"])])
+    assert result.exit_code == 0, result.output
+    assert "MidNav val: against scratch" in result.output and "RR_blind" in result.output
+    assert "rank reversal semantic (MidNav) vs geometric (MidExplore)" in result.output
+    assert "IQM of per-seed RR_blind" in result.output
+    assert out["csv"].read_text().splitlines()[0].startswith("task,split,control,test,q,agent")
+    document = json.loads(out["json"].read_text())
+    assert {c["task"] for c in document["comparisons"]} == {"MidNav", "MidExplore"}
+    assert "**semantic**" in out["md"].read_text()
+
+
+def test_pooled_test_is_labelled_and_too_few_seeds_warned(tmp_path):
+    paths = [save(made_up_results("MidPlan", a, seeds, m), tmp_path / f"{a}.json")
+             for a, seeds, m in (("scratch", [0, 1], -10), ("blind", [0, 1], -12), ("one_seed", [0], -2))]
+    result = CliRunner().invoke(main, ["compare", *map(str, paths), "--test", "pooled"])
+    assert result.exit_code == 0, result.output
+    assert "ignores that episodes of one seed are correlated" in result.output
+    result = CliRunner().invoke(main, ["compare", *map(str, paths)])
+    assert "one_seed (1 seeds) vs scratch (2 seeds): the smallest possible p is 0.333" in result.output
+    assert "can never be significant" in result.output
+
+
+def test_bad_comparisons_are_refused_with_the_reason(tmp_path, board_files):
+    only = save(made_up_results("MidPlan", "semantic", [0, 1], -3), tmp_path / "semantic.json")
+    result = CliRunner().invoke(main, ["compare", str(only)])
+    assert result.exit_code == 1 and "the control agent 'scratch' has no results" in result.output
+    twice = save(made_up_results("MidNav", "semantic", [4], -1), tmp_path / "again.json")
+    result = CliRunner().invoke(main, ["compare", *map(str, board_files), str(twice)])
+    assert result.exit_code == 1 and "has seed 4 twice" in result.output
+    result = CliRunner().invoke(main, ["compare"])
+    assert result.exit_code == 2 and "at least one results file" in result.output
+
+
+def test_markdown_escapes_submitted_names(tmp_path):
+    paths = [save(made_up_results("MidNav", a, [0, 1], m), tmp_path / f"{k}.json")
+             for k, (a, m) in enumerate((("scratch", -6), ("blind", -7), ("<script>x|y</script>", -2)))]
+    board = cmp.collect([load(p) for p in paths])
+    markdown = cmp.to_markdown([cmp.compare_task(board[("MidNav", "val")], "MidNav", "val")])
+    assert "<script>" not in markdown and "&lt;script&gt;x\\|y&lt;/script&gt;" in markdown
+
+
+def _is_png(path):
+    return path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 2000
+
+
+def test_pictures(board_files, tmp_path):
+    runner = CliRunner()
+    nav = [str(p) for p in board_files if "MidNav" in p.name]
+    result = runner.invoke(main, ["plot", "bars", *nav, "--out", str(tmp_path / "bars.png")])
+    assert result.exit_code == 0, result.output
+    assert _is_png(tmp_path / "bars.png")
+    result = runner.invoke(main, ["plot", "ranks", *map(str, board_files), "--split", "val",
+                                  "--out", str(tmp_path / "ranks.png")])
+    assert result.exit_code == 0, result.output
+    assert _is_png(tmp_path / "ranks.png")
+    for k, agent in enumerate(("scratch", "scratch", "normal")):
+        run = tmp_path / f"run{k}"
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"agent": agent, "task": "MidNav", "seed": k}))
+        (run / "curves.csv").write_text("frames,split,mean_return\n" + "".join(
+            f"{f},{s},{-5 + f / 1000 + (s == 'train')}\n" for f in (0, 1000, 2000) for s in ("train", "test")))
+    result = runner.invoke(main, ["plot", "curves", *(str(tmp_path / f"run{k}") for k in range(3)),
+                                  "--out", str(tmp_path / "curves.png")])
+    assert result.exit_code == 0, result.output
+    assert _is_png(tmp_path / "curves.png")
+    result = runner.invoke(main, ["plot", "curves", str(tmp_path), "--out", str(tmp_path / "x.png")])
+    assert result.exit_code == 1 and "is not a run directory" in result.output
+    examples = Path(__file__).resolve().parent.parent / "examples"
+    result = runner.invoke(main, ["plot", "trajectories", str(examples / "scripted_agent.py"), "--task", "MidPlan",
+                                  "--split", "val", "--episodes", "2", "--out", str(tmp_path / "paths.png")])
+    assert result.exit_code == 0, result.output
+    assert _is_png(tmp_path / "paths.png")

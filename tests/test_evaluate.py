@@ -1,0 +1,146 @@
+"""`midbench evaluate`: real agent files on real frozen episodes, and broken agents stopped with
+an error that names the file, the line and the episode."""
+
+import re
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from midbench.envs import splits
+
+from midbench.agents import AgentError, load_agent_file
+from midbench.cli import main
+from midbench.evaluate import evaluate
+from midbench.features.networks import Encoder
+from midbench.results import load
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+# forward unless the view is mostly one colour close up; the same decision in act and act_batch
+DETERMINISTIC = """
+import numpy as np
+NAME = "deterministic"
+SEEDS = [0, 1]
+
+def decide(rgb):
+    return 1 if rgb[20:44, 20:44].std() < 12 else 0
+
+class Agent:
+    def act(self, observation):
+        return decide(observation["rgb"])
+    {batch}
+
+def make_agent(seed):
+    return Agent()
+"""
+BATCH_METHOD = """def act_batch(self, observations, episode_starts):
+        return [decide(rgb) for rgb in observations["rgb"]]"""
+
+
+def _write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_example_agents_run_and_write_loadable_results(tmp_path):
+    out = tmp_path / "random.json"
+    result = CliRunner().invoke(main, ["evaluate", str(EXAMPLES / "random_agent.py"), "--task", "MidNav", "--split",
+                                       "val", "--seeds", "0,2", "--episodes", "2", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    results = load(out, allow_partial=True)
+    assert results.agent == "random_actions" and results.seeds == [0, 2] and len(results.episodes) == 12
+    assert all(e["success"] in (True, False) and e["coverage_m2"] is None for e in results.episodes)
+    scripted = evaluate(EXAMPLES / "scripted_agent.py", "MidExplore", "val", episodes_per_building=1, progress=False)
+    assert all(e["coverage_m2"] > 0 and e["success"] is None and e["length"] == 1000 for e in scripted.episodes)
+
+
+def test_lockstep_batches_give_the_same_episodes_as_one_at_a_time(tmp_path):
+    single = _write(tmp_path, "single.py", DETERMINISTIC.format(batch=""))
+    batched = _write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD))
+    kwargs = dict(task="MidPlan", split="val", seeds=[1], buildings=["large_val_00"], episodes_per_building=5,
+                  progress=False)
+    a = evaluate(single, **kwargs)
+    b = evaluate(batched, batch=3, **kwargs)
+    assert a.episodes == b.episodes
+    frozen = splits.load_episodes("MidPlan", "large_val_00")[:5]
+    assert [e["episode_id"] for e in a.episodes] == [e.episode_id for e in frozen]
+
+
+def test_worker_processes_give_the_same_results(tmp_path):
+    batched = _write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD))
+    kwargs = dict(task="MidNav", split="val", seeds=[0, 1], episodes_per_building=2, progress=False)
+    assert evaluate(batched, workers=2, **kwargs).episodes == evaluate(batched, workers=1, **kwargs).episodes
+
+
+def test_feature_agents_get_features_instead_of_rgb(tmp_path):
+    torch.manual_seed(0)
+    torch.save(Encoder().state_dict(), tmp_path / "normal.pt")
+    agent = _write(tmp_path, "features.py", """
+        FEATURES = ["normal"]
+        class Agent:
+            def act(self, observation):
+                assert "rgb" not in observation and observation["features"].shape == (8, 16, 16)
+                return 0 if observation["features"].mean() > -10 else 1
+        agent = Agent()
+    """)
+    results = evaluate(agent, "MidNav", "val", episodes_per_building=1, bank_dir=tmp_path, progress=False)
+    assert len(results.episodes) == 3
+    with pytest.raises(AgentError, match="no weights for feature 'normal'"):
+        evaluate(agent, "MidNav", "val", episodes_per_building=1, bank_dir=tmp_path / "missing", progress=False)
+
+
+@pytest.mark.parametrize("source, message", [
+    ("def make_agent(seed):\n    return 1 +\n", r"bad\.py:2: syntax error"),
+    ("x = 1\n", "defines no agent: it needs make_agent"),
+    ("import numpy\nraise RuntimeError('no checkpoint here')\n", r"bad\.py:2: importing the agent file raised "
+                                                                 "RuntimeError: no checkpoint here"),
+    ("SEEDS = 'abc'\ndef make_agent(seed):\n    return None\n", "SEEDS must be a non-empty list"),
+    ("FEATURES = ['depth']\nagent = None\n", "FEATURES: .*depth"),
+    ("agent = object()\n", "has neither act"),
+])
+def test_broken_agent_files_name_the_file_and_line(tmp_path, source, message):
+    path = _write(tmp_path, "bad.py", source)
+    with pytest.raises(AgentError, match=message):
+        evaluate(path, "MidPlan", "val", episodes_per_building=1, progress=False)
+
+
+@pytest.mark.parametrize("act_body, message", [
+    ("        if self.steps == 3:\n            raise ValueError('lost')\n        return 0",
+     r"bad\.py:9: act\(observation\) in episode nav_val_00/000 \(seed 0\) raised ValueError: lost"),
+    ("        return 7", r"action 7 in episode nav_val_00/\S+ \(seed 0\) \(step 0\) is outside the action space"),
+    ("        return 0.5", "action 0.5 .* is outside the action space"),
+    ("        while True:\n            pass", r"took longer than the limit of 0.2 s .* in episode nav_val_00"),
+])
+def test_failing_agents_are_stopped_naming_the_episode_and_leave_no_results_file(tmp_path, act_body, message):
+    path = _write(tmp_path, "bad.py", "class Agent:\n    steps = 0\n\n    def act(self, observation):\n"
+                                      "        self.steps += 1\n" + "\n" * 2 + act_body + "\n\n\nagent = Agent()\n")
+    out = tmp_path / "results.json"
+    result = CliRunner().invoke(main, ["evaluate", str(path), "--task", "MidNav", "--split", "val", "--episodes",
+                                       "1", "--step-limit", "0.2", "--out", str(out)])
+    assert result.exit_code == 1
+    assert re.search(message, result.output), result.output
+    assert not out.exists() and not list(tmp_path.glob(".*partial"))
+
+
+def test_agent_file_attributes():
+    agent_file = load_agent_file(EXAMPLES / "random_agent.py")
+    assert (agent_file.name, agent_file.seeds, agent_file.features) == ("random_actions", [0, 1, 2], [])
+    with pytest.raises(AgentError, match="seed 5 is not one of the file's SEEDS"):
+        agent_file.make(5)
+    with pytest.raises(ValueError, match="seeds"):
+        evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", seeds=[9], progress=False)
+    with pytest.raises(ValueError, match="split 'train' is not allowed"):
+        evaluate(EXAMPLES / "random_agent.py", "MidNav", "train", progress=False)
+    with pytest.raises(ValueError, match="buildings"):
+        evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", buildings=["nowhere"], progress=False)
+
+
+def test_a_whole_building_is_every_frozen_episode_of_it_in_order():
+    results = evaluate(EXAMPLES / "scripted_agent.py", "MidNav", "val", buildings=["nav_val_01"], progress=False)
+    frozen = splits.load_episodes("MidNav", "nav_val_01")
+    assert [e["episode_id"] for e in results.episodes] == [e.episode_id for e in frozen]
+    assert np.isfinite([e["return"] for e in results.episodes]).all()

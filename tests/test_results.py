@@ -1,0 +1,86 @@
+"""The results schema round-trips and refuses tampered, foreign, incomplete and malformed files."""
+
+import json
+
+import orjson
+import pytest
+from scoring_helpers import made_up_results
+
+from midbench.results import ResultsError, checksum, load, parse, save
+
+
+@pytest.fixture
+def saved(tmp_path):
+    return save(made_up_results("MidPlan", "agent_a", [0, 1], mean=-5.0), tmp_path / "a.json")
+
+
+def _rewrite(path, change):
+    document = json.loads(path.read_text())
+    change(document)
+    document["checksum"] = checksum(document)
+    path.write_bytes(orjson.dumps(document))
+    return path
+
+
+def test_round_trip(saved):
+    results = load(saved)
+    original = made_up_results("MidPlan", "agent_a", [0, 1], mean=-5.0)
+    assert results.episodes == original.episodes and results.seeds == [0, 1] and results.agent == "agent_a"
+    assert results.values("return")[1].shape == (150,)
+    assert not list(saved.parent.glob(".*partial"))  # the temporary file is gone
+
+
+def test_tampered_file_fails_its_checksum(saved):
+    document = json.loads(saved.read_text())
+    document["episodes"][3]["return"] += 1.0
+    saved.write_text(json.dumps(document))
+    with pytest.raises(ResultsError, match="fails its checksum"):
+        load(saved)
+    saved.write_text(saved.read_text()[:-200])
+    with pytest.raises(ResultsError, match="not JSON"):
+        load(saved)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(benchmark_version="0.9"), "benchmark version 0.9"),
+    (lambda d: d.update(split_hash="0" * 64), "another MidPlan val split"),
+    (lambda d: d.update(split="train"), "split 'train' is not allowed"),
+    (lambda d: d.update(schema="other/2"), "schema 'other/2'"),
+    (lambda d: d.update(task="MidFly"), "task 'MidFly'"),
+    (lambda d: d["episodes"].pop(), "seed 1 lacks 1 of the 150 frozen val episodes"),
+    (lambda d: d["episodes"].append(dict(d["episodes"][0])), "appears twice for seed 0"),
+    (lambda d: d.update(seeds=[0, 0]), "duplicate seeds"),
+    (lambda d: d["episodes"][0].update(seed=7), "seed 7, not one of the file's seeds"),
+    (lambda d: d["episodes"][0].update(episode_id="made-up"), "is not a frozen val episode"),
+    (lambda d: d["episodes"][0].update({"return": "high"}), "return must be float, not str"),
+    (lambda d: d["episodes"][0].update(success=1), "success must be bool or null, not int"),
+    (lambda d: d["episodes"][0].update(extra=1), "fields this schema does not know"),
+    (lambda d: d["episodes"][0].pop("length"), "lacks the fields"),
+    (lambda d: d.update(agent="x" * 200), "agent name must be 1 to 80"),
+])
+def test_inconsistent_files_are_refused_with_the_reason(saved, change, message):
+    with pytest.raises(ResultsError, match=message):
+        load(_rewrite(saved, change))
+
+
+def test_nan_and_infinities_are_refused(saved):
+    text = saved.read_text()
+    first_return = json.loads(text)["episodes"][0]["return"]
+    for bad in ("NaN", "Infinity", "1e999"):
+        with pytest.raises(ResultsError, match="finite numbers"):
+            parse(text.replace(repr(first_return), bad, 1))
+
+
+def test_partial_results_load_only_when_allowed(saved):
+    path = _rewrite(saved, lambda d: d.update(episodes=d["episodes"][:10]))
+    with pytest.raises(ResultsError, match="lacks"):
+        load(path)
+    assert len(load(path, allow_partial=True).episodes) == 10
+
+
+def test_saving_refuses_results_that_would_not_load(tmp_path):
+    results = made_up_results("MidNav", "agent_b", [0], mean=-1.0)
+    results.episodes[0]["return"] = float("nan")
+    with pytest.raises(ResultsError):
+        save(results, tmp_path / "b.json")
+    assert not list(tmp_path.iterdir())
