@@ -19,7 +19,9 @@ An agent object has:
   at once. ``observations`` is a dict of arrays with a leading batch axis (as a gymnasium vector
   env gives), ``episode_starts[i]`` is True where slot i has just begun a new episode (reset that
   slot's memory). The harness then runs several episodes in lockstep, so a neural agent encodes
-  them in one batch.
+  them in one batch. Slot i is the same episode stream for a whole batch of episodes: a slot with
+  no episode left keeps its last observation and its action is ignored. The batch size changes
+  only on a call where every ``episode_starts`` is True.
 
 Examples: ``examples/random_agent.py``, ``examples/scripted_agent.py``, ``examples/sb3_agent.py``.
 """

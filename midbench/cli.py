@@ -316,14 +316,16 @@ def bench_selector(repeats):
                f"({len(aff.sources)} sources, {len(aff.targets)} targets, {len(transfers)} transfers)")
 
 
-def _add_scoring_commands():
-    from .cli_scoring import COMMANDS
+def _add_commands():
+    from .cli_baselines import COMMANDS as BASELINES
+    from .cli_leaderboard import COMMANDS as LEADERBOARD
+    from .cli_scoring import COMMANDS as SCORING
 
-    for command in COMMANDS:
+    for command in SCORING + BASELINES + LEADERBOARD:
         main.add_command(command)
 
 
-_add_scoring_commands()
+_add_commands()
 
 if __name__ == "__main__":
     main()

@@ -132,16 +132,18 @@ class ChunkRunner:
                 env.close()
 
     def _run_lockstep(self, agent, batched: bool, envs, chunk: Chunk) -> list[dict]:
+        """Step every slot's episode together. A slot whose chunk has no episode left is parked: its
+        last observation stays in the batch and its action is ignored, so each slot keeps its
+        position in ``act_batch`` for the whole chunk (an agent may keep memory per position)."""
         pending = list(chunk.indices)
         records: dict[int, dict] = {}
-        state = [None] * len(envs)  # per slot: [episode index, observation, record, just started]
-        for slot, env in enumerate(envs):
-            state[slot] = self._start(agent, batched, env, pending.pop(0), chunk) if pending else None
-        while any(s is not None for s in state):
-            active = [k for k, s in enumerate(state) if s is not None]
-            actions = self._actions(agent, batched, [state[k] for k in active], chunk)
-            for k, action in zip(active, actions, strict=True):
-                index, observation, record, _ = state[k]
+        state = [self._start(agent, batched, env, pending.pop(0), chunk) for env in envs]  # [index, obs, record, start]
+        while any(s[0] is not None for s in state):
+            actions = self._actions(agent, batched, state, chunk)
+            for k, action in enumerate(actions):
+                index, _, record, _ = state[k]
+                if index is None:
+                    continue
                 self._check_action(envs[k], action, record, chunk)
                 observation, reward, terminated, truncated, info = envs[k].step(int(action))
                 record["return"] += float(reward)
@@ -151,7 +153,8 @@ class ChunkRunner:
                     records[index] = self._finish(record, info)
                     if self.render:
                         self.pictures[(chunk.seed, chunk.building, record["episode_id"])] = envs[k].render()
-                    state[k] = self._start(agent, batched, envs[k], pending.pop(0), chunk) if pending else None
+                    state[k] = (self._start(agent, batched, envs[k], pending.pop(0), chunk) if pending
+                                else [None, observation, record, False])
         return [records[i] for i in chunk.indices]
 
     def _start(self, agent, batched, env, index: int, chunk: Chunk):
@@ -162,18 +165,18 @@ class ChunkRunner:
             self._timed(lambda: agent.reset(), "reset()", record, 1)
         return [index, observation, record, True]
 
-    def _actions(self, agent, batched: bool, active: list, chunk: Chunk) -> list:
+    def _actions(self, agent, batched: bool, state: list, chunk: Chunk) -> list:
         if not batched:
-            _, observation, record, _ = active[0]
+            _, observation, record, _ = state[0]
             return [self._timed(lambda: agent.act(observation), "act(observation)", record, 1)]
-        observations = {key: np.stack([s[1][key] for s in active]) for key in active[0][1]}
-        starts = np.array([s[3] for s in active])
-        record = active[0][2]
+        observations = {key: np.stack([s[1][key] for s in state]) for key in state[0][1]}
+        starts = np.array([s[3] for s in state])
+        record = next(s[2] for s in state if s[0] is not None)
         actions = self._timed(lambda: agent.act_batch(observations, starts), "act_batch(observations, episode_starts)",
-                              record, len(active))
+                              record, len(state))
         actions = list(np.asarray(actions).reshape(-1)) if not isinstance(actions, (list, tuple)) else list(actions)
-        if len(actions) != len(active):
-            raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(active)} "
+        if len(actions) != len(state):
+            raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(state)} "
                              f"observations (episode {_episode(record)})")
         return actions
 

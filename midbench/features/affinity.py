@@ -125,6 +125,10 @@ def from_file(path: str | Path) -> Affinity:
     return Affinity(path.name, rows, columns, values, values.max(0))
 
 
+def midbench_available() -> bool:
+    return _data_file("midbench_transfer.tsv").is_file()
+
+
 def midbench() -> Affinity:
     path = _data_file("midbench_transfer.tsv")
     if not path.is_file():

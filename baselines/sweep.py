@@ -1,0 +1,119 @@
+"""``midbench sweep ZOO.yaml``: tasks x agents x seeds, in a local process pool or on Ray.
+
+A zoo file::
+
+    frames: 100000            # per run
+    tasks: [MidPlan, MidExplore]
+    agents: [scratch, blind, "feature:normal"]
+    seeds: [0, 1, 2]
+    run:                      # optional: any RunConfig field (eval_every, final_episodes, ...)
+      final_episodes: 10
+    ppo:                      # optional: any PPOConfig field
+      n_epochs: 4
+
+Finished runs (their results file exists) are skipped, and a run that was stopped resumes from
+its checkpoint, so a sweep can be started again until it is done.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import fields
+from multiprocessing import get_context
+from pathlib import Path
+
+import yaml
+from tqdm import tqdm
+
+from .train import PPOConfig, RunConfig, run_directory, train_run
+
+ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo"}
+
+
+def load_zoo(path: str | Path) -> list[RunConfig]:
+    """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs."""
+    path = Path(path)
+    try:
+        zoo = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ValueError(f"cannot read zoo file {path}: {error}") from None
+    if not isinstance(zoo, dict):
+        raise ValueError(f"{path}: a zoo file is a mapping with the keys {sorted(ZOO_KEYS)}")
+    unknown = sorted(set(zoo) - ZOO_KEYS)
+    missing = sorted({"tasks", "agents", "seeds"} - set(zoo))
+    if unknown or missing:
+        raise ValueError(f"{path}: unknown keys {unknown}, missing keys {missing}; allowed: {sorted(ZOO_KEYS)}")
+    run_fields = {f.name for f in fields(RunConfig)} - {"task", "agent", "seed", "ppo", "frames"}
+    ppo_fields = {f.name for f in fields(PPOConfig)}
+    overrides, ppo = zoo.get("run") or {}, zoo.get("ppo") or {}
+    for name, given, allowed in (("run", overrides, run_fields), ("ppo", ppo, ppo_fields)):
+        bad = sorted(set(given) - allowed)
+        if bad:
+            raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
+    runs = []
+    for task in zoo["tasks"]:
+        for agent in zoo["agents"]:
+            for seed in zoo["seeds"]:
+                config = RunConfig(task=task, agent=str(agent), seed=int(seed), frames=int(zoo.get("frames", 100_000)),
+                                   ppo=PPOConfig(**ppo), **overrides)
+                try:
+                    config.check()
+                except ValueError as error:
+                    raise ValueError(f"{path}: {error}") from None
+                runs.append(config)
+    return runs
+
+
+def is_finished(config: RunConfig, out: str | Path) -> bool:
+    return (run_directory(out, config.task, config.agent, config.seed) / f"results_{config.final_split}.json").is_file()
+
+
+def _train_quietly(config: RunConfig, out: str) -> str:
+    import torch
+
+    torch.set_num_threads(1)  # one core per run: the pool is the parallelism
+    return str(train_run(config, out, progress=False))
+
+
+def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[str]:
+    todo = [r for r in runs if not is_finished(r, out)]
+    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs", unit="run")
+    done = []
+    if workers <= 1:
+        for config in todo:
+            done.append(str(train_run(config, out)))
+            bar.update()
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_train_quietly, config, str(out)) for config in todo]
+            for future in as_completed(futures):
+                done.append(future.result())
+                bar.update()
+    bar.close()
+    return done
+
+
+def run_ray(runs: list[RunConfig], out: str | Path, address: str | None = None) -> list[str]:
+    """The same runs as Ray tasks, one CPU each (``pip install -e ".[ray]"``); ``address`` joins a
+    running cluster, else a local Ray instance starts."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("the ray backend needs Ray: pip install -e \".[ray]\"") from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(_train_quietly)
+        todo = [r for r in runs if not is_finished(r, out)]
+        pending = [remote.remote(config, str(Path(out).resolve())) for config in todo]
+        done = []
+        with tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs (ray)", unit="run") as bar:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                done += ray.get(ready)
+                bar.update(len(ready))
+        return done
+    finally:
+        if started:
+            ray.shutdown()

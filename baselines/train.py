@@ -1,0 +1,250 @@
+"""``midbench train``: one zoo agent, one task, one seed, trained with PPO (stable-baselines3).
+
+Every hyperparameter is in :class:`PPOConfig` (paper values where the paper gives them) and
+:class:`RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>/`` holds
+
+- ``config.json``: the run's configuration, versions, the features and the random-projection seed;
+- ``model.zip``: the latest checkpoint (written atomically every ``checkpoint_every`` frames and at
+  the end); a killed run resumes from it;
+- ``curves.csv``: ``frames,split,mean_return,episodes``: the mean return of the training
+  episodes that ended since the last point (``train``, train buildings) and of the first
+  ``eval_episodes`` frozen episodes of the main test building (``test``), every ``eval_every`` frames;
+- ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
+  episodes of the split, or the first ``final_episodes`` of each building).
+
+A finished run (its results file exists) is never trained again.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import platform
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from midbench.envs import splits
+from tqdm import tqdm
+
+import midbench
+from midbench.evaluate import ChunkRunner, plan_chunks
+from midbench.results import Results, save
+
+from .agents import FrameEncoder, parse_agent
+from .zoo_agent import RunAgentSource, ZooAgent
+
+TASKS = ("MidNav", "MidExplore", "MidPlan")
+
+
+@dataclass
+class PPOConfig:
+    learning_rate: float = 1e-4  # paper
+    clip_range: float = 0.1  # paper
+    gamma: float = 0.99  # paper
+    gae_lambda: float = 0.95  # paper
+    ent_coef: float = 1e-4  # paper
+    n_epochs: int = 8  # paper
+    n_envs: int = 8
+    n_steps: int = 128  # per env: 1,024 frames a rollout
+    batch_size: int = 256
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+
+
+@dataclass
+class RunConfig:
+    task: str
+    agent: str
+    seed: int = 0
+    frames: int = 100_000
+    eval_every: int = 10_240
+    eval_episodes: int = 8
+    checkpoint_every: int = 10_240
+    final_split: str = "test"
+    final_episodes: int | None = None  # per building; None: every frozen episode
+    bank: str | None = None  # feature bank directory; None: the shipped bank
+    affinity: str = "auto"  # for max_coverage agents
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def check(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"task {self.task!r} is not allowed; allowed: {', '.join(TASKS)}")
+        if self.frames < 1:
+            raise ValueError(f"frames must be at least 1, not {self.frames}")
+        if self.final_split not in ("val", "test"):
+            raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: val, test")
+        parse_agent(self.agent, self.affinity)
+
+
+def run_directory(out: str | Path, task: str, agent: str, seed: int) -> Path:
+    return Path(out) / task / agent.replace(":", "-") / f"seed{seed}"
+
+
+def _config_document(config: RunConfig, spec, encoder) -> dict:
+    return {**asdict(config), "features": list(spec.features),
+            "random_projection_seed": getattr(encoder, "random_projection_seed", None),
+            "versions": {"midbench": midbench.__version__, "benchmark": splits.benchmark_version(),
+                         "torch": torch.__version__, "python": platform.python_version()}}
+
+
+def _check_same_run(path: Path, document: dict) -> None:
+    stored = json.loads(path.read_text())
+    keys = ("task", "agent", "seed", "frames", "ppo", "features", "final_split", "final_episodes")
+    different = [k for k in keys if stored.get(k) != document.get(k)]
+    if different:
+        raise ValueError(f"{path} belongs to another run (it differs in {different}); "
+                         "use another --out or remove that run directory")
+
+
+class Curves:
+    """``curves.csv`` rows, rewritten whole at each checkpoint; rows past the checkpoint are dropped on resume."""
+
+    FIELDS = ("frames", "split", "mean_return", "episodes")
+
+    def __init__(self, path: Path, up_to_frames: int | None = None):
+        self.path, self.rows = path, []
+        if up_to_frames is not None and path.is_file():
+            with path.open() as f:
+                self.rows = [r for r in csv.DictReader(f) if int(r["frames"]) <= up_to_frames]
+
+    def add(self, frames: int, split: str, returns: list[float]) -> None:
+        if returns:
+            self.rows.append({"frames": frames, "split": split, "mean_return": float(np.mean(returns)),
+                              "episodes": len(returns)})
+
+    def write(self) -> None:
+        temporary = self.path.with_suffix(".csv.partial")
+        with temporary.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        os.replace(temporary, self.path)
+
+
+def evaluate_policy(agent: ZooAgent, name: str, task: str, split: str, seed: int, episodes_per_building: int | None,
+                    buildings: list[str] | None = None, batch: int = 8) -> list[dict]:
+    """Episode records of an in-memory zoo agent on frozen episodes (the harness's chunk runner)."""
+    runner = ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
+    records = []
+    with torch.random.fork_rng():  # sampling actions here must not move the training's random stream
+        torch.manual_seed(seed)
+        for chunk in plan_chunks(task, split, [seed], buildings, episodes_per_building):
+            records += runner.run(chunk)
+    return records
+
+
+def _save_model(model, path: Path) -> None:
+    temporary = path.with_name("model.partial.zip")
+    model.save(temporary)
+    os.replace(temporary, path)
+
+
+def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path:
+    """Train (or resume, or skip when finished) one run; returns its results file."""
+    config.check()
+    run_dir = run_directory(out, config.task, config.agent, config.seed)
+    results_path = run_dir / f"results_{config.final_split}.json"
+    spec = parse_agent(config.agent, config.affinity)
+    encoder = FrameEncoder(spec, config.seed, config.bank) if spec.encodes else None
+    document = _config_document(config, spec, encoder)
+    config_path = run_dir / "config.json"
+    if config_path.is_file():
+        _check_same_run(config_path, document)
+    if results_path.is_file():
+        return results_path
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path.write_text(json.dumps(document, indent=1) + "\n")
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress)
+    records = evaluate_policy(agent, config.agent, config.task, config.final_split, config.seed,
+                              config.final_episodes)
+    return save(Results(config.task, config.final_split, config.agent, records, [config.seed]), results_path)
+
+
+def _new_model(config: RunConfig, venv):
+    from stable_baselines3 import PPO
+
+    from .networks import MidBenchExtractor
+
+    p = config.ppo
+    return PPO("MultiInputPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+               n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+               ent_coef=p.ent_coef, vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=config.seed,
+               device="cpu", verbose=0,
+               policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": []})
+
+
+def _load_model(path: Path, venv):
+    from stable_baselines3 import PPO
+
+    try:
+        return PPO.load(path, env=venv, device="cpu")
+    except Exception as error:
+        raise ValueError(f"checkpoint {path} cannot be resumed (corrupt, or made for another agent or task): "
+                         f"{type(error).__name__}: {error}") from None
+
+
+def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> ZooAgent:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .vec import make_training_env
+
+    venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed)
+    checkpoint = run_dir / "model.zip"
+    model = _load_model(checkpoint, venv) if checkpoint.is_file() else _new_model(config, venv)
+    resumed = checkpoint.is_file()
+    curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
+    if not resumed:
+        curves.rows = []
+    agent = ZooAgent(model, spec, encoder)
+
+    class Progress(BaseCallback):
+        def _on_training_start(self):
+            self.bar = tqdm(total=config.frames, initial=self.num_timesteps, unit="frame", disable=not progress,
+                            desc=f"{config.agent} on {config.task} seed {config.seed}")
+            self.train_returns, self.next_eval = [], _next_multiple(self.num_timesteps, config.eval_every)
+            self.next_checkpoint = _next_multiple(self.num_timesteps, config.checkpoint_every)
+            if self.num_timesteps == 0:
+                self._evaluate()
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            self.train_returns += [info["episode"]["r"] for info in self.locals["infos"] if "episode" in info]
+            if self.num_timesteps >= self.next_eval:
+                self._evaluate()
+                self.next_eval += config.eval_every
+            if self.num_timesteps >= self.next_checkpoint:
+                _save_model(self.model, checkpoint)
+                curves.write()
+                self.next_checkpoint += config.checkpoint_every
+            return True
+
+        def _evaluate(self):
+            self.last_eval = self.num_timesteps
+            curves.add(self.num_timesteps, "train", self.train_returns)
+            self.train_returns = []
+            records = evaluate_policy(agent, config.agent, config.task, "test", config.seed, config.eval_episodes,
+                                      buildings=splits.buildings(config.task, "test")[:1])
+            curves.add(self.num_timesteps, "test", [r["return"] for r in records])
+            self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
+
+        def _on_training_end(self):
+            if getattr(self, "last_eval", None) != self.num_timesteps:
+                self._evaluate()
+            self.bar.close()
+
+    remaining = config.frames - model.num_timesteps
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=not resumed)
+    _save_model(model, checkpoint)
+    curves.write()
+    venv.close()
+    return agent
+
+
+def _next_multiple(frames: int, every: int) -> int:
+    return (frames // every + 1) * every if every > 0 else math.inf

@@ -1,0 +1,78 @@
+"""A trained zoo run as an agent of the harness's protocol (``act_batch``), for ``midbench
+evaluate``, the periodic test evaluations of training, and ``examples/zoo_agent.py``.
+
+The agent does what the training env did, in the same order: blind zeros the frame, encoding
+agents encode the frames of all slots in one batch, then the last 4 observations are stacked
+(:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
+Actions are sampled from the policy (``deterministic=False``, as in training) unless asked otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .agents import FrameEncoder, parse_agent
+from .vec import FrameStacker
+
+
+class ZooAgent:
+    def __init__(self, model, spec, encoder=None, deterministic: bool = False):
+        self.model, self.spec, self.encoder = model, spec, encoder
+        self.deterministic = deterministic
+        self.stacker = FrameStacker()
+        self.rng = np.random.default_rng(0)
+
+    def act_batch(self, observations: dict, episode_starts: np.ndarray):
+        if self.spec.kind == "random_actions":
+            return self.rng.integers(3, size=len(episode_starts))
+        observations = dict(observations)
+        if self.spec.kind == "blind":
+            observations["rgb"] = np.zeros_like(observations["rgb"])
+        elif self.encoder is not None:
+            observations["features"] = self.encoder(observations.pop("rgb"))
+        stacked = self.stacker(observations, episode_starts)
+        actions, _ = self.model.predict(stacked, deterministic=self.deterministic)
+        return actions
+
+
+class RunAgentSource:
+    """What the harness's chunk runner needs (``make``, ``call``, ``path``, ``features``) for an
+    agent that is already in memory."""
+
+    def __init__(self, agent, name: str, path: str = "<zoo policy>"):
+        self.agent, self.name, self.path, self.features, self.seeds = agent, name, Path(path), [], [0]
+
+    def make(self, seed: int):
+        return self.agent
+
+    def call(self, function, what: str):
+        return function()
+
+
+def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None) -> ZooAgent:
+    """The agent of a finished (or checkpointed) run directory of ``midbench train``."""
+    from stable_baselines3 import PPO
+
+    run_dir = Path(run_dir)
+    config_path = run_dir / "config.json"
+    if not config_path.is_file():
+        raise ValueError(f"{run_dir} is not a run directory of `midbench train`: it has no config.json")
+    config = json.loads(config_path.read_text())
+    spec = parse_agent(config["agent"], config.get("affinity", "auto"))
+    if tuple(config.get("features", ())) != spec.features:
+        raise ValueError(f"{run_dir}: its config names the features {config.get('features')}, but {spec.name} "
+                         f"is now {list(spec.features)}")
+    if spec.kind == "random_actions":
+        return ZooAgent(None, spec)
+    checkpoint = run_dir / "model.zip"
+    if not checkpoint.is_file():
+        raise ValueError(f"{run_dir} has no trained model (model.zip); finish or resume its training first")
+    try:
+        model = PPO.load(checkpoint, device="cpu")
+    except Exception as error:
+        raise ValueError(f"{checkpoint} is not a readable stable-baselines3 PPO model: {error}") from None
+    encoder = FrameEncoder(spec, config["seed"], bank_dir or config.get("bank")) if spec.encodes else None
+    return ZooAgent(model, spec, encoder, deterministic)

@@ -1,0 +1,90 @@
+"""The leaderboard web app (FastAPI): HTML pages and a JSON API over a :class:`~.store.Store`.
+
+- ``GET /``, ``/index.html``, ``/boards/<task>-<split>.html``, ``/submissions/<id>.html``: pages.
+- ``GET /api/boards/<task>/<split>``, ``GET /api/submissions/<id>``: JSON.
+- ``POST /api/submissions`` with ``Authorization: Bearer <token>`` and a results file as the body:
+  201 and the new id, or a 4xx with ``{"error": reason}`` (401 token, 409 duplicate, 413 too
+  large, 422 not a complete, valid results file of this benchmark version, 429 daily cap).
+
+Run it with ``midbench leaderboard serve``.
+"""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse
+from midbench.envs import splits
+from starlette.concurrency import run_in_threadpool
+
+from .pages import board_page, index_page, submission_page
+from .store import DEFAULT_DAILY_CAP, MAX_SUBMISSION_BYTES, Store, SubmissionError
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+async def _read_capped(request: Request) -> bytes:
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > MAX_SUBMISSION_BYTES:
+        raise SubmissionError(f"the submission is {declared} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_SUBMISSION_BYTES:
+            raise SubmissionError(f"the submission is over {MAX_SUBMISSION_BYTES} bytes", 413)
+    return bytes(body)
+
+
+def create_app(store: Store, daily_cap: int = DEFAULT_DAILY_CAP) -> FastAPI:
+    app = FastAPI(title="MidBench leaderboard", docs_url=None, redoc_url=None)
+
+    @app.exception_handler(Exception)
+    async def unexpected(request: Request, error: Exception):  # never a stack trace to a client
+        return _error(500, "internal error; the submission was not stored")
+
+    @app.get("/", include_in_schema=False)
+    async def root():
+        return RedirectResponse("/index.html")
+
+    @app.get("/index.html", response_class=HTMLResponse)
+    async def index():
+        return index_page(await run_in_threadpool(store.boards))
+
+    @app.get("/boards/{name}.html", response_class=HTMLResponse)
+    async def board_html(name: str):
+        task, _, split = name.partition("-")
+        board = await run_in_threadpool(store.board, task, split)
+        if board is None:
+            return HTMLResponse("<!doctype html><title>not found</title><p>No such board.</p>", status_code=404)
+        return board_page(board, splits.benchmark_version())
+
+    @app.get("/submissions/{submission_id}.html", response_class=HTMLResponse)
+    async def submission_html(submission_id: int):
+        submission = await run_in_threadpool(store.submission, submission_id)
+        if submission is None:
+            return HTMLResponse("<!doctype html><title>not found</title><p>No such submission.</p>", status_code=404)
+        return submission_page(submission)
+
+    @app.get("/api/boards/{task}/{split}")
+    async def board_json(task: str, split: str):
+        board = await run_in_threadpool(store.board, task, split)
+        return board if board is not None else _error(404, f"no board for {task} {split}")
+
+    @app.get("/api/submissions/{submission_id}")
+    async def submission_json(submission_id: int):
+        submission = await run_in_threadpool(store.submission, submission_id)
+        return submission if submission is not None else _error(404, f"no submission {submission_id}")
+
+    @app.post("/api/submissions", status_code=201)
+    async def submit(request: Request):
+        authorization = request.headers.get("authorization", "")
+        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
+        try:
+            body = await _read_capped(request)
+            submission_id = await run_in_threadpool(store.submit, token, body, daily_cap)
+        except SubmissionError as error:
+            return _error(error.status, str(error))
+        return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
+
+    return app

@@ -1,0 +1,257 @@
+"""The leaderboard's results store, behind SQLAlchemy: a SQLite file by default, any SQLAlchemy URL
+(PostgreSQL for a hosted board).
+
+Tables: ``meta`` (the schema version), ``users`` (name, SHA-256 of the token: tokens are random
+256-bit strings, never stored), ``submissions`` (the checked results file, who sent it, when, and
+per-seed metric arrays for the statistics) and ``boards`` (each task and split's ranking,
+recomputed in the same transaction as every submission, so a page never shows a board that does
+not match the stored entries).
+
+SQLite runs in WAL mode with ``synchronous=FULL``; every write is one transaction, so a crash
+mid-write loses nothing committed and leaves no half entry. A store made by a newer schema is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import secrets
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+
+from midbench.envs import splits
+from sqlalchemy import (
+    Column,
+    DateTime,
+    ForeignKey,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    create_engine,
+    event,
+    func,
+    select,
+)
+from sqlalchemy.engine import Engine
+
+from midbench.results import Results, ResultsError, parse
+
+from .board import compute_board
+
+SCHEMA_VERSION = 1
+REFERENCE_USER = "midbench-baselines"
+DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
+MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
+MAX_USER_NAME = 40
+
+metadata = MetaData()
+meta = Table("meta", metadata, Column("key", String(40), primary_key=True), Column("value", String(200)))
+users = Table("users", metadata,
+              Column("id", Integer, primary_key=True),
+              Column("name", String(MAX_USER_NAME), unique=True, nullable=False),
+              Column("token_hash", String(64), unique=True, nullable=False),
+              Column("created", DateTime, nullable=False))
+submissions = Table("submissions", metadata,
+                    Column("id", Integer, primary_key=True),
+                    Column("user_id", Integer, ForeignKey("users.id"), nullable=False),
+                    Column("task", String(20), nullable=False), Column("split", String(10), nullable=False),
+                    Column("agent", String(80), nullable=False), Column("seeds", Text, nullable=False),
+                    Column("benchmark_version", String(20), nullable=False),
+                    Column("checksum", String(80), unique=True, nullable=False),
+                    Column("created", DateTime, nullable=False),
+                    Column("metrics", Text, nullable=False),  # {seed: {metric: [per-episode values]}}
+                    Column("document", Text, nullable=False))
+boards = Table("boards", metadata,
+               Column("task", String(20), primary_key=True), Column("split", String(10), primary_key=True),
+               Column("computed", DateTime, nullable=False), Column("data", Text, nullable=False))
+
+
+class SubmissionError(ValueError):
+    """A refused submission: ``status`` is the HTTP status the server answers with."""
+
+    def __init__(self, message: str, status: int = 422):
+        super().__init__(message)
+        self.status = status
+
+
+def _utc(moment: datetime | None = None) -> datetime:
+    """Naive UTC, the one form every backend stores and compares alike."""
+    moment = moment or datetime.now(timezone.utc)
+    return moment.astimezone(timezone.utc).replace(tzinfo=None) if moment.tzinfo else moment
+
+
+def _hash(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def _sqlite_pragmas(engine: Engine) -> None:
+    @event.listens_for(engine, "connect")
+    def on_connect(connection, _record):
+        cursor = connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA synchronous=FULL")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute("PRAGMA busy_timeout=30000")
+        cursor.close()
+
+
+def database_url(db: str) -> str:
+    """A SQLAlchemy URL, or a file path taken as a SQLite file."""
+    return db if "://" in db else f"sqlite:///{Path(db).resolve()}"
+
+
+class Store:
+    def __init__(self, db: str, reference_dir: str | Path | None = None):
+        url = database_url(db)
+        self.engine = create_engine(url, connect_args={"timeout": 30} if url.startswith("sqlite") else {})
+        if url.startswith("sqlite"):
+            _sqlite_pragmas(self.engine)
+        self._migrate()
+        if reference_dir is not None:
+            self.load_reference(reference_dir)
+
+    def _migrate(self) -> None:
+        with self.engine.begin() as connection:
+            metadata.create_all(connection)
+            version = connection.execute(select(meta.c.value).where(meta.c.key == "schema_version")).scalar()
+            if version is None:
+                connection.execute(meta.insert().values(key="schema_version", value=str(SCHEMA_VERSION)))
+            elif int(version) > SCHEMA_VERSION:
+                raise RuntimeError(f"this leaderboard store has schema version {version}; this MidBench reads up to "
+                                   f"{SCHEMA_VERSION}: upgrade MidBench")
+
+    # --- users ------------------------------------------------------------------------------------
+    def add_user(self, name: str) -> str:
+        """Create a user; returns their token (shown once, stored only as its hash)."""
+        if not name or len(name) > MAX_USER_NAME or not name.replace("-", "").replace("_", "").isalnum():
+            raise ValueError(f"user name {name!r} is not allowed: 1 to {MAX_USER_NAME} letters, digits, - or _")
+        token = secrets.token_urlsafe(32)
+        with self.engine.begin() as connection:
+            if connection.execute(select(users.c.id).where(users.c.name == name)).first():
+                raise ValueError(f"user {name!r} exists already")
+            connection.execute(users.insert().values(name=name, token_hash=_hash(token),
+                                                     created=_utc()))
+        return token
+
+    def _user(self, connection, token: str | None):
+        if not token:
+            raise SubmissionError("no token: send 'Authorization: Bearer <token>'", 401)
+        row = connection.execute(select(users).where(users.c.token_hash == _hash(token))).first()
+        if row is None:
+            raise SubmissionError("the token is not valid", 401)
+        return row
+
+    # --- submissions ------------------------------------------------------------------------------
+    def submit(self, token: str | None, body: bytes, daily_cap: int = DEFAULT_DAILY_CAP,
+               now: datetime | None = None) -> int:
+        """Check and store a results file; returns its id. SubmissionError says why it is refused."""
+        if len(body) > MAX_SUBMISSION_BYTES:
+            raise SubmissionError(f"the submission is {len(body)} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
+        now = _utc(now)
+        with self.engine.begin() as connection:
+            user = self._user(connection, token)
+            results = self._checked(body)
+            self._check_cap(connection, user, results, daily_cap, now)
+            return self._insert(connection, user.id, results, body, now)
+
+    @staticmethod
+    def _checked(body: bytes) -> Results:
+        try:
+            return parse(body, "the submission")  # complete: every frozen episode of the split, every seed
+        except ResultsError as error:
+            raise SubmissionError(str(error), 422) from None
+
+    @staticmethod
+    def _check_cap(connection, user, results: Results, daily_cap: int, now: datetime) -> None:
+        if results.split != "test":
+            return
+        day_start = now.replace(hour=0, minute=0, second=0, microsecond=0)
+        count = connection.execute(select(func.count()).select_from(submissions).where(
+            submissions.c.user_id == user.id, submissions.c.split == "test",
+            submissions.c.created >= day_start, submissions.c.created < day_start + timedelta(days=1))).scalar()
+        if count >= daily_cap:
+            raise SubmissionError(f"user {user.name!r} has sent {count} test submissions today (UTC), the daily cap; "
+                                  "val submissions are not capped", 429)
+
+    def _insert(self, connection, user_id: int, results: Results, body: bytes, now: datetime) -> int:
+        checksum = json.loads(body)["checksum"]
+        if connection.execute(select(submissions.c.id).where(submissions.c.checksum == checksum)).first():
+            raise SubmissionError("this results file was submitted already", 409)
+        metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
+                            for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
+        submission_id = connection.execute(submissions.insert().values(
+            user_id=user_id, task=results.task, split=results.split, agent=results.agent,
+            seeds=json.dumps(results.seeds), benchmark_version=results.benchmark_version, checksum=checksum,
+            created=now, metrics=json.dumps(metrics), document=body.decode())).inserted_primary_key[0]
+        self._recompute(connection, results.task, results.split, now)
+        return int(submission_id)
+
+    def _recompute(self, connection, task: str, split: str, now: datetime) -> None:
+        rows = connection.execute(
+            select(submissions.c.id, submissions.c.agent, submissions.c.seeds, submissions.c.created,
+                   submissions.c.metrics, users.c.name.label("user"))
+            .join(users, users.c.id == submissions.c.user_id)
+            .where(submissions.c.task == task, submissions.c.split == split,
+                   submissions.c.benchmark_version == splits.benchmark_version())
+            .order_by(submissions.c.id)).mappings().all()
+        data = json.dumps(compute_board(task, split, [dict(r) for r in rows], REFERENCE_USER))
+        connection.execute(boards.delete().where(boards.c.task == task, boards.c.split == split))
+        connection.execute(boards.insert().values(task=task, split=split, computed=now, data=data))
+
+    # --- reading ----------------------------------------------------------------------------------
+    def board(self, task: str, split: str) -> dict | None:
+        with self.engine.connect() as connection:
+            data = connection.execute(select(boards.c.data).where(boards.c.task == task,
+                                                                  boards.c.split == split)).scalar()
+        return json.loads(data) if data else None
+
+    def boards(self) -> list[dict]:
+        with self.engine.connect() as connection:
+            rows = connection.execute(select(boards.c.data).order_by(boards.c.task, boards.c.split)).scalars().all()
+        return [json.loads(r) for r in rows]
+
+    def submission(self, submission_id: int) -> dict | None:
+        with self.engine.connect() as connection:
+            row = connection.execute(
+                select(submissions.c.id, submissions.c.task, submissions.c.split, submissions.c.agent,
+                       submissions.c.seeds, submissions.c.benchmark_version, submissions.c.checksum,
+                       submissions.c.created, submissions.c.metrics, users.c.name.label("user"))
+                .join(users, users.c.id == submissions.c.user_id)
+                .where(submissions.c.id == submission_id)).mappings().first()
+        if row is None:
+            return None
+        record = dict(row)
+        record["seeds"] = json.loads(record["seeds"])
+        metrics = json.loads(record.pop("metrics"))
+        record["episodes"] = sum(len(m["return"]) for m in metrics.values())
+        record["mean_return_per_seed"] = {s: sum(m["return"]) / len(m["return"]) for s, m in metrics.items()}
+        record["created"] = record["created"].isoformat(timespec="seconds")
+        return record
+
+    def submission_ids(self) -> list[int]:
+        with self.engine.connect() as connection:
+            return list(connection.execute(select(submissions.c.id).order_by(submissions.c.id)).scalars())
+
+    def load_reference(self, directory: str | Path) -> int:
+        """Store the reference baseline results of ``directory`` (``*.json``) once, as the
+        :data:`REFERENCE_USER`; returns how many were new."""
+        files = sorted(Path(directory).glob("*.json"))
+        with self.engine.begin() as connection:
+            user = connection.execute(select(users).where(users.c.name == REFERENCE_USER)).first()
+            if user is None:
+                user_id = connection.execute(users.insert().values(
+                    name=REFERENCE_USER, token_hash=_hash(secrets.token_urlsafe(32)),
+                    created=_utc())).inserted_primary_key[0]
+            else:
+                user_id = user.id
+            known = set(connection.execute(select(submissions.c.checksum)).scalars())
+            added = 0
+            for path in files:
+                body = path.read_bytes()
+                if json.loads(body).get("checksum") in known:
+                    continue
+                self._insert(connection, user_id, self._checked(body), body, _utc())
+                added += 1
+        return added

@@ -1,0 +1,111 @@
+"""The leaderboard's commands: ``leaderboard serve|add-user|export`` and ``submit``."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import click
+
+DEFAULT_DB = "leaderboard.sqlite"
+
+
+def reference_results() -> Path:
+    """The reference baseline results shipped in ``baselines/reference`` (the board starts with them)."""
+    return Path(str(resources.files("midbench.baselines"))) / "reference"
+
+
+def _store(db: str):
+    from .leaderboard.store import Store
+
+    try:
+        return Store(db, reference_results())
+    except Exception as error:  # an unreachable URL, a newer schema, an unreadable file
+        raise click.ClickException(f"cannot open the leaderboard store {db}: {error}") from None
+
+
+@click.group()
+def leaderboard():
+    """The leaderboard: a results store, a web server, a static export."""
+
+
+@leaderboard.command()
+@click.option("--db", default=DEFAULT_DB, show_default=True, help="A SQLite file or any SQLAlchemy URL.")
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", type=click.IntRange(1, 65535), default=8000, show_default=True)
+@click.option("--daily-cap", type=click.IntRange(0), default=5, show_default=True,
+              help="Test submissions per user per UTC day (val is free).")
+def serve(db, host, port, daily_cap):
+    """Serve the leaderboard's pages and JSON API."""
+    import uvicorn
+
+    from .leaderboard.server import create_app
+
+    uvicorn.run(create_app(_store(db), daily_cap), host=host, port=port, log_level="warning")
+
+
+@leaderboard.command("add-user")
+@click.argument("name")
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+def add_user(name, db):
+    """Create a submitter and print their token (shown only now; stored hashed)."""
+    try:
+        token = _store(db).add_user(name)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"user {name}: token {token}")
+
+
+@leaderboard.command()
+@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+def export(directory, db):
+    """Write the board as a static site (the same pages and JSON as the server)."""
+    from .leaderboard.export import export_site
+
+    written = export_site(_store(db), directory)
+    click.echo(f"wrote {len(written)} files under {directory} (open {directory / 'index.html'})")
+
+
+@click.command()
+@click.argument("results", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--server", help="The leaderboard's URL, e.g. http://127.0.0.1:8000.")
+@click.option("--db", help="Submit to a local store instead (a SQLite file or SQLAlchemy URL).")
+@click.option("--token", required=True, help="Your token (`midbench leaderboard add-user`).")
+def submit(results, server, db, token):
+    """Submit a results file to a leaderboard server (--server) or a local store (--db)."""
+    from .results import ResultsError, load
+
+    if (server is None) == (db is None):
+        raise click.UsageError("give exactly one of --server URL and --db DB")
+    try:
+        load(results)  # the same checks the board makes, before anything is sent
+    except ResultsError as error:
+        raise click.ClickException(str(error)) from None
+    body = results.read_bytes()
+    if db is not None:
+        from .leaderboard.store import SubmissionError
+
+        try:
+            submission_id = _store(db).submit(token, body)
+        except SubmissionError as error:
+            raise click.ClickException(str(error)) from None
+        click.echo(f"stored as submission {submission_id} in {db}")
+        return
+    import httpx
+
+    try:
+        response = httpx.post(server.rstrip("/") + "/api/submissions", content=body, timeout=120,
+                              headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"})
+    except httpx.HTTPError as error:
+        raise click.ClickException(f"cannot reach {server}: {error}") from None
+    if response.status_code != 201:
+        try:
+            reason = response.json().get("error", response.text)
+        except ValueError:
+            reason = response.text
+        raise click.ClickException(f"refused ({response.status_code}): {reason}")
+    click.echo(f"stored as submission {response.json()['id']}: {server.rstrip('/')}{response.json()['url']}")
+
+
+COMMANDS = (leaderboard, submit)

@@ -1,0 +1,238 @@
+"""The baseline zoo: agent names, policy towers, stacking, PPO runs that write, resume and skip,
+sweeps (local pool and a local Ray instance), and stable-baselines3 on every env."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from midbench.baselines.agents import FrameEncoder, parse_agent, pixels
+from midbench.baselines.networks import MidBenchExtractor
+from midbench.baselines.sweep import load_zoo, run_local
+from midbench.baselines.train import PPOConfig, RunConfig, train_run
+from midbench.baselines.vec import STACK_ORDER, FrameStacker, make_training_env
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
+from midbench.cli import main
+from midbench.features.networks import Encoder
+from midbench.results import load
+
+TINY_PPO = PPOConfig(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+
+
+@pytest.fixture(scope="module")
+def bank_dir(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("bank")
+    for seed, name in enumerate(["normal", "depth_zbuffer"]):
+        torch.manual_seed(seed)
+        torch.save(Encoder().state_dict(), directory / f"{name}.pt")
+    return directory
+
+
+def test_agent_names():
+    assert parse_agent("scratch").kind == "scratch"
+    assert parse_agent("feature:normal").features == ("normal",)
+    assert parse_agent("random_set:k3:s7") == parse_agent("random_set:k3:s7")
+    assert len(parse_agent("random_set:k3:s7").features) == 3
+    assert len(parse_agent("max_coverage:k2", affinity="taskonomy").features) == 2
+    for bad, message in (("feature:depth", "not in the bank"), ("hero", "allowed: scratch, blind"),
+                         ("random_set:k30:s1", "more than the bank's 20"), ("max_coverage:k0", "not a zoo agent")):
+        with pytest.raises(ValueError, match=message):
+            parse_agent(bad)
+
+
+def test_pixels_are_eight_channels_of_sixteen_by_sixteen():
+    rgb = np.random.default_rng(0).integers(0, 256, (3, 64, 64, 3), dtype=np.uint8)
+    out = pixels(rgb)
+    assert out.shape == (3, 8, 16, 16) and out.min() >= -1 and out.max() <= 1
+    assert np.allclose(out[:, :3], out[:, 3:6]) and np.allclose(out[:, 6], out[:, 7])
+
+
+@pytest.mark.parametrize("task", ["MidNav", "MidExplore", "MidPlan"])
+@pytest.mark.parametrize("agent", ["scratch", "blind", "pixels", "feature:normal"])
+def test_policy_towers_take_each_task_s_stacked_observations(task, agent, bank_dir):
+    spec = parse_agent(agent)
+    encoder = FrameEncoder(spec, 0, bank_dir) if spec.encodes else None
+    venv = make_training_env(task, spec, encoder, 2, 0)
+    model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, device="cpu",
+                policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": []})
+    extractor = model.policy.features_extractor
+    assert extractor.visual == ("features" if spec.encodes else "rgb")
+    assert extractor.has_map == (task == "MidExplore") and extractor.has_target == (task == "MidPlan")
+    observation = venv.reset()
+    if spec.encodes:
+        assert observation["features"].shape == (2, 32, 16, 16)  # 4 frames x 8 channels
+    else:
+        assert observation["rgb"].shape == (2, 64, 64, 12)
+    if agent == "blind":
+        assert not observation["rgb"].any()
+    model.learn(16)
+    venv.close()
+
+
+def test_frame_stacker_matches_vec_frame_stack():
+    venv = VecFrameStack(DummyVecEnv([lambda: gym.make("MidPlan-v0")] * 2), 4,
+                         channels_order={k: STACK_ORDER[k] for k in ("rgb", "target")})
+    stacker = FrameStacker()
+    raw = venv.venv
+    observation = raw.reset()
+    stacked = venv.stacked_obs.reset(observation)
+    ours = stacker(observation, np.array([True, True]))
+    for key in stacked:
+        assert np.array_equal(stacked[key], ours[key])
+    for step in range(450):  # past an episode end (400 steps)
+        observation, _, dones, infos = raw.step(np.array([step % 3, 0]))
+        stacked, _ = venv.stacked_obs.update(observation, dones, infos)
+        ours = stacker(observation, dones)
+        for key in stacked:
+            assert np.array_equal(stacked[key], ours[key]), (step, key)
+    venv.close()
+
+
+@pytest.mark.parametrize("env_id", ["MidNav-v0", "MidExplore-v0", "MidPlan-v0"])
+def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id):
+    env = gym.make(env_id)
+    model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, device="cpu", seed=0)
+    model.learn(256)
+    action, _ = model.predict(env.observation_space.sample())
+    assert env.action_space.contains(int(action))
+
+
+def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, **kwargs):
+    return RunConfig(task=task, agent=agent, seed=1, frames=frames, eval_every=128, eval_episodes=1,
+                     checkpoint_every=128, final_split="val", final_episodes=1, ppo=TINY_PPO, **kwargs)
+
+
+def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_path, bank_dir):
+    config = _tiny_run(tmp_path, agent="feature:normal", bank=str(bank_dir))
+    results_path = train_run(config, tmp_path, progress=False)
+    run_dir = results_path.parent
+    assert run_dir == tmp_path / "MidPlan" / "feature-normal" / "seed1"
+    stored = json.loads((run_dir / "config.json").read_text())
+    assert stored["features"] == ["normal"] and stored["ppo"]["n_envs"] == 2
+    curves = (run_dir / "curves.csv").read_text().splitlines()
+    assert curves[0] == "frames,split,mean_return,episodes"
+    assert [line.split(",")[:2] for line in curves[1:] if ",test," in line] == [["0", "test"], ["128", "test"],
+                                                                                 ["256", "test"]]
+    results = load(results_path, allow_partial=True)
+    assert results.agent == "feature:normal" and results.seeds == [1] and len(results.episodes) == 3
+    modified = (run_dir / "model.zip").stat().st_mtime
+    assert train_run(config, tmp_path, progress=False) == results_path
+    assert (run_dir / "model.zip").stat().st_mtime == modified
+    with pytest.raises(ValueError, match="belongs to another run"):
+        train_run(_tiny_run(tmp_path, agent="feature:normal", bank=str(bank_dir), frames=512), tmp_path)
+
+
+def test_random_actions_train_nothing(tmp_path):
+    results = load(train_run(_tiny_run(tmp_path, agent="random_actions"), tmp_path, progress=False),
+                   allow_partial=True)
+    assert len(results.episodes) == 3
+    assert not (tmp_path / "MidPlan" / "random_actions" / "seed1" / "model.zip").exists()
+
+
+def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
+    out = tmp_path / "runs"
+    command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent", "pixels", "--seed",
+               "2", "--frames", "1024", "--eval-every", "256", "--eval-episodes", "1", "--final-split", "val",
+               "--final-episodes", "1", "--n-envs", "2", "--epochs", "1", "--out", str(out)]
+    run_dir = out / "MidNav" / "pixels" / "seed2"
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    deadline = time.time() + 240
+    while not (run_dir / "model.zip").exists() and time.time() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    assert (run_dir / "model.zip").exists() and not (run_dir / "results_val.json").exists()
+    frames_at_kill = PPO.load(run_dir / "model.zip", device="cpu").num_timesteps
+    assert 0 < frames_at_kill < 1024
+    result = CliRunner().invoke(main, command[3:])
+    assert result.exit_code == 0, result.output
+    assert PPO.load(run_dir / "model.zip", device="cpu").num_timesteps >= 1024
+    frames = [int(line.split(",")[0]) for line in (run_dir / "curves.csv").read_text().splitlines()[1:]
+              if ",test," in line]
+    assert frames == sorted(set(frames)) and frames[0] == 0 and frames[-1] >= 1024
+
+
+def test_corrupt_checkpoint_and_bad_input_give_clear_errors(tmp_path):
+    config = _tiny_run(tmp_path)
+    run_dir = tmp_path / "MidPlan" / "scratch" / "seed1"
+    run_dir.mkdir(parents=True)
+    (run_dir / "model.zip").write_bytes(b"not a zip file")
+    with pytest.raises(ValueError, match="cannot be resumed"):
+        train_run(config, tmp_path, progress=False)
+    runner = CliRunner()
+    for args, message in ((["--agent", "feature:depth"], "not in the bank"), (["--agent", "hero"], "not a zoo agent"),
+                          (["--agent", "scratch", "--frames", "0"], "frames must be at least 1")):
+        result = runner.invoke(main, ["train", "--task", "MidPlan", "--out", str(tmp_path / "x"), *args])
+        assert result.exit_code == 1 and message in result.output, result.output
+    result = runner.invoke(main, ["train", "--task", "MidFly", "--agent", "scratch"])
+    assert result.exit_code == 2 and "MidFly" in result.output
+
+
+ZOO = """
+frames: 128
+tasks: [MidPlan]
+agents: [random_actions, pixels]
+seeds: [0, 1]
+run: {eval_every: 128, eval_episodes: 1, final_split: val, final_episodes: 1, checkpoint_every: 128}
+ppo: {n_envs: 2, n_steps: 64, batch_size: 64, n_epochs: 1}
+"""
+
+
+def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO)
+    runs = load_zoo(zoo)
+    assert [(r.agent, r.seed) for r in runs] == [("random_actions", 0), ("random_actions", 1), ("pixels", 0),
+                                                 ("pixels", 1)]
+    assert len(run_local(runs, tmp_path / "runs", workers=2)) == 4
+    assert run_local(runs, tmp_path / "runs", workers=2) == []  # all finished: nothing runs twice
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs"), "--dry-run"])
+    assert result.output.count("finished") == 4
+
+
+def test_sweep_on_a_local_ray_instance(tmp_path):
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [random_actions]"))
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs"), "--backend", "ray"])
+    assert result.exit_code == 0, result.output
+    assert len(list((tmp_path / "runs").rglob("results_val.json"))) == 2
+
+
+@pytest.mark.parametrize("text, message", [
+    ("tasks: [MidPlan]\nagents: [scratch]\n", "missing keys \\['seeds'\\]"),
+    ("tasks: [MidPlan]\nagents: [hero]\nseeds: [0]\n", "not a zoo agent"),
+    ("tasks: [MidFly]\nagents: [scratch]\nseeds: [0]\n", "task 'MidFly'"),
+    ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nppo: {lr: 1}\n", "ppo has unknown fields \\['lr'\\]"),
+    ("tasks: [MidPlan\n", "cannot read zoo file"),
+])
+def test_bad_zoo_files_are_refused(tmp_path, text, message):
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        load_zoo(zoo)
+
+
+def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch):
+    results_path = train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav"), tmp_path, progress=False)
+    monkeypatch.setenv("MIDBENCH_RUNS", str(tmp_path))
+    monkeypatch.setenv("MIDBENCH_TASK", "MidNav")
+    monkeypatch.setenv("MIDBENCH_AGENT", "pixels")
+    example = Path(__file__).resolve().parent.parent / "examples" / "zoo_agent.py"
+    out = tmp_path / "evaluated.json"
+    result = CliRunner().invoke(main, ["evaluate", str(example), "--task", "MidNav", "--split", "val", "--seeds", "1",
+                                       "--episodes", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert load(out, allow_partial=True).agent == "pixels"
+    assert results_path.is_file()

@@ -1,0 +1,262 @@
+"""The leaderboard with real parts: a SQLite file, the server on loopback (uvicorn in its own
+process), Debian's chromium through selenium, concurrent and hostile submissions, a killed server."""
+
+import json
+import os
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from midbench.leaderboard.export import export_site
+from midbench.leaderboard.store import Store
+from scoring_helpers import made_up_results
+
+from midbench.cli import main
+from midbench.cli_leaderboard import reference_results
+from midbench.results import parse, save
+
+HOSTILE_NAME = '<img src=x onerror="document.title=\'pwned\'"><script>document.title="pwned"</script>'
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    def __init__(self, db: Path, daily_cap: int = 5):
+        self.db, self.port = db, _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db", str(db), "--port", str(self.port),
+             "--daily-cap", str(daily_cap)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            start_new_session=True)
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            try:
+                if httpx.get(self.url + "/index.html", timeout=1).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        self.kill()
+        raise RuntimeError("the leaderboard server did not start: " + self.process.stderr.read().decode())
+
+    def submit(self, body: bytes, token: str | None):
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.post(self.url + "/api/submissions", content=body, headers=headers, timeout=120)
+
+    def kill(self):
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+
+
+def _body(task, agent, seeds=(0, 1, 2), mean=-5.0, split="val", rng_seed=0) -> bytes:
+    results = made_up_results(task, agent, seeds, mean, split=split, rng_seed=rng_seed)
+    return json.dumps(results.to_document()).encode()
+
+
+@pytest.fixture
+def store_and_token(tmp_path):
+    store = Store(str(tmp_path / "board.sqlite"))
+    return store, store.add_user("alice")
+
+
+@pytest.fixture
+def server(tmp_path, store_and_token):
+    running = Server(tmp_path / "board.sqlite", daily_cap=2)
+    yield running
+    running.kill()
+
+
+def test_api_against_a_real_sqlite_file(server, store_and_token):
+    _, token = store_and_token
+    for agent, mean in (("scratch", -6), ("blind", -7), ("feature:normal", -2)):
+        response = server.submit(_body("MidNav", agent, mean=mean), token)
+        assert response.status_code == 201, response.text
+    board = httpx.get(server.url + "/api/boards/MidNav/val").json()
+    assert [e["agent"] for e in board["entries"]] == ["feature:normal", "scratch", "blind"]
+    best = board["entries"][0]
+    assert best["significant"] and best["rr_blind"] > 1 and best["user"] == "alice" and best["seeds"] == [0, 1, 2]
+    page = httpx.get(server.url + "/boards/MidNav-val.html").text
+    assert "feature:normal" in page and "RR_blind" in page
+    submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
+    assert submission["agent"] == "feature:normal" and submission["episodes"] == 450
+    assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
+    assert httpx.get(server.url + "/submissions/999.html").status_code == 404
+
+
+def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
+    store, token = store_and_token
+    body = _body("MidPlan", "scratch")
+    assert server.submit(body, None).status_code == 401
+    assert server.submit(body, "not-a-token").status_code == 401
+    assert server.submit(body, token).status_code == 201
+    duplicate = server.submit(body, token)
+    assert duplicate.status_code == 409 and "submitted already" in duplicate.json()["error"]
+    tests = [_body("MidNav", f"agent_{k}", seeds=(0,), split="test", rng_seed=k) for k in range(3)]
+    assert [server.submit(b, token).status_code for b in tests] == [201, 201, 429]
+    assert "daily cap" in server.submit(tests[2], token).json()["error"]
+    assert server.submit(_body("MidPlan", "blind", mean=-9), token).status_code == 201  # val is free
+    with sqlite3.connect(server.db) as connection:
+        hashes = [row[0] for row in connection.execute("SELECT token_hash FROM users")]
+    assert token not in hashes and len(hashes[0]) == 64
+
+
+def _hostile_bodies(valid: bytes) -> list[tuple[str, bytes]]:
+    rng = np.random.default_rng(0)
+    document = json.loads(valid)
+    cases = [("empty", b""), ("not json", b"{{{"), ("a list", b"[1, 2]"), ("a string", b'"results"'),
+             ("nan", valid.replace(b'"return":', b'"return":NaN,"x":', 1)), ("not utf-8", b"\xff\xfe" * 100),
+             ("deep nesting", b"[" * 100_000 + b"]" * 100_000), ("truncated", valid[: len(valid) // 2])]
+    for k in range(150):
+        cases.append((f"random bytes {k}", rng.integers(0, 256, int(rng.integers(1, 2000)), dtype=np.uint8).tobytes()))
+    for field in ("schema", "task", "split", "seeds", "episodes", "checksum", "agent", "benchmark_version"):
+        for value in (None, 1, "x", [], {}, "<script>alert(1)</script>", 10**30):
+            changed = dict(document, **{field: value})
+            cases.append((f"{field}={value!r}", json.dumps(changed).encode()))
+    for k in range(40):
+        episodes = [dict(e) for e in document["episodes"]]
+        episodes[k]["return"] = ["high", None, {}, 1e308 * 10 if k % 2 else "1"][k % 4]
+        cases.append((f"episode {k} return", json.dumps(dict(document, episodes=episodes)).encode()))
+    return cases
+
+
+def test_hundreds_of_malformed_and_hostile_submissions_are_refused_cleanly(server, store_and_token):
+    store, token = store_and_token
+    valid = _body("MidNav", "scratch")
+    cases = _hostile_bodies(valid)
+    assert len(cases) > 250
+    for name, body in cases:
+        response = server.submit(body, token)
+        assert 400 <= response.status_code < 500, (name, response.status_code, response.text[:200])
+        assert "error" in response.json()
+    huge = server.submit(b" " * (17 * 1024 * 1024), token)
+    assert huge.status_code == 413
+    assert server.submit(valid, "wrong" * 100).status_code == 401
+    assert store.submission_ids() == []
+    assert server.submit(valid, token).status_code == 201
+
+
+def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
+    store, token = store_and_token
+    bodies = [_body("MidPlan", f"agent_{k:02d}", seeds=(0, 1), mean=-5 + k / 10, rng_seed=k) for k in range(50)]
+    with ThreadPoolExecutor(50) as pool:
+        statuses = list(pool.map(lambda b: server.submit(b, token).status_code, bodies))
+    assert statuses == [201] * 50
+    assert len(store.submission_ids()) == 50
+    assert len(store.board("MidPlan", "val")["entries"]) == 50
+
+
+def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_and_token):
+    store, token = store_and_token
+    server = Server(tmp_path / "board.sqlite")
+    bodies = [_body("MidExplore", f"agent_{k:02d}", seeds=(0, 1), mean=5 + k, rng_seed=k) for k in range(40)]
+    acknowledged = []
+
+    def send(body):
+        try:
+            response = server.submit(body, token)
+            if response.status_code == 201:
+                acknowledged.append(response.json()["id"])
+        except httpx.HTTPError:
+            pass
+
+    with ThreadPoolExecutor(8) as pool:
+        futures = [pool.submit(send, b) for b in bodies]
+        while len(acknowledged) < 3:
+            time.sleep(0.01)
+        server.kill()
+        for f in futures:
+            f.result()
+    assert 3 <= len(acknowledged) < 40
+    with sqlite3.connect(tmp_path / "board.sqlite") as connection:
+        assert connection.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        documents = [row[0] for row in connection.execute("SELECT document FROM submissions")]
+    reopened = Store(str(tmp_path / "board.sqlite"))
+    ids = reopened.submission_ids()
+    assert set(acknowledged) <= set(ids)  # nothing acknowledged was lost
+    assert len(reopened.board("MidExplore", "val")["entries"]) == len(ids)  # the board matches the entries
+    for document in documents:
+        parse(document)  # every stored entry is whole
+
+
+def test_the_page_in_a_real_headless_browser(server, store_and_token):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+
+    _, token = store_and_token
+    for agent, mean in (("scratch", -6), ("blind", -7), (HOSTILE_NAME[:80], -1)):
+        assert server.submit(_body("MidNav", agent, mean=mean), token).status_code == 201
+    options = webdriver.ChromeOptions()
+    options.binary_location = "/usr/bin/chromium"
+    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        options.add_argument(argument)
+    driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+    try:
+        driver.get(server.url + "/boards/MidNav-val.html")
+        assert driver.title == "MidNav (val)"
+        rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
+        assert len(rows) == 3
+        first = rows[0].find_elements(By.TAG_NAME, "td")
+        assert first[1].text == HOSTILE_NAME[:80]  # shown as text, not run as markup
+        assert "sig" in rows[0].get_attribute("class")
+        rows[0].find_element(By.TAG_NAME, "a").click()
+        assert driver.title.endswith(HOSTILE_NAME[:80])  # the name as text; run as script it would be "pwned"
+        assert not driver.find_elements(By.TAG_NAME, "img")
+    finally:
+        driver.quit()
+
+
+def test_static_export_has_the_same_pages(server, store_and_token, tmp_path):
+    store, token = store_and_token
+    for agent, mean in (("scratch", -6), ("blind", -7)):
+        server.submit(_body("MidPlan", agent, mean=mean), token)
+    written = export_site(store, tmp_path / "site")
+    assert (tmp_path / "site" / "index.html").is_file() and len(written) == 1 + 2 + 2 * 2
+    exported = (tmp_path / "site" / "boards" / "MidPlan-val.html").read_text()
+    assert exported == httpx.get(server.url + "/boards/MidPlan-val.html").text
+    result = CliRunner().invoke(main, ["leaderboard", "export", str(tmp_path / "site2"), "--db",
+                                       str(server.db)])
+    assert result.exit_code == 0 and (tmp_path / "site2" / "index.html").is_file()
+
+
+def test_submit_command_to_a_server_and_to_a_local_store(server, store_and_token, tmp_path):
+    _, token = store_and_token
+    path = save(made_up_results("MidNav", "scratch", [0], -6), tmp_path / "scratch.json")
+    runner = CliRunner()
+    result = runner.invoke(main, ["submit", str(path), "--server", server.url, "--token", token])
+    assert result.exit_code == 0 and "stored as submission" in result.output, result.output
+    result = runner.invoke(main, ["submit", str(path), "--server", server.url, "--token", token])
+    assert result.exit_code == 1 and "refused (409)" in result.output
+    local = tmp_path / "local.sqlite"
+    token_line = runner.invoke(main, ["leaderboard", "add-user", "bob", "--db", str(local)]).output
+    local_token = token_line.split("token ")[1].strip()
+    result = runner.invoke(main, ["submit", str(path), "--db", str(local), "--token", local_token])
+    assert result.exit_code == 0, result.output
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    result = runner.invoke(main, ["submit", str(bad), "--db", str(local), "--token", local_token])
+    assert result.exit_code == 1 and "lacks the fields" in result.output
+
+
+def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
+    reference = sorted(reference_results().glob("*.json"))
+    assert reference, "baselines/reference holds no results"
+    store = Store(str(tmp_path / "fresh.sqlite"), reference_results())
+    assert len(store.submission_ids()) == len(reference)
+    assert Store(str(tmp_path / "fresh.sqlite"), reference_results()).submission_ids() == store.submission_ids()
+    tasks = {json.loads(p.read_text())["task"] for p in reference}
+    assert {b["task"] for b in store.boards()} == tasks
+    assert all(e["user"] == "midbench-baselines" for b in store.boards() for e in b["entries"])
