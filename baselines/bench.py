@@ -10,13 +10,13 @@ from .train import PPOConfig, RunConfig, _new_model
 from .vec import make_training_env
 
 
-def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=None) -> dict:
+def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=None, epochs: int = 8) -> dict:
     """Env frames per second of PPO learning (rollouts + updates), and the share of each."""
     spec = parse_agent(agent)
     encoder = FrameEncoder(spec, 0, bank) if spec.encodes else None
     rates, rollout_shares = [], []
     for repeat in range(repeats):
-        config = RunConfig(task=task, agent=agent, seed=repeat, frames=frames, ppo=PPOConfig())
+        config = RunConfig(task=task, agent=agent, seed=repeat, frames=frames, ppo=PPOConfig(n_epochs=epochs))
         venv = make_training_env(task, spec, encoder, config.ppo.n_envs, repeat)
         model = _new_model(config, venv)
         timings = {"rollout": 0.0, "update": 0.0}

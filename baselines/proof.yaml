@@ -6,6 +6,6 @@
 # val entries; the full test split is hours of CPU for MidExplore).
 frames: 61440
 tasks: [MidPlan, MidExplore]
-agents: [blind, scratch, "feature:depth_zbuffer", "feature:normal"]
+agents: [blind, scratch, "feature:depth_zbuffer"]
 seeds: [0]
 run: {eval_every: 10240, eval_episodes: 8, checkpoint_every: 10240, final_split: val}

@@ -155,7 +155,7 @@ def bench_compare(agents: int, seeds: int, repeats: int) -> dict:
     return {"load": statistics.median(load_times), "compare": statistics.median(compare_times)}
 
 
-def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None) -> dict:
+def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None, workers: int = 1) -> dict:
     """Median seconds of evaluating the agent's first seed on the first test building."""
     from .agents import load_agent_file
     from .envs import splits
@@ -167,7 +167,7 @@ def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None) -> dict:
     for _ in range(repeats):
         start = time.perf_counter()
         results = evaluate(agent_file, task, "test", seeds=[first_seed], buildings=[building], bank_dir=bank_dir,
-                           progress=False)
+                           workers=workers, progress=False)
         times.append(time.perf_counter() - start)
         first = results.seeds[0]
         steps = sum(e["length"] for e in results.episodes if e["seed"] == first)

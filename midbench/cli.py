@@ -210,17 +210,18 @@ def features_cards(bank_dir):
     from .features.bank import shipped_bank
 
     directory = bank_dir or shipped_bank()
-    click.echo("| feature | target | score | val error | random projection | beats it |")
-    click.echo("|---|---|---|---|---|---|")
+    click.echo("| feature | score | train error | val error | random projection (val) | kept step | beats it |")
+    click.echo("|---|---|---|---|---|---|---|")
     for name in FEATURES:
         path = directory / f"{name}.json"
         if not path.is_file():
-            click.echo(f"| {name} | (not trained) | | | | |")
+            click.echo(f"| {name} | (not trained) | | | | | |")
             continue
         card = json.loads(path.read_text())
         verdict = "yes" if card["beats_random_projection"] else "NO"
-        click.echo(f"| {name} | {card['target']} | {card['score']} | {card['val_error']:.4f} | "
-                   f"{card['random_projection_val_error']:.4f} | {verdict} |")
+        train = f"{card['train_error']:.4f}" if "train_error" in card else "-"
+        click.echo(f"| {name} | {card['score']} | {train} | {card['val_error']:.4f} | "
+                   f"{card['random_projection_val_error']:.4f} | {card.get('kept_step', '-')} | {verdict} |")
 
 
 @features.command("bench")

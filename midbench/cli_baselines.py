@@ -68,15 +68,16 @@ def sweep(zoo, out, backend, workers, address, dry_run):
 @click.option("--agents", default="scratch,feature:normal", show_default=True)
 @click.option("--frames", type=click.IntRange(1024), default=8192, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)
+@click.option("--epochs", type=click.IntRange(1), default=8, show_default=True, help="PPO epochs per rollout.")
 @click.option("--bank", type=click.Path(file_okay=False))
-def bench_train(task, agents, frames, repeats, bank):
+def bench_train(task, agents, frames, repeats, epochs, bank):
     """Training throughput (env frames per second, learning included, no evaluations): median of repeats,
     with the share of time spent collecting rollouts and in PPO updates."""
     from .baselines.bench import training_throughput
 
     for agent in agents.split(","):
-        result = training_throughput(task, agent.strip(), frames, repeats, bank)
-        click.echo(f"{agent:24s} {task}: {result['frames_per_second']:.0f} frames/s "
+        result = training_throughput(task, agent.strip(), frames, repeats, bank, epochs)
+        click.echo(f"{agent:24s} {task}, {epochs} epochs: {result['frames_per_second']:.0f} frames/s "
                    f"(rollouts {result['rollout_share']:.0%}, updates {result['update_share']:.0%}; "
                    f"median of {repeats} x {frames} frames)")
 

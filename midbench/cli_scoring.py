@@ -225,11 +225,11 @@ def bench_scoring(agents, seeds, repeats, agent_file, task, bank_dir):
     click.echo(f"compare: {agents} agents x 3 tasks x {seeds} seeds (all test episodes, synthetic returns): "
                f"load + check {seconds['load']:.2f} s, statistics {seconds['compare']:.2f} s, "
                f"in all {seconds['load'] + seconds['compare']:.2f} s (median of {repeats})")
-    if agent_file is not None:
-        result = bench_evaluate(agent_file, task, repeats, bank_dir)
+    for workers in (1, 2) if agent_file is not None else ():
+        result = bench_evaluate(agent_file, task, repeats, bank_dir, workers)
         click.echo(f"evaluate {agent_file.name} on {task} {result['building']} ({result['episodes']} episodes, "
-                   f"{result['steps']} steps): {result['seconds']:.1f} s, {result['steps'] / result['seconds']:.0f} "
-                   f"steps/s (median of {repeats})")
+                   f"{result['steps']} steps, workers {workers}): {result['seconds']:.1f} s, "
+                   f"{result['steps'] / result['seconds']:.0f} steps/s (median of {repeats})")
 
 
 COMMANDS = (evaluate, compare, plot, bench_scoring)

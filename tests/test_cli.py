@@ -51,11 +51,11 @@ def test_console_script_is_installed():
 
 def test_features_cards_table(tmp_path):
     card = {"feature": "normal", "target": "dense", "score": "L1", "val_error": 0.2, "random_projection_val_error": 0.3,
-            "beats_random_projection": True}
+            "beats_random_projection": True, "train_error": 0.1, "kept_step": 900}
     (tmp_path / "normal.json").write_text(json.dumps(card))
     result = CliRunner().invoke(main, ["features", "cards", "--bank", str(tmp_path)])
     assert result.exit_code == 0
-    assert "| normal | dense | L1 | 0.2000 | 0.3000 | yes |" in result.output
+    assert "| normal | L1 | 0.1000 | 0.2000 | 0.3000 | 900 | yes |" in result.output
     assert "| depth_zbuffer | (not trained) |" in result.output
 
 

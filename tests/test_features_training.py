@@ -118,3 +118,21 @@ def test_transfer_matrix_on_a_tiny_bank(frames, tmp_path):
     affinity = from_file(path)
     assert affinity.sources == list(FEATURES) and affinity.values.shape == (20, 20)
     assert np.allclose(affinity.values, random_errors[None, :] / np.maximum(errors, 1e-12), rtol=1e-5)
+
+
+def test_balanced_errors_do_not_reward_guessing_the_common_class():
+    from midbench.features.networks import class_weights, error_fn
+
+    y = torch.tensor([0] * 90 + [1] * 10)
+    always_zero = torch.zeros(100, 2)
+    always_zero[:, 0] = 1
+    assert float(error_fn("classes")(always_zero, y)) == pytest.approx(0.5)  # plain error rate: 0.1
+    perfect = torch.nn.functional.one_hot(y, 2).float()
+    assert float(error_fn("classes")(perfect, y)) == 0.0
+    labels = torch.zeros(100, 3)
+    labels[:10, 0] = 1
+    labels[:50, 1] = 1
+    assert float(error_fn("multilabel")(torch.full((100, 3), -5.0), labels)) == pytest.approx(0.5)
+    weights = class_weights("classes", y, 2)
+    assert float(weights[1] / weights[0]) == pytest.approx(9.0)
+    assert class_weights("dense", torch.zeros(3), 1) is None
