@@ -129,11 +129,9 @@ def evaluate_policy(agent: ZooAgent, name: str, task: str, split: str, seed: int
                     buildings: list[str] | None = None, batch: int = 8) -> list[dict]:
     """Episode records of an in-memory zoo agent on frozen episodes (the harness's chunk runner)."""
     runner = ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
-    records = []
-    with torch.random.fork_rng():  # sampling actions here must not move the training's random stream
-        torch.manual_seed(seed)
-        for chunk in plan_chunks(task, split, [seed], buildings, episodes_per_building):
-            records += runner.run(chunk)
+    records = []  # the agent samples with its own generator: training's random stream does not move
+    for chunk in plan_chunks(task, split, [seed], buildings, episodes_per_building):
+        records += runner.run(chunk)
     return records
 
 

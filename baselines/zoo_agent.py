@@ -4,15 +4,19 @@ evaluate``, the periodic test evaluations of training, and ``examples/zoo_agent.
 The agent does what the training env did, in the same order: blind zeros the frame, encoding
 agents encode the frames of all slots in one batch, then the last 4 observations are stacked
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
-Actions are sampled from the policy (``deterministic=False``, as in training) unless asked otherwise.
+Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
+otherwise, with the agent's own random generator, reseeded at the start of every batch of episodes
+from those episodes' first frames: an evaluation gives the same episodes in one process or many.
 """
 
 from __future__ import annotations
 
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from .agents import FrameEncoder, parse_agent
 from .vec import FrameStacker
@@ -24,8 +28,16 @@ class ZooAgent:
         self.deterministic = deterministic
         self.stacker = FrameStacker()
         self.rng = np.random.default_rng(0)
+        self.generator = torch.Generator()
+
+    def _reseed(self, observations: dict) -> None:
+        seed = zlib.crc32(np.ascontiguousarray(observations["rgb"]).tobytes())
+        self.generator.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
 
     def act_batch(self, observations: dict, episode_starts: np.ndarray):
+        if np.all(episode_starts):
+            self._reseed(observations)
         if self.spec.kind == "random_actions":
             return self.rng.integers(3, size=len(episode_starts))
         observations = dict(observations)
@@ -34,8 +46,13 @@ class ZooAgent:
         elif self.encoder is not None:
             observations["features"] = self.encoder(observations.pop("rgb"))
         stacked = self.stacker(observations, episode_starts)
-        actions, _ = self.model.predict(stacked, deterministic=self.deterministic)
-        return actions
+        policy = self.model.policy
+        with torch.no_grad():
+            tensors, _ = policy.obs_to_tensor(stacked)
+            probabilities = policy.get_distribution(tensors).distribution.probs
+        if self.deterministic:
+            return probabilities.argmax(1).numpy()
+        return torch.multinomial(probabilities, 1, generator=self.generator)[:, 0].numpy()
 
 
 class RunAgentSource:

@@ -236,3 +236,7 @@ def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch)
     assert result.exit_code == 0, result.output
     assert load(out, allow_partial=True).agent == "pixels"
     assert results_path.is_file()
+    again = tmp_path / "again.json"
+    CliRunner().invoke(main, ["evaluate", str(example), "--task", "MidNav", "--split", "val", "--seeds", "1",
+                              "--episodes", "1", "--out", str(again)])
+    assert load(again, allow_partial=True).episodes == load(out, allow_partial=True).episodes  # sampling is seeded

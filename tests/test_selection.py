@@ -116,7 +116,6 @@ def test_bad_affinity_files(tmp_path, content, message):
 
 @pytest.mark.parametrize("args,message", [
     (["--k", "0"], "allowed: an integer of at least 1"),
-    (["--k", "2", "--affinity", "midbench"], "has not been measured yet"),
     (["--k", "2", "--affinity", "/no/such.tsv"], "does not exist"),
 ])
 def test_bad_cli_arguments(args, message):
@@ -131,3 +130,10 @@ def test_bad_multi_source_file(tmp_path):
     assert result.exit_code == 2 and "telepathy" in result.output
     with pytest.raises(ValueError, match="at least 1"):
         select([], [], [], 0)
+
+
+def test_select_on_the_shipped_midbench_matrix():
+    result = CliRunner().invoke(main, ["select-features", "--k", "2", "--affinity", "midbench", "--json"])
+    assert result.exit_code == 0, result.output
+    chosen = json.loads(result.output)
+    assert 1 <= len(chosen["features"]) <= 2 and chosen["affinity"] == "midbench_transfer.tsv"
