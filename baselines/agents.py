@@ -23,6 +23,7 @@ import torch
 from torch.nn import functional
 
 from midbench.features import FEATURES, check_feature
+from midbench.features.bank import encode_frames
 
 FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 RANDOM_PROJECTION_SEED = 10_000
@@ -107,13 +108,9 @@ class FrameEncoder:
         else:
             raise ValueError(f"agent {spec.name!r} does not encode frames")
 
-    @torch.no_grad()
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
         if self.spec.kind == "features":
             return self.bank.encode(rgb)
         if self.spec.kind == "pixels":
             return pixels(rgb)
-        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2)
-        if x.shape[-1] != 64:
-            x = functional.interpolate(x.float(), size=(64, 64), mode="area")
-        return self.encoder(x).numpy()
+        return encode_frames([self.encoder], rgb)

@@ -37,7 +37,7 @@ from midbench.results import Results, save
 from .agents import FrameEncoder, parse_agent
 from .zoo_agent import RunAgentSource, ZooAgent
 
-TASKS = ("MidNav", "MidExplore", "MidPlan")
+TASKS = splits.TASKS
 
 
 @dataclass
@@ -196,8 +196,6 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
     model = _load_model(checkpoint, venv) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
-    if not resumed:
-        curves.rows = []
     agent = ZooAgent(model, spec, encoder)
 
     class Progress(BaseCallback):

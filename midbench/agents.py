@@ -36,6 +36,7 @@ from pathlib import Path
 from types import ModuleType
 
 from midbench.features import check_feature
+from midbench.results import MAX_AGENT_NAME, valid_agent_name
 
 
 class AgentError(RuntimeError):
@@ -105,8 +106,8 @@ def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int]
     if hasattr(module, "make_agent") and not callable(module.make_agent):
         raise AgentError(f"{path}: make_agent must be a function of the seed")
     name = getattr(module, "NAME", path.stem)
-    if not isinstance(name, str) or not name or len(name) > 80 or not name.isprintable():
-        raise AgentError(f"{path}: NAME must be 1 to 80 printable characters, not {name!r}")
+    if not valid_agent_name(name):
+        raise AgentError(f"{path}: NAME must be 1 to {MAX_AGENT_NAME} printable characters, not {name!r}")
     seeds = getattr(module, "SEEDS", [0])
     if (not isinstance(seeds, (list, tuple)) or not seeds or len(set(seeds)) != len(seeds)
             or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):

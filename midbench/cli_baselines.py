@@ -6,9 +6,11 @@ from pathlib import Path
 
 import click
 
+from .cli_scoring import TASK_CHOICE
+
 
 @click.command()
-@click.option("--task", type=click.Choice(["MidNav", "MidExplore", "MidPlan"]), required=True)
+@click.option("--task", type=TASK_CHOICE, required=True)
 @click.option("--agent", required=True, help="scratch, blind, random_projection, pixels, random_actions, "
                                              "feature:<name>, max_coverage:k<k>, random_set:k<k>:s<seed>.")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -64,7 +66,7 @@ def sweep(zoo, out, backend, workers, address, dry_run):
 
 
 @click.command("bench-train")
-@click.option("--task", type=click.Choice(["MidNav", "MidExplore", "MidPlan"]), default="MidPlan", show_default=True)
+@click.option("--task", type=TASK_CHOICE, default="MidPlan", show_default=True)
 @click.option("--agents", default="scratch,feature:normal", show_default=True)
 @click.option("--frames", type=click.IntRange(1024), default=8192, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
-TASK_CHOICE = click.Choice(["MidNav", "MidExplore", "MidPlan"])
+from . import ENV_IDS
+
+TASK_CHOICE = click.Choice([env_id.removesuffix("-v0") for env_id in ENV_IDS])  # without importing the envs
 
 
 def _seeds(text: str | None) -> list[int] | None:
@@ -220,7 +222,11 @@ def bench_scoring(agents, seeds, repeats, agent_file, task, bank_dir):
     """Time `compare` over synthetic results (AGENTS x 3 tasks x SEEDS on the full test split) and,
     with --agent-file, one agent's evaluation of a test building. Medians of repeats."""
     from .bench import bench_compare, bench_evaluate
+    from .scoring import null_rejection_rates
 
+    rates = null_rejection_rates()
+    click.echo("null simulation (5 vs 5 seeds, 20 episodes each, intra-seed correlation 0.5, 300 repetitions, "
+               "one-sided 5 %): false-positive rate " + ", ".join(f"{t} {r:.2f}" for t, r in rates.items()))
     seconds = bench_compare(agents, seeds, repeats)
     click.echo(f"compare: {agents} agents x 3 tasks x {seeds} seeds (all test episodes, synthetic returns): "
                f"load + check {seconds['load']:.2f} s, statistics {seconds['compare']:.2f} s, "

@@ -13,7 +13,6 @@ an exception, or an action outside the action space stops the evaluation with an
 
 from __future__ import annotations
 
-import os
 import signal
 import threading
 import time
@@ -108,12 +107,16 @@ class ChunkRunner:
         self.agents = {}
 
     def _env(self, building: str):
-        env = gym.make(f"{self.task}-v0", split=self.split, building=building,
-                       render_mode="rgb_array" if self.render else None)
-        if self.bank is not None:
-            from .features.wrapper import FeatureObservation
-            env = FeatureObservation(env, self.bank)
-        return env
+        return gym.make(f"{self.task}-v0", split=self.split, building=building,
+                        render_mode="rgb_array" if self.render else None)
+
+    def _seen(self, observations: dict) -> dict:
+        """What the agent is given: for agents with FEATURES, ``rgb`` replaced by ``features``,
+        the frames of all slots encoded in one batched call."""
+        if self.bank is None:
+            return observations
+        rest = {k: v for k, v in observations.items() if k != "rgb"}
+        return {"features": self.bank.encode(observations["rgb"]), **rest}
 
     def _agent(self, seed: int):
         if seed not in self.agents:
@@ -144,7 +147,7 @@ class ChunkRunner:
                 index, _, record, _ = state[k]
                 if index is None:
                     continue
-                self._check_action(envs[k], action, record, chunk)
+                self._check_action(envs[k], action, record)
                 observation, reward, terminated, truncated, info = envs[k].step(int(action))
                 record["return"] += float(reward)
                 record["length"] += 1
@@ -168,8 +171,9 @@ class ChunkRunner:
     def _actions(self, agent, batched: bool, state: list, chunk: Chunk) -> list:
         if not batched:
             _, observation, record, _ = state[0]
-            return [self._timed(lambda: agent.act(observation), "act(observation)", record, 1)]
-        observations = {key: np.stack([s[1][key] for s in state]) for key in state[0][1]}
+            seen = {k: v[0] for k, v in self._seen({k: v[None] for k, v in observation.items()}).items()}
+            return [self._timed(lambda: agent.act(seen), "act(observation)", record, 1)]
+        observations = self._seen({key: np.stack([s[1][key] for s in state]) for key in state[0][1]})
         starts = np.array([s[3] for s in state])
         record = next(s[2] for s in state if s[0] is not None)
         actions = self._timed(lambda: agent.act_batch(observations, starts), "act_batch(observations, episode_starts)",
@@ -193,7 +197,7 @@ class ChunkRunner:
                              f"({self.step_limit:g} s per observation) in episode {_episode(record)}")
         return result
 
-    def _check_action(self, env, action, record: dict, chunk: Chunk) -> None:
+    def _check_action(self, env, action, record: dict) -> None:
         if not env.action_space.contains(action):
             raise AgentError(f"{self.file.path}: action {action!r} in episode {_episode(record)} (step "
                              f"{record['length']}) is outside the action space {env.action_space}; "
@@ -270,9 +274,6 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
     episodes = [record for chunk in chunks for record in done[chunk]]
     return Results(task, split, agent_file.name, episodes, seeds)
 
-
-def default_workers() -> int:
-    return max(1, min(4, (os.cpu_count() or 1)))
 
 
 def episode_pictures(agent_path, task: str, split: str, episodes: int, seed: int | None = None,

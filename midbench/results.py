@@ -151,10 +151,15 @@ def load(path: str | Path, allow_partial: bool = False) -> Results:
 
 
 _EPISODE_KEYS = EPISODE_FIELDS.keys()
-_EXACT_TYPES = {name: frozenset(_allowed) for name, _allowed in (
-    ("seed", (int,)), ("building", (str,)), ("episode_id", (str,)), ("return", (float, int)),
-    ("success", (bool, type(None))), ("spl", (float, int, type(None))), ("coverage_m2", (float, int, type(None))),
-    ("length", (int,)), ("collisions", (int,)))}
+
+
+def _kinds(kinds) -> tuple:
+    return kinds if isinstance(kinds, tuple) else (kinds,)
+
+
+# EPISODE_FIELDS as exact types (bool is not an int here), ints accepted for floats (JSON may write 3.0 as 3)
+_EXACT_TYPES = {name: frozenset(_kinds(kinds) + ((int,) if float in _kinds(kinds) else ()))
+                for name, kinds in EPISODE_FIELDS.items()}
 
 
 def _plain_episode(episode) -> bool:
@@ -172,7 +177,7 @@ def _check_fields(record: dict, fields: dict, where: str) -> None:
         raise ResultsError(f"{where} has fields this schema does not know: {unknown}")
     for name, kinds in fields.items():
         value = record[name]
-        kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+        kinds = _kinds(kinds)
         if float in kinds and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if isinstance(value, bool) and bool not in kinds:
@@ -201,8 +206,13 @@ def _check_benchmark(document: dict, source: str) -> None:
                            "(its split hash differs from this MidBench's frozen split)")
 
 
+def valid_agent_name(name) -> bool:
+    """1 to MAX_AGENT_NAME printable characters: what results files, agent files and the board take."""
+    return isinstance(name, str) and 0 < len(name) <= MAX_AGENT_NAME and name.isprintable()
+
+
 def _check_agent_name(name: str, source: str) -> None:
-    if not name or len(name) > MAX_AGENT_NAME or not name.isprintable():
+    if not valid_agent_name(name):
         raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters")
 
 

@@ -178,3 +178,22 @@ def stratified_bootstrap_iqm(scores_per_task: list[np.ndarray], reps: int = 2000
     boot = stats.trim_mean(np.concatenate(samples, axis=1), 0.25, axis=1)
     low, high = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2])
     return Interval(iqm(np.concatenate([np.ravel(s) for s in scores_per_task])), float(low), float(high))
+
+
+# --- null simulation ------------------------------------------------------------------------------
+def null_rejection_rates(reps: int = 300, seeds: int = 5, episodes: int = 20, correlation: float = 0.5,
+                         alpha: float = 0.05, seed: int = 11) -> dict[str, float]:
+    """How often each test rejects a true null (two identical agents, one-sided at ``alpha``) when
+    episodes of a seed share a random seed effect with intra-seed correlation ``correlation``."""
+    rng = np.random.default_rng(seed)
+    rejections = {test: 0 for test in TESTS}
+
+    def agent():
+        effects = rng.normal(0, math.sqrt(correlation), seeds)
+        return {s: effects[s] + rng.normal(0, math.sqrt(1 - correlation), episodes) for s in range(seeds)}
+
+    for _ in range(reps):
+        x, y = agent(), agent()
+        for test in TESTS:
+            rejections[test] += compare_agents(x, y, test) <= alpha
+    return {test: count / reps for test, count in rejections.items()}

@@ -165,7 +165,7 @@ def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
 def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_and_token):
     store, token = store_and_token
     server = Server(tmp_path / "board.sqlite")
-    bodies = [_body("MidExplore", f"agent_{k:02d}", seeds=(0, 1), mean=5 + k, rng_seed=k) for k in range(40)]
+    bodies = [_body("MidExplore", f"agent_{k:02d}", seeds=(0, 1), mean=5 + k, rng_seed=k) for k in range(60)]
     acknowledged = []
 
     def send(body):
@@ -183,7 +183,7 @@ def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_
         server.kill()
         for f in futures:
             f.result()
-    assert len(acknowledged) >= 3
+    assert 3 <= len(acknowledged) < len(bodies)  # the kill came while submissions were still arriving
     with sqlite3.connect(tmp_path / "board.sqlite") as connection:
         assert connection.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         documents = [row[0] for row in connection.execute("SELECT document FROM submissions")]

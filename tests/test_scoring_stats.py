@@ -69,21 +69,8 @@ def test_datta_satten_with_one_observation_per_cluster_is_the_wilcoxon_rank_sum(
     assert z == pytest.approx(wilcoxon_z, rel=0.01)
 
 
-def _null_rejection_rates(reps=300, seeds=5, episodes=20, correlation=0.5, alpha=0.05):
-    rng = np.random.default_rng(11)
-    rejections = {test: 0 for test in scoring.TESTS}
-    for _ in range(reps):
-        def agent():
-            effects = rng.normal(0, math.sqrt(correlation), seeds)
-            return {s: effects[s] + rng.normal(0, math.sqrt(1 - correlation), episodes) for s in range(seeds)}
-        x, y = agent(), agent()
-        for test in scoring.TESTS:
-            rejections[test] += scoring.compare_agents(x, y, test) <= alpha
-    return {test: count / reps for test, count in rejections.items()}
-
-
 def test_null_simulation_seed_aware_tests_hold_alpha_and_the_pooled_test_does_not():
-    rates = _null_rejection_rates()
+    rates = scoring.null_rejection_rates(reps=300, seeds=5, episodes=20, correlation=0.5)
     assert rates["seeds"] <= 0.08
     assert rates["datta-satten"] <= 0.12
     assert rates["pooled"] >= 0.25  # one-sided at 5 %: the pooled test rejects a true null far too often

@@ -48,10 +48,16 @@ class FeatureBank:
     def channels(self) -> int:
         return FEATURE_SHAPE[0] * len(self.names)
 
-    @torch.no_grad()
     def encode(self, rgb: np.ndarray) -> np.ndarray:
         """Frames (n, H, W, 3) uint8 -> features (n, 8 x features, 16, 16) float32."""
-        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float()
-        if x.shape[-1] != INPUT_SIZE or x.shape[-2] != INPUT_SIZE:
-            x = functional.interpolate(x, size=(INPUT_SIZE, INPUT_SIZE), mode="area")
-        return torch.cat([encoder(x) for encoder in self.encoders], 1).numpy()
+        return encode_frames(self.encoders, rgb)
+
+
+@torch.no_grad()
+def encode_frames(encoders: list[Encoder], rgb: np.ndarray) -> np.ndarray:
+    """Frames (n, H, W, 3) uint8, resized to the encoders' 64 x 64 when needed, through each
+    frozen encoder; the maps concatenated: (n, 8 x encoders, 16, 16) float32."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float()
+    if x.shape[-1] != INPUT_SIZE or x.shape[-2] != INPUT_SIZE:
+        x = functional.interpolate(x, size=(INPUT_SIZE, INPUT_SIZE), mode="area")
+    return torch.cat([encoder(x) for encoder in encoders], 1).numpy()
