@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
+from midbench import precision as numerics
 from midbench.features import FEATURES, check_feature
 from midbench.features.bank import encode_frames
 
@@ -87,21 +88,23 @@ def pixels(rgb: np.ndarray) -> np.ndarray:
 
 class FrameEncoder:
     """Frames -> the policy's ``features`` for the agents that encode: a bank of frozen features,
-    a random projection, or pixels. One batched call per step for all envs."""
+    a random projection, or pixels. One batched call per step for all envs; the frozen encoders run
+    in the run's precision (:mod:`midbench.precision`) on its device."""
 
-    def __init__(self, spec: AgentSpec, seed: int, bank_dir=None):
-        self.spec = spec
+    def __init__(self, spec: AgentSpec, seed: int, bank_dir=None, precision: str = "fp32", device: str = "cpu"):
+        self.spec, self.precision, self.device = spec, precision, device
         self.random_projection_seed = None
         if spec.kind == "features":
             from midbench.features.bank import FeatureBank
 
-            self.bank = FeatureBank(list(spec.features), bank_dir)
-            self.channels = self.bank.channels
+            self.encoders = FeatureBank(list(spec.features), bank_dir, precision, device).encoders
+            self.channels = 8 * len(self.encoders)
         elif spec.kind == "random_projection":
             from midbench.features.networks import random_projection
 
             self.random_projection_seed = RANDOM_PROJECTION_SEED + seed
-            self.encoder = random_projection(self.random_projection_seed)
+            encoder = numerics.prepare(random_projection(self.random_projection_seed).to(device), precision)
+            self.encoders = [numerics.frozen(encoder, precision)]
             self.channels = 8
         elif spec.kind == "pixels":
             self.channels = 8
@@ -109,8 +112,6 @@ class FrameEncoder:
             raise ValueError(f"agent {spec.name!r} does not encode frames")
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
-        if self.spec.kind == "features":
-            return self.bank.encode(rgb)
         if self.spec.kind == "pixels":
             return pixels(rgb)
-        return encode_frames([self.encoder], rgb)
+        return encode_frames(self.encoders, rgb, self.precision, self.device)

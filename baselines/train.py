@@ -3,7 +3,8 @@
 Every hyperparameter is in :class:`PPOConfig` (paper values where the paper gives them) and
 :class:`RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>/`` holds
 
-- ``config.json``: the run's configuration, versions, the features and the random-projection seed;
+- ``config.json``: the run's configuration, versions, the features, the random-projection seed,
+  and ``compute``: the precision and device the run resolved to and the hardware it saw;
 - ``model.zip``: the latest checkpoint (written atomically every ``checkpoint_every`` frames and at
   the end); a killed run resumes from it;
 - ``curves.csv``: ``frames,split,mean_return,episodes``: the mean return of the training
@@ -31,10 +32,12 @@ from midbench.envs import splits
 from tqdm import tqdm
 
 import midbench
+from midbench import precision as numerics
 from midbench.evaluate import ChunkRunner, plan_chunks
 from midbench.results import Results, save
 
 from .agents import FrameEncoder, parse_agent
+from .ppo import MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
 
 TASKS = splits.TASKS
@@ -68,7 +71,14 @@ class RunConfig:
     final_episodes: int | None = None  # per building; None: every frozen episode
     bank: str | None = None  # feature bank directory; None: the shipped bank
     affinity: str = "auto"  # for max_coverage agents
+    precision: str = numerics.DEFAULT_PRECISION  # auto, fp32 or bf16 (midbench.precision)
+    device: str = numerics.DEFAULT_DEVICE  # auto, cpu or cuda
     ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def compute(self) -> tuple[str, str]:
+        """The (precision, device) this run resolves to on this machine."""
+        device = numerics.resolve_device(self.device)
+        return numerics.resolve_precision(self.precision, device), device
 
     def check(self) -> None:
         if self.task not in TASKS:
@@ -78,6 +88,7 @@ class RunConfig:
         if self.final_split not in ("val", "test"):
             raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: val, test")
         parse_agent(self.agent, self.affinity)
+        self.compute()
 
 
 def run_directory(out: str | Path, task: str, agent: str, seed: int) -> Path:
@@ -85,8 +96,10 @@ def run_directory(out: str | Path, task: str, agent: str, seed: int) -> Path:
 
 
 def _config_document(config: RunConfig, spec, encoder) -> dict:
+    precision, device = config.compute()
     return {**asdict(config), "features": list(spec.features),
             "random_projection_seed": getattr(encoder, "random_projection_seed", None),
+            "compute": {"precision": precision, "device": device, "hardware": numerics.hardware()},
             "versions": {"midbench": midbench.__version__, "benchmark": splits.benchmark_version(),
                          "torch": torch.__version__, "python": platform.python_version()}}
 
@@ -95,9 +108,16 @@ def _check_same_run(path: Path, document: dict) -> None:
     stored = json.loads(path.read_text())
     keys = ("task", "agent", "seed", "frames", "ppo", "features", "final_split", "final_episodes")
     different = [k for k in keys if stored.get(k) != document.get(k)]
+    if run_precision(stored) != document["compute"]["precision"]:
+        different.append(f"precision: {run_precision(stored)} there, {document['compute']['precision']} now")
     if different:
         raise ValueError(f"{path} belongs to another run (it differs in {different}); "
                          "use another --out or remove that run directory")
+
+
+def run_precision(config_document: dict) -> str:
+    """The precision a run directory's config.json trained in (runs of MidBench 1.0 trained in fp32)."""
+    return config_document.get("compute", {}).get("precision", "fp32")
 
 
 class Curves:
@@ -125,12 +145,16 @@ class Curves:
         os.replace(temporary, self.path)
 
 
-def evaluate_policy(agent: ZooAgent, name: str, task: str, split: str, seed: int, episodes_per_building: int | None,
-                    buildings: list[str] | None = None, batch: int = 8) -> list[dict]:
-    """Episode records of an in-memory zoo agent on frozen episodes (the harness's chunk runner)."""
-    runner = ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
+def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = 8) -> ChunkRunner:
+    """The harness's chunk runner for an in-memory zoo agent (keep it to reuse its envs; close it)."""
+    return ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
+
+
+def evaluate_policy(runner: ChunkRunner, seed: int, episodes_per_building: int | None,
+                    buildings: list[str] | None = None) -> list[dict]:
+    """Episode records of the runner's agent on frozen episodes of its split."""
     records = []  # the agent samples with its own generator: training's random stream does not move
-    for chunk in plan_chunks(task, split, [seed], buildings, episodes_per_building):
+    for chunk in plan_chunks(runner.task, runner.split, [seed], buildings, episodes_per_building):
         records += runner.run(chunk)
     return records
 
@@ -147,7 +171,8 @@ def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path
     run_dir = run_directory(out, config.task, config.agent, config.seed)
     results_path = run_dir / f"results_{config.final_split}.json"
     spec = parse_agent(config.agent, config.affinity)
-    encoder = FrameEncoder(spec, config.seed, config.bank) if spec.encodes else None
+    precision, device = config.compute()
+    encoder = FrameEncoder(spec, config.seed, config.bank, precision, device) if spec.encodes else None
     document = _config_document(config, spec, encoder)
     config_path = run_dir / "config.json"
     if config_path.is_file():
@@ -158,29 +183,32 @@ def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path
     config_path.write_text(json.dumps(document, indent=1) + "\n")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress)
-    records = evaluate_policy(agent, config.agent, config.task, config.final_split, config.seed,
-                              config.final_episodes)
+    runner = policy_runner(agent, config.agent, config.task, config.final_split)
+    try:
+        records = evaluate_policy(runner, config.seed, config.final_episodes)
+    finally:
+        runner.close()
     return save(Results(config.task, config.final_split, config.agent, records, [config.seed]), results_path)
 
 
 def _new_model(config: RunConfig, venv):
-    from stable_baselines3 import PPO
-
-    from .networks import MidBenchExtractor
+    from .networks import MidBenchExtractor, MidBenchPolicy
 
     p = config.ppo
-    return PPO("MultiInputPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+    precision, device = config.compute()
+    return MidBenchPPO(MidBenchPolicy, venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
                n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
                ent_coef=p.ent_coef, vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, seed=config.seed,
-               device="cpu", verbose=0,
-               policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": []})
+               device=device, verbose=0,
+               policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": [],
+                              "features_extractor_kwargs": {"precision": precision},
+                              # the fast path also takes torch's fused Adam (one kernel for all tensors)
+                              "optimizer_kwargs": {"eps": 1e-5, "fused": True} if precision == "bf16" else None})
 
 
-def _load_model(path: Path, venv):
-    from stable_baselines3 import PPO
-
+def _load_model(path: Path, venv, device: str):
     try:
-        return PPO.load(path, env=venv, device="cpu")
+        return MidBenchPPO.load(path, env=venv, device=device)
     except Exception as error:
         raise ValueError(f"checkpoint {path} cannot be resumed (corrupt, or made for another agent or task): "
                          f"{type(error).__name__}: {error}") from None
@@ -191,12 +219,14 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
 
     from .vec import make_training_env
 
-    venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed)
+    venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed,
+                             channels_last_images=config.compute()[0] == "bf16")
     checkpoint = run_dir / "model.zip"
-    model = _load_model(checkpoint, venv) if checkpoint.is_file() else _new_model(config, venv)
+    model = _load_model(checkpoint, venv, config.compute()[1]) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
     agent = ZooAgent(model, spec, encoder)
+    test_runner = policy_runner(agent, config.agent, config.task, "test")  # its envs serve every test-curve point
 
     class Progress(BaseCallback):
         def _on_training_start(self):
@@ -223,7 +253,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
             self.last_eval = self.num_timesteps
             curves.add(self.num_timesteps, "train", self.train_returns)
             self.train_returns = []
-            records = evaluate_policy(agent, config.agent, config.task, "test", config.seed, config.eval_episodes,
+            records = evaluate_policy(test_runner, config.seed, config.eval_episodes,
                                       buildings=splits.buildings(config.task, "test")[:1])
             curves.add(self.num_timesteps, "test", [r["return"] for r in records])
             self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
@@ -239,6 +269,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
     _save_model(model, checkpoint)
     curves.write()
     venv.close()
+    test_runner.close()
     return agent
 
 

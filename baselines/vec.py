@@ -8,7 +8,9 @@ README's speed table), each under ``Monitor`` (episode returns); then
 - encoding agents: the frame replaced by ``features``, one batched call of the frozen encoder for
   all envs a step, terminal observations included (:class:`VecEncodeFrames`);
 - all: the last :data:`FRAME_STACK` observations stacked (``VecFrameStack``), after encoding, so
-  each frame is encoded once.
+  each frame is encoded once;
+- bf16 (``channels_last_images``): images stay height x width x channels for the policy
+  (``VecTransposeImage(skip=True)``: SB3 would otherwise transpose them, see ``networks.py``).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage
 
 from .agents import AgentSpec
 
@@ -77,7 +79,8 @@ class VecBlind(VecEnvWrapper):
         return self._blind(observations), rewards, dones, infos
 
 
-def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train"):
+def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train",
+                      channels_last_images: bool = False):
     def make(rank: int):
         def thunk():
             env = Monitor(gym.make(f"{task}-v0", split=split))
@@ -91,7 +94,8 @@ def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: in
         venv = VecBlind(venv)
     elif spec.encodes:
         venv = VecEncodeFrames(venv, encoder)
-    return VecFrameStack(venv, FRAME_STACK, channels_order={k: STACK_ORDER[k] for k in venv.observation_space.spaces})
+    venv = VecFrameStack(venv, FRAME_STACK, channels_order={k: STACK_ORDER[k] for k in venv.observation_space.spaces})
+    return VecTransposeImage(venv, skip=True) if channels_last_images else venv
 
 
 class FrameStacker:

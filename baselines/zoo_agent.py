@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from midbench import precision as numerics
+
 from .agents import FrameEncoder, parse_agent
 from .vec import FrameStacker
 
@@ -51,8 +53,8 @@ class ZooAgent:
             tensors, _ = policy.obs_to_tensor(stacked)
             probabilities = policy.get_distribution(tensors).distribution.probs
         if self.deterministic:
-            return probabilities.argmax(1).numpy()
-        return torch.multinomial(probabilities, 1, generator=self.generator)[:, 0].numpy()
+            return probabilities.argmax(1).cpu().numpy()
+        return torch.multinomial(probabilities.cpu(), 1, generator=self.generator)[:, 0].numpy()
 
 
 class RunAgentSource:
@@ -69,9 +71,11 @@ class RunAgentSource:
         return function()
 
 
-def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None) -> ZooAgent:
-    """The agent of a finished (or checkpointed) run directory of ``midbench train``."""
-    from stable_baselines3 import PPO
+def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, device: str = "cpu") -> ZooAgent:
+    """The agent of a finished (or checkpointed) run directory of ``midbench train``, in the precision
+    it trained in, on ``device``."""
+    from .ppo import MidBenchPPO
+    from .train import run_precision
 
     run_dir = Path(run_dir)
     config_path = run_dir / "config.json"
@@ -88,8 +92,10 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None) ->
     if not checkpoint.is_file():
         raise ValueError(f"{run_dir} has no trained model (model.zip); finish or resume its training first")
     try:
-        model = PPO.load(checkpoint, device="cpu")
+        model = MidBenchPPO.load(checkpoint, device=device)
     except Exception as error:
         raise ValueError(f"{checkpoint} is not a readable stable-baselines3 PPO model: {error}") from None
-    encoder = FrameEncoder(spec, config["seed"], bank_dir or config.get("bank")) if spec.encodes else None
+    encoder = (FrameEncoder(spec, config["seed"], bank_dir or config.get("bank"), run_precision(config), device)
+               if spec.encodes else None)
+    numerics.frozen(model.policy.features_extractor, run_precision(config))  # evaluation only: weights fixed
     return ZooAgent(model, spec, encoder, deterministic)

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from .cli_scoring import TASK_CHOICE
+from .precision import DEFAULT_DEVICE, DEFAULT_PRECISION, DEVICES, PRECISIONS
 
 
 @click.command()
@@ -26,14 +27,19 @@ from .cli_scoring import TASK_CHOICE
 @click.option("--bank", type=click.Path(file_okay=False), help="Feature bank directory (default: the shipped bank).")
 @click.option("--n-envs", type=click.IntRange(1), default=8, show_default=True)
 @click.option("--epochs", type=click.IntRange(1), default=8, show_default=True, help="PPO epochs per rollout.")
+@click.option("--precision", type=click.Choice(PRECISIONS), default=DEFAULT_PRECISION, show_default=True,
+              help="bf16: towers and frozen encoders under bf16 autocast (fp32 weights and heads); auto: bf16 on "
+                   "CUDA or a CPU with bf16 matrix units, else fp32.")
+@click.option("--device", type=click.Choice(DEVICES), default=DEFAULT_DEVICE, show_default=True)
 def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank, n_envs,
-          epochs):
+          epochs, precision, device):
     """Train one zoo agent with PPO; write its run directory (resumes a stopped run)."""
     from .baselines.train import PPOConfig, RunConfig, train_run
 
     config = RunConfig(task=task, agent=agent, seed=seed, frames=frames, eval_every=eval_every,
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
-                       final_episodes=final_episodes, bank=bank, ppo=PPOConfig(n_envs=n_envs, n_epochs=epochs))
+                       final_episodes=final_episodes, bank=bank, precision=precision, device=device,
+                       ppo=PPOConfig(n_envs=n_envs, n_epochs=epochs))
     try:
         results = train_run(config, out)
     except ValueError as error:
@@ -72,16 +78,34 @@ def sweep(zoo, out, backend, workers, address, dry_run):
 @click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)
 @click.option("--epochs", type=click.IntRange(1), default=8, show_default=True, help="PPO epochs per rollout.")
 @click.option("--bank", type=click.Path(file_okay=False))
-def bench_train(task, agents, frames, repeats, epochs, bank):
-    """Training throughput (env frames per second, learning included, no evaluations): median of repeats,
-    with the share of time spent collecting rollouts and in PPO updates."""
+@click.option("--precisions", default="fp32,bf16", show_default=True,
+              help="Precisions to measure side by side (fp32, bf16, auto); the first is the reference of the speed-up.")
+@click.option("--threads", type=click.IntRange(1), default=1, show_default=True, help="torch threads.")
+def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads):
+    """Training throughput (env frames per second, learning included, no evaluations) in each precision:
+    median of repeats, the share of time in rollouts and in PPO updates, and the updates and env steps
+    against the same work done standalone."""
+    import torch
+
     from .baselines.bench import training_throughput
 
+    torch.set_num_threads(threads)
+    names = [p.strip() for p in precisions.split(",")]
+    bad = [p for p in names if p not in PRECISIONS]
+    if bad:
+        raise click.BadParameter(f"{bad} are not precisions; allowed: {', '.join(PRECISIONS)}", param_hint="--precisions")
+    click.echo(f"{task}, {epochs} epochs, median of {repeats} x {frames} frames, {threads} torch thread(s)")
     for agent in agents.split(","):
-        result = training_throughput(task, agent.strip(), frames, repeats, bank, epochs)
-        click.echo(f"{agent:24s} {task}, {epochs} epochs: {result['frames_per_second']:.0f} frames/s "
-                   f"(rollouts {result['rollout_share']:.0%}, updates {result['update_share']:.0%}; "
-                   f"median of {repeats} x {frames} frames)")
+        reference = None
+        for precision in names:
+            r = training_throughput(task, agent.strip(), frames, repeats, bank, epochs, precision)
+            reference = reference or r["frames_per_second"]
+            click.echo(f"{agent.strip():24s} {r['precision']}: {r['frames_per_second']:5.0f} frames/s "
+                       f"({r['frames_per_second'] / reference:.2f}x)  rollouts {r['rollout_share']:.0%}, "
+                       f"updates {r['update_share']:.0%} | updates {r['update_samples_per_second']:.0f} samples/s "
+                       f"vs {r['standalone_update_samples_per_second']:.0f} standalone | env steps "
+                       f"{r['env_frames_per_second']:.0f} frames/s vs {r['standalone_env_frames_per_second']:.0f} "
+                       "standalone")
 
 
 COMMANDS = (train, sweep, bench_train)

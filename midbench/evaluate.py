@@ -89,7 +89,9 @@ class _Timer:
 
 
 class ChunkRunner:
-    """Runs the chunks of one agent file in this process (one loaded agent per seed, one bank)."""
+    """Runs the chunks of one agent file in this process (one loaded agent per seed, one bank). The
+    slots' envs are made once per building and kept while chunks of that building follow (a new
+    building closes them): :meth:`close` closes the last ones."""
 
     def __init__(self, agent_file: AgentFile, task: str, split: str, batch: int, step_limit: float, bank_dir=None,
                  render: bool = False):
@@ -105,6 +107,7 @@ class ChunkRunner:
             except ValueError as error:
                 raise AgentError(f"{agent_file.path}: FEATURES {agent_file.features}: {error}") from None
         self.agents = {}
+        self._building, self._envs = None, []
 
     def _env(self, building: str):
         return gym.make(f"{self.task}-v0", split=self.split, building=building,
@@ -123,16 +126,24 @@ class ChunkRunner:
             self.agents[seed] = self.file.make(seed)
         return self.agents[seed]
 
+    def _slot_envs(self, building: str, count: int) -> list:
+        if building != self._building:
+            self.close()
+            self._building = building
+        while len(self._envs) < count:
+            self._envs.append(self._env(building))
+        return self._envs[:count]
+
+    def close(self) -> None:
+        for env in self._envs:
+            env.close()
+        self._building, self._envs = None, []
+
     def run(self, chunk: Chunk) -> list[dict]:
         agent = self._agent(chunk.seed)
         batched = callable(getattr(agent, "act_batch", None))
         slots = min(self.batch, len(chunk.indices)) if batched else 1
-        envs = [self._env(chunk.building) for _ in range(slots)]
-        try:
-            return self._run_lockstep(agent, batched, envs, chunk)
-        finally:
-            for env in envs:
-                env.close()
+        return self._run_lockstep(agent, batched, self._slot_envs(chunk.building, slots), chunk)
 
     def _run_lockstep(self, agent, batched: bool, envs, chunk: Chunk) -> list[dict]:
         """Step every slot's episode together. A slot whose chunk has no episode left is parked: its
@@ -249,19 +260,23 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
     if bad or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds {seeds} are not distinct seeds of {agent_file.path.name}; allowed: {agent_file.seeds}")
     chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building)
+    by_building = sorted(chunks, key=lambda c: c.building)  # run order: a worker's envs serve a building's chunks
     bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{agent_file.name} on {task} {split}",
                unit="episode", disable=not progress)
     done: dict[Chunk, list[dict]] = {}
     if workers <= 1:
         runner = ChunkRunner(agent_file, task, split, batch, step_limit, bank_dir)
-        for chunk in chunks:
-            done[chunk] = runner.run(chunk)
-            bar.update(len(chunk.indices))
+        try:
+            for chunk in by_building:
+                done[chunk] = runner.run(chunk)
+                bar.update(len(chunk.indices))
+        finally:
+            runner.close()
     else:
         context = get_context("spawn")  # a fresh interpreter per worker: no forked torch or pybullet state
         with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context, initializer=_worker_init,
                                  initargs=(str(agent_file.path), task, split, batch, step_limit, bank_dir)) as pool:
-            futures = {pool.submit(_worker_run, chunk): chunk for chunk in chunks}
+            futures = {pool.submit(_worker_run, chunk): chunk for chunk in by_building}
             try:
                 for future in as_completed(futures):
                     done[futures[future]] = future.result()
@@ -284,7 +299,10 @@ def episode_pictures(agent_path, task: str, split: str, episodes: int, seed: int
     seed = agent_file.seeds[0] if seed is None else seed
     building = building or splits.buildings(task, split)[0]
     runner = ChunkRunner(agent_file, task, split, 1, DEFAULT_STEP_LIMIT, render=True)
-    records = runner.run(Chunk(seed, building, tuple(range(episodes))))
+    try:
+        records = runner.run(Chunk(seed, building, tuple(range(episodes))))
+    finally:
+        runner.close()
     return [(runner.pictures[(seed, building, r["episode_id"])],
              f"{r['episode_id']}: return {r['return']:.2f}, {r['length']} steps"
              + (f", success {r['success']}" if r["success"] is not None else f", {r['coverage_m2']:.1f} m2"))

@@ -56,15 +56,15 @@ def read_curves(run_dir: str | Path) -> tuple[dict, dict[str, tuple[np.ndarray, 
     return config, {s: tuple(np.array(c).T) for s, c in curves.items()}
 
 
-def learning_curves(run_dirs: list[str | Path], path: str | Path) -> Path:
-    """Train (solid) and test (dashed) return against frames, one colour per agent, averaged over
-    the runs (seeds) of an agent at the frames they share."""
+def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda config: config["agent"]) -> Path:
+    """Train (solid) and test (dashed) return against frames, one colour per agent (or per
+    ``label(config)``: e.g. agent and precision), averaged over its runs (seeds) at the frames they share."""
     by_agent: dict[str, list] = {}
     task = None
     for run_dir in run_dirs:
         config, curves = read_curves(run_dir)
         task = config.get("task", task)
-        by_agent.setdefault(config["agent"], []).append(curves)
+        by_agent.setdefault(label(config), []).append(curves)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for k, (agent, runs) in enumerate(sorted(by_agent.items())):
         colour = f"C{k % 10}"

@@ -144,3 +144,26 @@ def test_a_whole_building_is_every_frozen_episode_of_it_in_order():
     frozen = splits.load_episodes("MidNav", "nav_val_01")
     assert [e["episode_id"] for e in results.episodes] == [e.episode_id for e in frozen]
     assert np.isfinite([e["return"] for e in results.episodes]).all()
+
+
+def test_envs_made_once_per_building_give_the_same_episodes_as_fresh_ones(tmp_path):
+    from midbench.evaluate import Chunk, ChunkRunner
+
+    agent_file = load_agent_file(_write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD)))
+    first, second = splits.buildings("MidNav", "val")[:2]
+    chunks = [Chunk(0, first, (0, 1, 2)), Chunk(1, first, (3, 4)), Chunk(0, second, (0, 1)), Chunk(0, first, (5,))]
+    kept = ChunkRunner(agent_file, "MidNav", "val", batch=3, step_limit=2.0)
+    reused = []
+    for chunk in chunks:
+        reused.append(kept.run(chunk))
+        if chunk is chunks[0]:
+            envs = list(kept._envs)
+        if chunk is chunks[1]:
+            assert kept._envs == envs  # the same env objects served the next chunk of the building
+    kept.close()
+    fresh = []
+    for chunk in chunks:
+        runner = ChunkRunner(agent_file, "MidNav", "val", batch=3, step_limit=2.0)
+        fresh.append(runner.run(chunk))
+        runner.close()
+    assert reused == fresh

@@ -3,7 +3,8 @@
 ``FeatureBank(["normal", "depth_zbuffer"])`` loads ``<feature>.pt`` files written by
 ``midbench features train`` from ``directory`` (by default the bank shipped in the package,
 ``midbench/data/bank``). Encoders are frozen: evaluation mode, no parameter requires a gradient,
-and every call runs under ``torch.no_grad``.
+and every call runs under ``torch.no_grad``. ``precision="bf16"`` runs them under bf16 autocast on
+channels_last tensors (:mod:`midbench.precision`); ``device`` is where they run.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 import torch
 from torch.nn import functional
 
+from midbench import precision as numerics
+
 from . import check_feature
 from .networks import FEATURE_SHAPE, INPUT_SIZE, Encoder
 
@@ -24,12 +27,15 @@ def shipped_bank() -> Path:
 
 
 class FeatureBank:
-    def __init__(self, names: list[str], directory: str | Path | None = None):
+    def __init__(self, names: list[str], directory: str | Path | None = None, precision: str = "fp32",
+                 device: str = "cpu"):
         if not names:
             raise ValueError("a feature bank needs at least one feature")
         self.names = [check_feature(n) for n in names]
         self.directory = Path(directory) if directory is not None else shipped_bank()
-        self.encoders = [self._load(n) for n in self.names]
+        self.precision, self.device = precision, device
+        self.encoders = [numerics.frozen(numerics.prepare(self._load(n).to(device), precision), precision)
+                         for n in self.names]
 
     def _load(self, name: str) -> Encoder:
         path = self.directory / f"{name}.pt"
@@ -50,14 +56,17 @@ class FeatureBank:
 
     def encode(self, rgb: np.ndarray) -> np.ndarray:
         """Frames (n, H, W, 3) uint8 -> features (n, 8 x features, 16, 16) float32."""
-        return encode_frames(self.encoders, rgb)
+        return encode_frames(self.encoders, rgb, self.precision, self.device)
 
 
 @torch.no_grad()
-def encode_frames(encoders: list[Encoder], rgb: np.ndarray) -> np.ndarray:
+def encode_frames(encoders: list[Encoder], rgb: np.ndarray, precision: str = "fp32", device: str = "cpu") -> np.ndarray:
     """Frames (n, H, W, 3) uint8, resized to the encoders' 64 x 64 when needed, through each
-    frozen encoder; the maps concatenated: (n, 8 x encoders, 16, 16) float32."""
-    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float()
+    frozen encoder (on ``device``, in ``precision``); the maps concatenated: (n, 8 x encoders, 16, 16)
+    float32."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(0, 3, 1, 2).float()
     if x.shape[-1] != INPUT_SIZE or x.shape[-2] != INPUT_SIZE:
         x = functional.interpolate(x, size=(INPUT_SIZE, INPUT_SIZE), mode="area")
-    return torch.cat([encoder(x) for encoder in encoders], 1).numpy()
+    with numerics.autocast(precision, x.device.type):
+        maps = torch.cat([encoder(numerics.layout(x, precision)) for encoder in encoders], 1)
+    return maps.float().cpu().numpy()

@@ -1,0 +1,65 @@
+"""stable-baselines3's PPO with two changes for bf16 (in fp32 nothing changes: the learner is SB3's
+PPO bit for bit), and one for both: minibatches become tensors without a second copy
+(:class:`RolloutBuffer`; the values are the same, so fp32 learning is unchanged).
+
+1. A rollout runs inside one autocast region, so the towers' bf16 copies of their weights are made
+   once per rollout rather than at every step (the policy does not change during a rollout; the
+   heads stay float32, see ``MidBenchPolicy``).
+2. The rollout's log-probabilities are recomputed with the update's own numerics before the first
+   epoch. Why: a rollout step evaluates the policy on ``n_envs`` observations, an update on ``batch_size``;
+in bf16 the two batch shapes take different kernels and the same policy gives log-probabilities a
+few 1e-5 apart, so PPO's ratio would not be 1 before the policy has moved. Recomputing them in
+chunks of ``batch_size`` (per-sample results do not depend on a chunk's other samples) makes the
+first ratios exactly 1, at the cost of one forward pass over the rollout (about 4 % of an update
+of 8 epochs).
+"""
+
+from __future__ import annotations
+
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import DictRolloutBuffer
+
+from midbench import precision as numerics
+
+
+class RolloutBuffer(DictRolloutBuffer):
+    """SB3's buffer, except that a sampled minibatch (already a fresh array, gathered by index) is
+    wrapped as a tensor instead of copied once more: 12.6 MB a minibatch for the scratch agent."""
+
+    def to_torch(self, array, copy: bool = True) -> torch.Tensor:
+        return torch.as_tensor(array, device=self.device)
+
+
+class MidBenchPPO(PPO):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, rollout_buffer_class=RolloutBuffer, **kwargs)
+
+    @property
+    def precision(self) -> str:
+        return getattr(self.policy.features_extractor, "precision", "fp32")
+
+    def collect_rollouts(self, *args, **kwargs) -> bool:
+        with numerics.autocast(self.precision, self.device.type):
+            return super().collect_rollouts(*args, **kwargs)
+
+    def train(self) -> None:
+        if self.precision != "fp32":
+            self._recompute_old_log_probs()
+        super().train()
+
+    @torch.no_grad()
+    def _recompute_old_log_probs(self) -> None:
+        buffer = self.rollout_buffer
+        if buffer.generator_ready:  # already flattened by get(): SB3 recomputes nothing after that
+            raise RuntimeError("the rollout buffer was read before the update; cannot recompute its log-probabilities")
+        self.policy.set_training_mode(True)
+        total = buffer.buffer_size * buffer.n_envs
+        observations = {k: v.reshape(total, *v.shape[2:]) for k, v in buffer.observations.items()}
+        actions = buffer.actions.reshape(total, -1)
+        log_probs = buffer.log_probs.reshape(total)  # a view: written in place
+        for start in range(0, total, self.batch_size):
+            chunk = slice(start, start + self.batch_size)
+            batch = {k: buffer.to_torch(v[chunk]) for k, v in observations.items()}  # read-only views
+            _, log_prob, _ = self.policy.evaluate_actions(batch, buffer.to_torch(actions[chunk]).long().flatten())
+            log_probs[chunk] = log_prob.cpu().numpy()

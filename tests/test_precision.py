@@ -1,0 +1,182 @@
+"""bf16 on the matrix units: the choice of precision and device, one batch in both precisions (same
+loss, same gradients), PPO's ratio before the first update, the fp32 learner left as it was, and
+checkpoints, resumes and evaluations that keep a run's precision."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+import torch
+from midbench.baselines.agents import FrameEncoder, parse_agent
+from midbench.baselines.networks import Float32Head, MidBenchPolicy
+from midbench.baselines.ppo import MidBenchPPO
+from midbench.baselines.train import PPOConfig, RunConfig, _new_model, train_run
+from midbench.baselines.vec import make_training_env
+from midbench.baselines.zoo_agent import load_run
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+from midbench import precision as numerics
+from midbench.features.bank import FeatureBank, encode_frames
+from midbench.features.networks import Encoder
+
+SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
+
+
+@pytest.fixture(scope="module")
+def bank_dir(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("bank")
+    torch.manual_seed(0)
+    torch.save(Encoder().state_dict(), directory / "depth_zbuffer.pt")
+    return directory
+
+
+def _model(task: str, agent: str, precision: str, bank_dir, seed: int = 0):
+    config = RunConfig(task=task, agent=agent, seed=seed, precision=precision, device="cpu", bank=str(bank_dir),
+                       ppo=SMALL_PPO)
+    spec = parse_agent(agent)
+    encoder = FrameEncoder(spec, seed, bank_dir, precision) if spec.encodes else None
+    venv = make_training_env(task, spec, encoder, SMALL_PPO.n_envs, seed, channels_last_images=precision == "bf16")
+    return _new_model(config, venv)
+
+
+def _collect(model) -> None:
+    class Nothing(BaseCallback):
+        def _on_step(self):
+            return True
+
+    model._setup_learn(model.n_steps * model.n_envs, None)
+    callback = Nothing()
+    callback.init_callback(model)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+
+
+def test_precision_and_device_choices():
+    assert numerics.resolve_precision("auto", "cuda") == "bf16"
+    assert numerics.resolve_precision("auto", "cpu") == ("bf16" if numerics.cpu_has_bf16() else "fp32")
+    assert numerics.resolve_precision("fp32", "cuda") == "fp32"
+    with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
+        numerics.resolve_precision("fp16", "cpu")
+    with pytest.raises(ValueError, match="allowed: auto, cpu, cuda"):
+        numerics.resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="sees no CUDA GPU"):
+            numerics.resolve_device("cuda")
+    with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
+        RunConfig(task="MidPlan", agent="scratch", precision="half").check()
+
+
+def _to_channels_last_images(batch: dict, images: set) -> dict:
+    return {k: v.permute(0, 2, 3, 1).contiguous() if k in images else v for k, v in batch.items()}
+
+
+@pytest.mark.parametrize(("task", "agent"), [("MidPlan", "scratch"), ("MidExplore", "scratch"),
+                                             ("MidPlan", "feature:depth_zbuffer")])
+def test_one_batch_gives_the_same_loss_and_gradients_in_both_precisions(task, agent, bank_dir):
+    fp32, bf16 = _model(task, agent, "fp32", bank_dir), _model(task, agent, "bf16", bank_dir)
+    for a, b in zip(fp32.policy.state_dict().values(), bf16.policy.state_dict().values(), strict=True):
+        assert torch.equal(a, b)  # the same seed gives the same initial weights in both layouts
+    _collect(fp32)  # real observations of the task
+    data = next(fp32.rollout_buffer.get(64))
+    advantages = (data.advantages - data.advantages.mean()) / (data.advantages.std() + 1e-8)
+    actions = data.actions.long().flatten()
+    images = bf16.policy.features_extractor.channels_last_images
+    losses, gradients = [], []
+    for model, observations in ((fp32, data.observations), (bf16, _to_channels_last_images(data.observations, images))):
+        values, log_prob, entropy = model.policy.evaluate_actions(observations, actions)
+        ratio = torch.exp(log_prob - data.old_log_prob)
+        policy_loss = -torch.min(advantages * ratio, advantages * ratio.clamp(0.9, 1.1)).mean()
+        loss = policy_loss + 0.5 * (data.returns - values.flatten()).pow(2).mean() - 1e-4 * entropy.mean()
+        assert log_prob.dtype == ratio.dtype == values.dtype == torch.float32
+        model.policy.zero_grad()
+        loss.backward()
+        losses.append(loss.item())
+        gradients.append([p.grad.flatten().float() for p in model.policy.parameters()])
+    assert losses[1] == pytest.approx(losses[0], rel=1e-2)
+    for g32, g16 in zip(*gradients, strict=True):
+        if g32.norm() > 0:
+            assert torch.nn.functional.cosine_similarity(g32, g16, dim=0) >= 0.99
+
+
+@pytest.mark.parametrize("agent", ["scratch", "feature:depth_zbuffer"])
+def test_ppo_ratios_are_exactly_one_before_the_first_update_in_bf16(agent, bank_dir):
+    worst = {}
+    for precision in ("fp32", "bf16"):
+        model = _model("MidPlan", agent, precision, bank_dir)
+        _collect(model)
+        if precision == "bf16":
+            model._recompute_old_log_probs()  # what MidBenchPPO.train does first
+        with torch.no_grad():
+            ratios = [torch.exp(model.policy.evaluate_actions(d.observations, d.actions.long().flatten())[1]
+                                - d.old_log_prob) for d in model.rollout_buffer.get(model.batch_size)]
+        worst[precision] = float(torch.cat(ratios).sub(1).abs().max())
+    assert worst["bf16"] == 0.0
+    assert worst["fp32"] < 1e-5  # SB3's PPO as it is: rollout and update batches differ only by rounding
+
+
+def test_the_fp32_learner_is_stable_baselines3_s(bank_dir):
+    model = _model("MidPlan", "scratch", "fp32", bank_dir)
+    assert not isinstance(model.policy.action_net, Float32Head)
+    assert model.policy.normalize_images and model.policy.features_extractor.precision == "fp32"
+    assert all(p.is_contiguous() for p in model.policy.parameters())
+    assert model.env.observation_space["rgb"].shape == (12, 64, 64)  # SB3's VecTransposeImage
+    reference = MultiInputActorCriticPolicy(model.observation_space, model.action_space, lambda _: 1e-4,
+                                            **model.policy_kwargs)
+    assert list(reference.state_dict()) == list(model.policy.state_dict())
+    bf16 = _model("MidPlan", "scratch", "bf16", bank_dir)
+    assert isinstance(bf16.policy, MidBenchPolicy) and isinstance(bf16.policy.value_net, Float32Head)
+    assert bf16.env.observation_space["rgb"].shape == (64, 64, 12)  # images stay channels-last
+    assert bf16.policy.features_extractor.before_last[0].weight.is_contiguous(memory_format=torch.channels_last)
+
+
+def test_bf16_frozen_encoders_stay_close_to_fp32_and_store_what_autocast_computes(bank_dir):
+    rgb = np.random.default_rng(0).integers(0, 256, (8, 64, 64, 3), dtype=np.uint8)
+    fp32 = FeatureBank(["depth_zbuffer"], bank_dir).encode(rgb)
+    bank = FeatureBank(["depth_zbuffer"], bank_dir, precision="bf16")
+    bf16 = bank.encode(rgb)
+    assert bf16.dtype == np.float32 and bf16.shape == fp32.shape
+    assert np.corrcoef(fp32.ravel(), bf16.ravel())[0, 1] > 0.999
+    assert all(p.dtype == torch.bfloat16 for p in bank.encoders[0].parameters())
+    float32_weights = numerics.prepare(FeatureBank(["depth_zbuffer"], bank_dir).encoders[0], "bf16")
+    assert np.array_equal(bf16, encode_frames([float32_weights], rgb, "bf16"))  # bit for bit
+
+
+def test_a_bf16_run_records_its_compute_resumes_in_it_and_evaluates_in_it(tmp_path, bank_dir):
+    config = RunConfig(task="MidPlan", agent="feature:depth_zbuffer", frames=128, eval_every=64, eval_episodes=1,
+                       checkpoint_every=64, final_split="val", final_episodes=1, bank=str(bank_dir),
+                       precision="bf16", device="cpu", ppo=SMALL_PPO)
+    results = train_run(config, tmp_path, progress=False)
+    run_dir = results.parent
+    document = json.loads((run_dir / "config.json").read_text())
+    assert document["compute"]["precision"] == "bf16" and document["compute"]["device"] == "cpu"
+    assert set(document["compute"]["hardware"]) >= {"cpu_capability", "cpu_bf16", "cpu_amx", "cuda"}
+    agent = load_run(run_dir, bank_dir=bank_dir)
+    assert agent.encoder.precision == "bf16" and agent.model.policy.features_extractor.precision == "bf16"
+    assert isinstance(agent.model, MidBenchPPO)
+    trained = MidBenchPPO.load(run_dir / "model.zip", device="cpu").policy  # float32 weights, as in training
+    rng = np.random.default_rng(0)
+    observations = {"features": torch.as_tensor(rng.standard_normal((8, 32, 16, 16), dtype=np.float32)),
+                    "target": torch.as_tensor(rng.standard_normal((8, 12), dtype=np.float32))}
+    with torch.no_grad():  # the evaluation's bf16 weights give exactly what training's autocast gave
+        assert torch.equal(agent.model.policy.extract_features(observations), trained.extract_features(observations))
+    with pytest.raises(ValueError, match="precision: bf16 there, fp32 now"):
+        train_run(RunConfig(**{**config.__dict__, "precision": "fp32"}), tmp_path, progress=False)
+    assert train_run(config, tmp_path, progress=False) == results  # finished: not trained again
+
+
+@pytest.mark.slow
+def test_bench_train_prints_both_precisions_side_by_side():
+    from click.testing import CliRunner
+
+    from midbench.cli import main
+
+    result = CliRunner().invoke(main, ["bench-train", "--agents", "scratch", "--frames", "1024", "--repeats", "1",
+                                       "--epochs", "1"])
+    assert result.exit_code == 0, result.output
+    fp32, bf16 = (line for line in result.output.splitlines() if line.startswith("scratch"))
+    assert "fp32:" in fp32 and "(1.00x)" in fp32 and "bf16:" in bf16
+    for line in (fp32, bf16):
+        assert re.search(r"updates \d+ samples/s vs \d+ standalone \| env steps \d+ frames/s vs \d+ standalone", line)
+    bad = CliRunner().invoke(main, ["bench-train", "--precisions", "fp32,int4"])
+    assert bad.exit_code != 0 and "allowed: auto, fp32, bf16" in bad.output
