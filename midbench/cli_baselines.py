@@ -93,7 +93,8 @@ def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads
     names = [p.strip() for p in precisions.split(",")]
     bad = [p for p in names if p not in PRECISIONS]
     if bad:
-        raise click.BadParameter(f"{bad} are not precisions; allowed: {', '.join(PRECISIONS)}", param_hint="--precisions")
+        raise click.BadParameter(f"{bad} are not precisions; allowed: {', '.join(PRECISIONS)}",
+                                 param_hint="--precisions")
     click.echo(f"{task}, {epochs} epochs, median of {repeats} x {frames} frames, {threads} torch thread(s)")
     for agent in agents.split(","):
         reference = None

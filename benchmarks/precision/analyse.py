@@ -40,7 +40,8 @@ def two_sided_seed_test(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def runs_of(root: Path, precision: str, agent_dir: str) -> list[Path]:
-    return sorted(p for p in (root / precision / "MidPlan" / agent_dir).glob("seed*") if (p / "results_val.json").is_file())
+    seeds = (root / precision / "MidPlan" / agent_dir).glob("seed*")
+    return sorted(p for p in seeds if (p / "results_val.json").is_file())
 
 
 def main() -> None:
@@ -56,7 +57,8 @@ def main() -> None:
         runs = {precision: runs_of(args.runs, precision, agent_dir) for precision in PRECISIONS}
         all_runs += runs["fp32"] + runs["bf16"]
         if not runs["fp32"] or not runs["bf16"]:
-            lines.append(f"| {agent_dir} | - | {len(runs['fp32'])} runs | {len(runs['bf16'])} runs | | | | | unfinished |")
+            lines.append(f"| {agent_dir} | - | {len(runs['fp32'])} runs | {len(runs['bf16'])} runs | | | | | "
+                         "unfinished |")
             continue
         for metric in METRICS:
             x, y = seed_means(runs["fp32"], metric), seed_means(runs["bf16"], metric)
