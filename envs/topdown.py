@@ -2,8 +2,9 @@
 
 The map is drawn from the navigable-floor grid (so it works for scanned meshes too): floor the
 agent fits on in light grey, floor blocked by furniture in mid grey, walls and outside in dark
-grey; revealed exploration cells tinted green, the path in blue, the agent as a red disc with its
-heading, the MidNav crate as a brown square and the MidPlan goal as a green ring.
+grey; revealed exploration cells tinted green, the path in blue from the episode's start (a blue
+ring), the agent as a red disc with its heading, the MidNav crate as a brown square and the MidPlan
+goal as a green ring; a small legend names what is drawn.
 """
 
 from __future__ import annotations
@@ -11,12 +12,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from .navgrid import CELL
 from .simulator import AGENT_RADIUS, CRATE_SIZE
 
 HEIGHT = 256  # pixels of the whole frame
+AGENT, PATH, CRATE, GOAL, REVEALED = (220, 40, 40, 255), (40, 90, 230, 255), (150, 95, 40, 255), (20, 160, 60, 255), \
+    (60, 200, 90, 90)
 
 
 class TopDownView:
@@ -44,27 +47,50 @@ class TopDownView:
             for r, c in np.argwhere(cells):
                 x0, y0 = self._px(self.grid.origin + np.array([c, r + 1]) * size)
                 x1, y1 = self._px(self.grid.origin + np.array([c + 1, r]) * size)
-                draw.rectangle([x0, y0, x1, y1], fill=(60, 200, 90, 90))
+                draw.rectangle([x0, y0, x1, y1], fill=REVEALED)
         if crate is not None:
             (cx, cy), yaw = crate
             h = CRATE_SIZE / 2
             c, s = math.cos(yaw), math.sin(yaw)
             unit_square = ((-1, -1), (1, -1), (1, 1), (-1, 1))
             corners = [(cx + h * (c * a - s * b), cy + h * (s * a + c * b)) for a, b in unit_square]
-            draw.polygon([self._px(p) for p in corners], fill=(150, 95, 40, 255))
+            draw.polygon([self._px(p) for p in corners], fill=CRATE)
         if goal is not None:
             gx, gy = self._px(goal)
             r = 0.5 / CELL * self.scale
-            draw.ellipse([gx - r, gy - r, gx + r, gy + r], outline=(20, 160, 60, 255), width=2)
-        if len(path) > 1:
-            draw.line([self._px(p) for p in path], fill=(40, 90, 230, 255), width=2)
-        ax, ay = self._px((pose.x, pose.y))
+            draw.ellipse([gx - r, gy - r, gx + r, gy + r], outline=GOAL, width=2)
         r = max(2.0, AGENT_RADIUS / CELL * self.scale)
-        draw.ellipse([ax - r, ay - r, ax + r, ay + r], fill=(220, 40, 40, 255))
+        if len(path) > 0:
+            sx, sy = self._px(path[0])
+            draw.ellipse([sx - r - 1, sy - r - 1, sx + r + 1, sy + r + 1], outline=PATH, width=2)
+        if len(path) > 1:
+            draw.line([self._px(p) for p in path], fill=PATH, width=2)
+        ax, ay = self._px((pose.x, pose.y))
+        draw.ellipse([ax - r, ay - r, ax + r, ay + r], fill=AGENT)
         hx, hy = self._px((pose.x + 0.5 * math.cos(pose.yaw), pose.y + 0.5 * math.sin(pose.yaw)))
-        draw.line([(ax, ay), (hx, hy)], fill=(220, 40, 40, 255), width=2)
+        draw.line([(ax, ay), (hx, hy)], fill=AGENT, width=2)
+        marks = [("agent", AGENT), ("start, path", PATH), ("crate", CRATE if crate is not None else None),
+                 ("goal", GOAL if goal is not None else None), ("revealed", REVEALED if revealed else None)]
+        _legend(draw, image.size, (ax, ay), [(name, colour) for name, colour in marks if colour is not None])
         view = Image.fromarray(first_person).resize((HEIGHT, HEIGHT), Image.NEAREST)
         canvas = Image.new("RGB", (image.width + 4 + HEIGHT, HEIGHT), (255, 255, 255))
         canvas.paste(image, (0, (HEIGHT - image.height) // 2))
         canvas.paste(view, (image.width + 4, 0))
         return np.asarray(canvas)
+
+
+def _legend(draw: ImageDraw.ImageDraw, size: tuple[int, int], agent: tuple[float, float],
+            entries: list[tuple[str, tuple]]) -> None:
+    """A colour swatch and a name per entry on a translucent white box, in the map's corner
+    farthest from the agent (so it never hides it)."""
+    font = ImageFont.load_default()
+    line = 11
+    box = (int(18 + max(draw.textlength(name, font=font) for name, _ in entries)), 4 + line * len(entries))
+    right, bottom = size[0] - box[0] - 2, size[1] - box[1] - 2
+    corners = [(2, 2), (right, 2), (2, bottom), (right, bottom)]
+    x0, y0 = max(corners, key=lambda c: math.hypot(c[0] + box[0] / 2 - agent[0], c[1] + box[1] / 2 - agent[1]))
+    draw.rectangle([x0, y0, x0 + box[0], y0 + box[1]], fill=(255, 255, 255, 200))
+    for k, (name, colour) in enumerate(entries):
+        y = y0 + 3 + k * line
+        draw.rectangle([x0 + 3, y + 1, x0 + 10, y + 8], fill=colour[:3] + (255,))
+        draw.text((x0 + 14, y - 1), name, fill=(20, 20, 20, 255), font=font)

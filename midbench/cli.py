@@ -19,34 +19,6 @@ def main():
 
 
 @main.command()
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("midbench-demo"),
-              show_default=True, help="Directory for the pictures.")
-@click.option("--steps", type=click.IntRange(1), default=200, show_default=True, help="Steps per environment.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--split", type=click.Choice(["train", "val", "test"]), default="train", show_default=True)
-def demo(out: Path, steps: int, seed: int, split: str):
-    """A short random-agent episode in each environment: prints its return, saves a picture."""
-    import gymnasium as gym
-    from PIL import Image
-
-    out.mkdir(parents=True, exist_ok=True)
-    for env_id in ENV_IDS:
-        env = gym.make(f"midbench:{env_id}", split=split, render_mode="rgb_array")
-        env.action_space.seed(seed)
-        _, info = env.reset(seed=seed)
-        total, length, done = 0.0, 0, False
-        while length < steps and not done:
-            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
-            total, length, done = total + reward, length + 1, terminated or truncated
-        picture = out / f"{env_id}.png"
-        Image.fromarray(env.render()).save(picture)
-        env.close()
-        extra = {k: info[k] for k in ("success", "spl", "coverage_cells", "coverage_m2") if k in info}
-        click.echo(f"{env_id:14s} building {info['building']:15s} steps {length:4d}  return {total:8.3f}  "
-                   f"collisions {info['collisions']:3d}  {extra}  -> {picture}")
-
-
-@main.command()
 @click.option("--envs", "env_ids", default=",".join(ENV_IDS), show_default=True, help="Comma-separated env ids.")
 @click.option("--resolutions", default="64,128", show_default=True, help="Comma-separated resolutions.")
 @click.option("--steps", type=click.IntRange(10), default=2000, show_default=True, help="Steps per measurement.")
@@ -320,9 +292,10 @@ def bench_selector(repeats):
 def _add_commands():
     from .cli_baselines import COMMANDS as BASELINES
     from .cli_leaderboard import COMMANDS as LEADERBOARD
+    from .cli_pictures import COMMANDS as PICTURES
     from .cli_scoring import COMMANDS as SCORING
 
-    for command in SCORING + BASELINES + LEADERBOARD:
+    for command in PICTURES + SCORING + BASELINES + LEADERBOARD:
         main.add_command(command)
 
 
