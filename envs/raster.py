@@ -5,7 +5,15 @@ covered pixel, overdraw included, and on this project's 2-core machine
 ``midbench bench --envs MidNav-v0 --resolutions 64 --renderer tiny`` spends about ten times
 longer rendering a step than ``--renderer raster`` (the README has the figures). This rasteriser
 does the same job: pinhole camera, near-plane clipping, back-face culling, perspective-correct
-texture coordinates, nearest-texel sampling.
+texture coordinates, and one of two texture filters (``FILTERS``):
+
+- ``nearest``: the nearest texel of the full-size texture (benchmark 1.0's pixels). Distant
+  surfaces alias: their texels are far smaller than a pixel, and a 1 cm move changes which texel
+  a pixel samples.
+- ``mipmap``: a prefiltered pyramid per texture (2 x 2 box averages down to 1 x 1); each pixel
+  takes the level whose texels match its footprint (the screen-space derivatives of the
+  perspective-correct texture coordinates, computed exactly from each triangle's plane equations)
+  and samples it bilinearly.
 
 Determinism: float64 arithmetic with no fast-math, so the same scene and pose give the same bytes
 in every process; pixel centres are sampled at (i + 0.5, j + 0.5).
@@ -22,6 +30,7 @@ import numpy as np
 from numba import njit
 
 BACKGROUND = 255
+FILTERS = ("nearest", "mipmap")
 LIGHT = np.array([0.35, 0.55, 0.76])  # unit vector towards the light
 AMBIENT, DIFFUSE = 0.62, 0.38
 
@@ -32,13 +41,49 @@ def face_shades(normals: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_size, rgb, depth, ids, n):
+def _wrap(i, n):
+    """i modulo n (non-negative), a bit mask when n is a power of two: an integer division costs
+    more than the rest of a texel fetch."""
+    return i & (n - 1) if n & (n - 1) == 0 else i % n
+
+
+@njit(cache=True)
+def _bilinear(mip, off, h, w, u, v, shade, out):
+    """Bilinear sample at texture coordinates (u, v) of one pyramid level (wrapping), times shade."""
+    x = u * w - 0.5
+    y = v * h - 0.5
+    fx, fy = math.floor(x), math.floor(y)
+    ax, ay = x - fx, y - fy
+    c0, r0 = _wrap(int(fx), w), _wrap(int(fy), h)
+    c1, r1 = c0 + 1 if c0 + 1 < w else 0, r0 + 1 if r0 + 1 < h else 0
+    i00, i01 = off + (r0 * w + c0) * 3, off + (r0 * w + c1) * 3
+    i10, i11 = off + (r1 * w + c0) * 3, off + (r1 * w + c1) * 3
+    w00, w01, w10, w11 = (1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay
+    for k in range(3):
+        value = mip[i00 + k] * w00 + mip[i01 + k] * w01 + mip[i10 + k] * w10 + mip[i11 + k] * w11
+        out[k] = np.uint8(min(255.0, value * shade))
+
+
+@njit(cache=True)
+def _gradient(inv_area, x0, y0, x1, y1, x2, y2, a):
+    """(d/dx, d/dy) on screen of the attribute interpolated linearly from the vertex values ``a``."""
+    dx = -((y2 - y1) * a[0] + (y0 - y2) * a[1] + (y1 - y0) * a[2]) * inv_area
+    dy = ((x2 - x1) * a[0] + (x0 - x2) * a[1] + (x1 - x0) * a[2]) * inv_area
+    return dx, dy
+
+
+@njit(cache=True)
+def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_size, mip, mip_off, mip_shape,
+                     mip_levels, filtering, rgb, depth, ids, n):
     """Rasterise one screen-space triangle (already clipped, front-facing)."""
     x0, y0, x1, y1, x2, y2 = p[0], q[0], p[1], q[1], p[2], q[2]
     area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
     if area <= 0.0:
         return
     inv_area = 1.0 / area
+    diz_x, diz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, iz)
+    duz_x, duz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, uz)
+    dvz_x, dvz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, vz)
     c0 = max(0, int(math.floor(min(x0, min(x1, x2)))))
     c1 = min(n - 1, int(math.ceil(max(x0, max(x1, x2)))))
     r0 = max(0, int(math.floor(min(y0, min(y1, y2)))))
@@ -59,12 +104,31 @@ def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_
                 continue
             depth[r, c] = z
             ids[r, c] = tri
-            if tex_id >= 0:
+            if tex_id >= 0 and filtering == 1:
+                u = (b0 * uz[0] + b1 * uz[1] + b2 * uz[2]) * z
+                v = (b0 * vz[0] + b1 * vz[1] + b2 * vz[2]) * z
+                # texture coordinates per screen pixel: d(uz / iz) = (d uz - u d iz) / iz
+                ux, uy = (duz_x - u * diz_x) * z, (duz_y - u * diz_y) * z
+                vx, vy = (dvz_x - v * diz_x) * z, (dvz_y - v * diz_y) * z
+                h0, w0 = mip_shape[tex_id, 0, 0], mip_shape[tex_id, 0, 1]
+                footprint = max((ux * w0) ** 2 + (vx * h0) ** 2, (uy * w0) ** 2 + (vy * h0) ** 2)  # texels^2
+                level, bound = 0, 2.0  # the nearest level: footprint above (2^(level - 1/2))^2 texels
+                while footprint > bound and level < mip_levels[tex_id] - 1:
+                    level += 1
+                    bound *= 4.0
+                off, h, w = mip_off[tex_id, level], mip_shape[tex_id, level, 0], mip_shape[tex_id, level, 1]
+                if footprint < 1.0:  # magnified: texels larger than pixels, interpolate between them
+                    _bilinear(mip, off, h, w, u, v, shade, rgb[r, c])
+                else:  # minified: the level's texels are about a pixel, already averaged
+                    i = off + (_wrap(int(math.floor(v * h)), h) * w + _wrap(int(math.floor(u * w)), w)) * 3
+                    for k in range(3):
+                        rgb[r, c, k] = np.uint8(min(255.0, mip[i + k] * shade))
+            elif tex_id >= 0:
                 size = tex_size[tex_id]
                 u = (b0 * uz[0] + b1 * uz[1] + b2 * uz[2]) * z
                 v = (b0 * vz[0] + b1 * vz[1] + b2 * vz[2]) * z
-                tu = int(math.floor(u * size[1])) % size[1]
-                tv = int(math.floor(v * size[0])) % size[0]
+                tu = _wrap(int(math.floor(u * size[1])), size[1])
+                tv = _wrap(int(math.floor(v * size[0])), size[0])
                 for k in range(3):
                     rgb[r, c, k] = np.uint8(min(255.0, textures[tex_id, tv, tu, k] * shade))
             else:
@@ -92,8 +156,10 @@ def _clip_near(cam, uv, near, out_cam, out_uv):
 
 
 @njit(cache=True)
-def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, eye, yaw, n, tan_half_fov, near, far):
-    """Render the triangles (T, 3, 3) from a camera at ``eye`` facing ``yaw``.
+def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, mip, mip_off, mip_shape, mip_levels, filtering,
+           eye, yaw, n, tan_half_fov, near, far):
+    """Render the triangles (T, 3, 3) from a camera at ``eye`` facing ``yaw``; ``filtering`` is the
+    index of the texture filter in :data:`FILTERS`.
 
     Returns rgb (n, n, 3) uint8, depth (n, n) float64 (distance along the view axis, inf where
     nothing was hit) and ids (n, n) int32 (triangle index, -1 where nothing was hit).
@@ -146,15 +212,49 @@ def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, eye, yaw,
             iz[1], iz[2] = iz[2], iz[1]
             uz[1], uz[2] = uz[2], uz[1]
             vz[1], vz[2] = vz[2], vz[1]
-            _raster_triangle(sx, syy, iz, uz, vz, t, tex_ids[t], colors[t], shades[t], textures, tex_size,
-                             rgb, depth, ids, n)
+            _raster_triangle(sx, syy, iz, uz, vz, t, tex_ids[t], colors[t], shades[t], textures, tex_size, mip,
+                             mip_off, mip_shape, mip_levels, filtering, rgb, depth, ids, n)
     return rgb, depth, ids
 
 
-class RasterScene:
-    """The triangles, textures and per-triangle body ids that :func:`render` draws."""
+def mip_pyramid(image: np.ndarray) -> list[np.ndarray]:
+    """Levels of an (h, w, 3) texture, full size first, each a 2 x 2 box average of the one before
+    (a lone row or column is carried over), down to 1 x 1; float32 in 0-255."""
+    levels = [image.astype(np.float32)]
+    while max(levels[-1].shape[:2]) > 1:
+        a = levels[-1]
+        if a.shape[0] > 1:
+            a = 0.5 * (a[0:a.shape[0] // 2 * 2:2] + a[1:a.shape[0] // 2 * 2:2])
+        if a.shape[1] > 1:
+            a = 0.5 * (a[:, 0:a.shape[1] // 2 * 2:2] + a[:, 1:a.shape[1] // 2 * 2:2])
+        levels.append(a)
+    return levels
 
-    def __init__(self):
+
+def _packed_pyramids(images: list[np.ndarray]) -> dict:
+    """Every texture's pyramid in one flat float32 buffer, with offsets and shapes per level."""
+    pyramids = [mip_pyramid(image) for image in images] or [mip_pyramid(np.zeros((1, 1, 3), np.uint8))]
+    depth = max(len(p) for p in pyramids)
+    offsets = np.zeros((len(pyramids), depth), np.int64)
+    shapes = np.ones((len(pyramids), depth, 2), np.int64)
+    parts, start = [], 0
+    for t, pyramid in enumerate(pyramids):
+        for level, image in enumerate(pyramid):
+            offsets[t, level], shapes[t, level] = start, image.shape[:2]
+            parts.append(image.ravel())
+            start += image.size
+    levels = np.array([len(p) for p in pyramids], np.int64)
+    return {"mip": np.concatenate(parts), "mip_off": offsets, "mip_shape": shapes, "mip_levels": levels}
+
+
+class RasterScene:
+    """The triangles, textures and per-triangle body ids that :func:`render` draws, with one of
+    the texture filters of :data:`FILTERS`."""
+
+    def __init__(self, filtering: str = "nearest"):
+        if filtering not in FILTERS:
+            raise ValueError(f"texture filter {filtering!r} is not allowed; allowed: {', '.join(FILTERS)}")
+        self.filtering = filtering
         self._chunks = []  # (vertices, uvs, texture index, colour, shades, body)
         self._texture_list: list[np.ndarray] = []
         self._texture_index: dict[str, int] = {}
@@ -207,6 +307,7 @@ class RasterScene:
                 "bodies": np.concatenate([np.full(len(c[0]), c[5], np.int64) for c in self._chunks]),
                 "textures": atlas,
                 "tex_size": sizes,
+                **_packed_pyramids(self._texture_list if self.filtering == "mipmap" else []),
             }
             v = self._arrays["vertices"]
             normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
@@ -216,6 +317,7 @@ class RasterScene:
     def draw(self, eye, yaw: float, n: int, tan_half_fov: float, near: float, far: float):
         a = self._build()
         return render(a["vertices"], a["uvs"], a["tex_ids"], a["colors"], a["shades"], a["textures"], a["tex_size"],
+                      a["mip"], a["mip_off"], a["mip_shape"], a["mip_levels"], FILTERS.index(self.filtering),
                       np.asarray(eye, float), float(yaw), n, tan_half_fov, near, far)
 
     def triangle_bodies(self) -> np.ndarray:

@@ -43,6 +43,7 @@ RAY_BATCH = 16_000  # pybullet takes at most 16 x 1024 rays a batch
 MIN_RESOLUTION, MAX_RESOLUTION = 16, 512
 # "raster": MidBench's rasteriser (the benchmark's pixels); "tiny": pybullet's TinyRenderer.
 RENDERERS = ("raster", "tiny")
+TEXTURE_FILTER = "nearest"  # the raster's texture filter in benchmark 1.0 (raster.FILTERS)
 
 
 def data_path(*parts: str) -> Path:
@@ -80,11 +81,12 @@ def check_resolution(resolution) -> int:
 
 
 class Simulator:
-    def __init__(self, scene: Scene, resolution: int = 64, renderer: str = "raster"):
+    def __init__(self, scene: Scene, resolution: int = 64, renderer: str = "raster",
+                 texture_filter: str = TEXTURE_FILTER):
         self.scene = scene
         self.resolution = check_resolution(resolution)
         self.renderer = check_renderer(renderer)
-        self.raster = RasterScene()
+        self.raster = RasterScene(texture_filter)
         self.client = pybullet.connect(pybullet.DIRECT)
         self._texture_dir = tempfile.TemporaryDirectory(prefix="midbench-textures-")
         self._textures: dict[str, int] = {}

@@ -10,6 +10,15 @@ import click
 from . import ENV_IDS
 
 SPLIT_CHOICE = click.Choice(["train", "val", "test"])
+FILTER_OPTION = click.option("--texture-filter", type=click.Choice(["benchmark", "nearest", "mipmap"]),
+                             default="benchmark", show_default=True,
+                             help="The rasteriser's texture filter: the benchmark's, or another to compare.")
+
+
+def _texture_filter(choice: str) -> str:
+    from .envs.simulator import TEXTURE_FILTER
+
+    return TEXTURE_FILTER if choice == "benchmark" else choice
 
 
 @click.command()
@@ -53,11 +62,13 @@ def demo(out: Path, steps: int, seed: int, split: str, resolution: int):
 @click.option("--cell", type=click.IntRange(16, 512), default=128, show_default=True,
               help="Pixels per view on the sheet.")
 @click.option("--seed", type=int, default=0, show_default=True)
-def gallery(split, out, count, resolution, columns, cell, seed):
+@FILTER_OPTION
+def gallery(split, out, count, resolution, columns, cell, seed, texture_filter):
     """A contact sheet of random first-person views of a split (poses uniform over the floor)."""
     from .gallery import contact_sheet, random_views
 
-    frames, _ = random_views(split, count, resolution, seed, progress=True)
+    frames, _ = random_views(split, count, resolution, seed, progress=True,
+                             texture_filter=_texture_filter(texture_filter))
     out.parent.mkdir(parents=True, exist_ok=True)
     contact_sheet(frames, columns, cell).save(out)
     click.echo(f"{count} {split} views at {resolution}x{resolution} -> {out}")
@@ -68,9 +79,10 @@ def gallery(split, out, count, resolution, columns, cell, seed):
 @click.option("--views", type=click.IntRange(1), default=256, show_default=True, help="Random views per split.")
 @click.option("--resolution", type=click.IntRange(16, 512), default=64, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
+@FILTER_OPTION
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the figures here.")
-def bench_frames(split_names, views, resolution, seed, json_path):
+def bench_frames(split_names, views, resolution, seed, texture_filter, json_path):
     """How natural and how stable the frames are: median HSV saturation of every pixel of random
     views, and shimmer (mean absolute pixel change between two renders 1 cm apart sideways)."""
     from .gallery import frame_statistics
@@ -80,9 +92,11 @@ def bench_frames(split_names, views, resolution, seed, json_path):
     if bad or not names:
         raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: train, val, test",
                                  param_hint="--splits")
-    rows = [frame_statistics(split, views, resolution, seed, progress=True) for split in names]
+    chosen = _texture_filter(texture_filter)
+    rows = [frame_statistics(split, views, resolution, seed, progress=True, texture_filter=chosen) for split in names]
     for r in rows:
-        click.echo(f"{r['split']:5s} {r['views']} views at {r['resolution']}x{r['resolution']}: median saturation "
+        click.echo(f"{r['split']:5s} {r['views']} views at {r['resolution']}x{r['resolution']}, {chosen} textures: "
+                   f"median saturation "
                    f"{r['median_saturation']:.3f}, shimmer {r['shimmer']:.2f} (mean |change| of a pixel, 0-255, "
                    "for 1 cm sideways)")
     if json_path:

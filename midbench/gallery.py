@@ -21,7 +21,7 @@ from tqdm import tqdm
 from midbench.envs import splits
 from midbench.envs.episodes import sample_start
 from midbench.envs.meshes import scene_from_spec
-from midbench.envs.simulator import Pose, Simulator
+from midbench.envs.simulator import TEXTURE_FILTER, Pose, Simulator
 
 SIDEWAYS = 0.01  # m between the two renders of the shimmer measure
 
@@ -32,10 +32,11 @@ def split_buildings(split: str) -> list[str]:
 
 
 def random_views(split: str, count: int, resolution: int, seed: int = 0, shifted: bool = False,
-                 progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+                 progress: bool = False, texture_filter: str = TEXTURE_FILTER) -> tuple[np.ndarray, np.ndarray | None]:
     """(count, resolution, resolution, 3) uint8 frames spread evenly over the split's buildings,
     with the MidNav crate at a random spot of each building; with ``shifted``, also each view
-    rendered again :data:`SIDEWAYS` metres to its right."""
+    rendered again :data:`SIDEWAYS` metres to its right. ``texture_filter`` overrides the
+    rasteriser's (to measure another one)."""
     names = split_buildings(split)
     rng = np.random.default_rng([seed, len(split), resolution])
     per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
@@ -44,7 +45,7 @@ def random_views(split: str, count: int, resolution: int, seed: int = 0, shifted
     for name, n in zip(names, per_building, strict=True):
         if n == 0:
             continue
-        sim = Simulator(scene_from_spec(splits.load_spec(name)), resolution)
+        sim = Simulator(scene_from_spec(splits.load_spec(name)), resolution, texture_filter=texture_filter)
         sim.add_crate()
         spot = sample_start(rng, sim)
         sim.place_crate(spot.x, spot.y, spot.yaw)
@@ -68,11 +69,12 @@ def saturation(frames: np.ndarray) -> np.ndarray:
 
 
 def frame_statistics(split: str, views: int = 256, resolution: int = 64, seed: int = 0,
-                     progress: bool = False) -> dict:
+                     progress: bool = False, texture_filter: str = TEXTURE_FILTER) -> dict:
     """Median saturation and shimmer of ``views`` random views of a split (see the module docstring)."""
-    frames, moved = random_views(split, views, resolution, seed, shifted=True, progress=progress)
+    frames, moved = random_views(split, views, resolution, seed, shifted=True, progress=progress,
+                                 texture_filter=texture_filter)
     shimmer = np.abs(frames.astype(np.int16) - moved.astype(np.int16)).mean()
-    return {"split": split, "views": views, "resolution": resolution,
+    return {"split": split, "views": views, "resolution": resolution, "texture_filter": texture_filter,
             "median_saturation": float(np.median(saturation(frames))), "shimmer": float(shimmer)}
 
 

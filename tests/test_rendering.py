@@ -93,3 +93,28 @@ def test_the_agent_body_is_invisible(sims):
         ahead = pose.forward(0.8)
         sim.collides(ahead.x, ahead.y)
         assert (sim.render_rgb(pose) == before).all()
+
+
+def test_mip_pyramid_halves_each_level_and_keeps_the_mean():
+    from midbench.envs.raster import mip_pyramid
+
+    image = np.random.default_rng(0).integers(0, 256, (64, 32, 3), dtype=np.uint8)
+    levels = mip_pyramid(image)
+    assert [level.shape[:2] for level in levels] == [(64, 32), (32, 16), (16, 8), (8, 4), (4, 2), (2, 1), (1, 1)]
+    for level in levels:
+        assert np.allclose(level.mean((0, 1)), image.mean((0, 1)), atol=1e-3)
+
+
+def test_mipmapped_textures_shimmer_less_and_change_only_texture_colours():
+    from midbench.gallery import frame_statistics, random_views
+
+    nearest = frame_statistics("test", views=24, resolution=64, texture_filter="nearest")
+    mipmap = frame_statistics("test", views=24, resolution=64, texture_filter="mipmap")
+    assert mipmap["shimmer"] < 0.6 * nearest["shimmer"]
+    a, _ = random_views("test", 6, 64, seed=2, texture_filter="mipmap")
+    b, _ = random_views("test", 6, 64, seed=2, texture_filter="mipmap")
+    c, _ = random_views("test", 6, 64, seed=2, texture_filter="nearest")
+    assert np.array_equal(a, b)  # deterministic
+    assert np.abs(a.astype(int) - c.astype(int)).mean() < 25  # the same scene, prefiltered
+    with pytest.raises(ValueError, match="allowed: nearest, mipmap"):
+        Simulator(scene_from_spec(splits.load_spec(splits.buildings("MidNav", "val")[0])), 16, texture_filter="cubic")
