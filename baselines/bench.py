@@ -34,12 +34,12 @@ def _timed(function, timings: dict, key: str):
 
 
 def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=None, epochs: int = 8,
-                        precision: str = "fp32") -> dict:
+                        precision: str = "fp32", device: str = "cpu") -> dict:
     """Medians over ``repeats`` runs of ``frames`` frames (see the module docstring for the keys)."""
     spec = parse_agent(agent)
     rows = []
     for repeat in range(repeats):
-        config = RunConfig(task=task, agent=agent, seed=repeat, frames=frames, precision=precision, device="cpu",
+        config = RunConfig(task=task, agent=agent, seed=repeat, frames=frames, precision=precision, device=device,
                            ppo=PPOConfig(n_epochs=epochs))
         resolved, device = config.compute()
         encoder = FrameEncoder(spec, 0, bank, resolved, device) if spec.encodes else None
@@ -68,9 +68,9 @@ def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=N
     return {"precision": resolved, **result}
 
 
-def _synthetic_batch(space, size: int, rng: np.random.Generator) -> dict:
+def _synthetic_batch(space, size: int, rng: np.random.Generator, device) -> dict:
     return {key: torch.as_tensor(rng.integers(0, 256, (size, *box.shape), dtype=np.uint8) if box.dtype == np.uint8
-                                 else rng.standard_normal((size, *box.shape), dtype=np.float32))
+                                 else rng.standard_normal((size, *box.shape), dtype=np.float32), device=device)
             for key, box in space.spaces.items()}
 
 
@@ -79,8 +79,8 @@ def standalone_update_rate(model, batches: int = 8) -> float:
     shape: policy, value and entropy terms), on batches of the model's ``batch_size``."""
     policy, rng = model.policy, np.random.default_rng(0)
     policy.set_training_mode(True)
-    batch = _synthetic_batch(policy.observation_space, model.batch_size, rng)
-    actions = torch.as_tensor(rng.integers(0, 3, model.batch_size))
+    batch = _synthetic_batch(policy.observation_space, model.batch_size, rng, policy.device)
+    actions = torch.as_tensor(rng.integers(0, 3, model.batch_size), device=policy.device)
 
     def step():
         values, log_prob, entropy = policy.evaluate_actions(batch, actions)

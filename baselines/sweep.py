@@ -11,8 +11,9 @@ A zoo file::
     ppo:                      # optional: any PPOConfig field
       n_epochs: 4
 
-Finished runs (their results file exists) are skipped, and a run that was stopped resumes from
-its checkpoint, so a sweep can be started again until it is done.
+Finished runs (their results file exists) are skipped, a run that was stopped resumes from its
+checkpoint, and a run that another process is training is left to it, so a sweep can be started
+again (or twice at once) until it is done.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import yaml
 from tqdm import tqdm
 
-from .train import PPOConfig, RunConfig, run_directory, train_run
+from .train import PPOConfig, RunBusy, RunConfig, run_directory, train_run
 
 ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo"}
 
@@ -68,11 +69,20 @@ def is_finished(config: RunConfig, out: str | Path) -> bool:
     return (run_directory(out, config.task, config.agent, config.seed) / f"results_{config.final_split}.json").is_file()
 
 
-def _train_quietly(config: RunConfig, out: str) -> str:
+def _train_quietly(config: RunConfig, out: str) -> str | None:
     import torch
 
     torch.set_num_threads(1)  # one core per run: the pool is the parallelism
-    return str(train_run(config, out, progress=False))
+    return _train_unless_busy(config, out, progress=False)
+
+
+def _train_unless_busy(config: RunConfig, out, progress: bool = True) -> str | None:
+    """The run's results file, or None when another process is training it."""
+    try:
+        return str(train_run(config, out, progress=progress))
+    except RunBusy as busy:
+        tqdm.write(f"skipped: {busy}")
+        return None
 
 
 def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[str]:
@@ -81,7 +91,7 @@ def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[
     done = []
     if workers <= 1:
         for config in todo:
-            done.append(str(train_run(config, out)))
+            done.append(_train_unless_busy(config, out))
             bar.update()
     else:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
@@ -90,7 +100,7 @@ def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[
                 done.append(future.result())
                 bar.update()
     bar.close()
-    return done
+    return [d for d in done if d is not None]
 
 
 def run_ray(runs: list[RunConfig], out: str | Path, address: str | None = None) -> list[str]:
@@ -111,7 +121,7 @@ def run_ray(runs: list[RunConfig], out: str | Path, address: str | None = None) 
         with tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs (ray)", unit="run") as bar:
             while pending:
                 ready, pending = ray.wait(pending, num_returns=1)
-                done += ray.get(ready)
+                done += [d for d in ray.get(ready) if d is not None]
                 bar.update(len(ready))
         return done
     finally:

@@ -13,12 +13,16 @@ Every hyperparameter is in :class:`PPOConfig` (paper values where the paper give
 - ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
   episodes of the split, or the first ``final_episodes`` of each building).
 
-A finished run (its results file exists) is never trained again.
+A finished run (its results file exists) is never trained again, and a run that another process
+is training (it holds the run directory's ``.lock``) is refused with :class:`RunBusy`, so two
+sweeps over one output directory share the work instead of corrupting a run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import json
 import math
 import os
@@ -165,10 +169,32 @@ def _save_model(model, path: Path) -> None:
     os.replace(temporary, path)
 
 
+class RunBusy(ValueError):
+    """Another process is training this run directory."""
+
+
+@contextlib.contextmanager
+def _locked(run_dir: Path):
+    """Hold the run directory's lock (released when this process ends, however it ends)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with (run_dir / ".lock").open("w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RunBusy(f"{run_dir} is being trained by another process") from None
+        yield
+
+
 def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path:
-    """Train (or resume, or skip when finished) one run; returns its results file."""
+    """Train (or resume, or skip when finished) one run; returns its results file. Raises
+    :class:`RunBusy` when another process is training it."""
     config.check()
     run_dir = run_directory(out, config.task, config.agent, config.seed)
+    with _locked(run_dir):
+        return _train_locked(config, run_dir, progress)
+
+
+def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
     results_path = run_dir / f"results_{config.final_split}.json"
     spec = parse_agent(config.agent, config.affinity)
     precision, device = config.compute()
@@ -179,7 +205,6 @@ def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path
         _check_same_run(config_path, document)
     if results_path.is_file():
         return results_path
-    run_dir.mkdir(parents=True, exist_ok=True)
     config_path.write_text(json.dumps(document, indent=1) + "\n")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress)

@@ -3,8 +3,9 @@
 A building is a JSON file (``envs/data/buildings/<name>.json``) holding everything needed to
 build its meshes, with no randomness left:
 
-- ``rooms``: interior rectangles ``[x0, y0, x1, y1]`` (metres) with a room ``type`` and a
-  ``floor_texture``; their union is the building's episode region;
+- ``rooms``: interior rectangles ``[x0, y0, x1, y1]`` (metres) with a room ``type``, a
+  ``floor_texture`` and a ``light`` level (a factor on the shading of what is in the room); their
+  union is the building's episode region;
 - ``walls``: axis-aligned boxes ``[cx, cy, cz, sx, sy, sz]`` (door openings are already cut, the
   lintels above doors are boxes too);
 - ``objects``: furniture, each a semantic ``category``, the ``room`` it stands in, a ``texture``
@@ -23,7 +24,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-SPEC_FORMAT = 1
+SPEC_FORMAT = 2  # 2: rooms have a light level
 
 ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room", "corridor")
 FURNITURE_CATEGORIES = (
@@ -39,6 +40,7 @@ class Room:
     type: str
     rect: list[float]
     floor_texture: str
+    light: float = 1.0
 
     @property
     def area(self) -> float:

@@ -5,10 +5,21 @@ the result with the shipped ``envs/data``. Everything follows from the seeds bel
 command gives the same bytes. The areas are the paper's: MidNav trains in about 40 m^2 and tests
 in about 416 m^2 (ten buildings); MidExplore and MidPlan train in about 155 m^2 and test in about
 1270 m^2 (ten buildings).
+
+Besides the RL splits there is the ``vision`` split: :data:`VISION_BUILDINGS` buildings of each
+family, with textures and generator seeds of their own, used only to render the feature bank's
+training frames (as the paper's encoders were trained on hundreds of buildings, not the policy's
+one); no task has episodes in it.
+
+Test protocol (:data:`EPISODES`): one complete test evaluation of one seed costs at most
+:data:`TEST_STEP_BUDGET` env steps (episodes x step limit) on every task; the main test building
+keeps most episodes (the paper's main-building result), the other nine enough each for the ranks
+of agents on them (the paper's universality check); val costs less than test.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -20,20 +31,37 @@ from .episodes import SAMPLERS
 from .generator import generate_building
 from .meshes import scene_from_spec
 from .simulator import Simulator
-from .textures import TEXTURES_PER_SPLIT, make_crate_texture, make_texture, texture_names
+from .textures import SPLITS as TEXTURE_SPLITS
+from .textures import make_crate_texture, make_texture, texture_names
 
-BENCHMARK_VERSION = "1.0"
+BENCHMARK_VERSION = "2.0"
 FAMILY_OF_TASK = {"MidNav": "nav", "MidExplore": "large", "MidPlan": "large"}
+VISION_BUILDINGS = 64  # per family
 # Total episode-region area (m^2) per family and split (paper for train and test).
 SPLIT_AREA = {
     ("nav", "train"): 40.2, ("nav", "val"): 3 * 41.6, ("nav", "test"): 415.6,
     ("large", "train"): 154.9, ("large", "val"): 3 * 127.0, ("large", "test"): 1270.1,
+    ("nav", "vision"): VISION_BUILDINGS * 41.6, ("large", "vision"): VISION_BUILDINGS * 127.0,
 }
-BUILDINGS_PER_SPLIT = {"train": 1, "val": 3, "test": 10}
+BUILDINGS_PER_SPLIT = {"train": 1, "val": 3, "test": 10, "vision": VISION_BUILDINGS}
+RL_SPLITS = ("train", "val", "test")
 MAX_ROOM_AREA = {"nav": 16.0, "large": 22.0}
-EPISODES_PER_BUILDING = {"val": 50, "test": 100}
+TEST_STEP_BUDGET = 150_000
+# Frozen episodes per building: (main test building, each other test building, each val building).
+EPISODES = {"MidNav": (105, 30, 40), "MidExplore": (42, 12, 15), "MidPlan": (105, 30, 40)}
 FOOTPRINT_PER_REGION = 1.07  # walls take about a tenth of a footprint
 SEED = 20190211
+
+
+def episodes_per_building(task: str, split: str, index: int) -> int:
+    main, other, val = EPISODES[task]
+    return val if split == "val" else (main if index == 0 else other)
+
+
+def _building_seed(family: str, split: str, index: int, attempt: int) -> int:
+    """The generator's seed: distinct for every family, split, building and attempt."""
+    digest = hashlib.sha256(f"{SEED}/{family}/{split}/{index}/{attempt}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
 
 
 def _building_areas(family: str, split: str) -> list[float]:
@@ -42,9 +70,17 @@ def _building_areas(family: str, split: str) -> list[float]:
     return list(SPLIT_AREA[family, split] * weights / weights.sum())
 
 
-def _good_building(spec) -> bool:
+def _scene(spec: BuildingSpec, out: Path):
+    """The building's scene with its textures read from ``out`` (the data being written, not the shipped data)."""
+    scene = scene_from_spec(spec)
+    scene.texture_images = {name: np.asarray(Image.open(out / "textures" / f"{name}.png"))
+                            for name in sorted(spec.textures() | {"crate"})}
+    return scene
+
+
+def _good_building(spec, out: Path) -> bool:
     """Connected free floor covering most of the rooms, so episodes span the whole building."""
-    sim = Simulator(scene_from_spec(spec), 16)
+    sim = Simulator(_scene(spec, out), 16)
     try:
         fits_area = sim.navgrid.fits.sum() * 0.01
         return fits_area > 0.55 * spec.area
@@ -59,10 +95,10 @@ def _write(path: Path, text: str) -> None:
 
 def freeze(out: Path, log=print) -> dict:
     out = Path(out)
-    for split in TEXTURES_PER_SPLIT:
-        for i, name in enumerate(texture_names(split)):
-            (out / "textures").mkdir(parents=True, exist_ok=True)
-            Image.fromarray(make_texture(split, i)).save(out / "textures" / f"{name}.png", optimize=False)
+    (out / "textures").mkdir(parents=True, exist_ok=True)
+    for split in TEXTURE_SPLITS:
+        for name in texture_names(split):
+            Image.fromarray(make_texture(name)).save(out / "textures" / f"{name}.png", optimize=False)
     Image.fromarray(make_crate_texture()).save(out / "textures" / "crate.png", optimize=False)
 
     names: dict[tuple[str, str], list[str]] = {}
@@ -72,10 +108,9 @@ def freeze(out: Path, log=print) -> dict:
         for i, area in enumerate(_building_areas(family, split)):
             name = f"{family}_{split}_{i:02d}"
             for attempt in range(50):
-                seed = SEED + 1000 * attempt + 7 * i + 101 * len(family) + 13 * len(split)
-                spec = generate_building(name, split, family, area * FOOTPRINT_PER_REGION,
-                                         MAX_ROOM_AREA[family], texture_names(split), seed)
-                if _good_building(spec):
+                spec = generate_building(name, split, family, area * FOOTPRINT_PER_REGION, MAX_ROOM_AREA[family],
+                                         _building_seed(family, split, i, attempt))
+                if _good_building(spec, out):
                     break
             else:
                 raise RuntimeError(f"no good building found for {name}")
@@ -86,23 +121,26 @@ def freeze(out: Path, log=print) -> dict:
             log(f"{name}: {spec.area:.1f} m^2, {len(spec.rooms)} rooms, {len(spec.objects)} objects")
 
     for task, family in FAMILY_OF_TASK.items():
-        for split, count in EPISODES_PER_BUILDING.items():
+        for split in ("val", "test"):
             for b, name in enumerate(names[family, split]):
-                sim = Simulator(scene_from_spec(BuildingSpec.load(out / "buildings" / f"{name}.json")), 16)
+                sim = Simulator(_scene(BuildingSpec.load(out / "buildings" / f"{name}.json"), out), 16)
                 if task == "MidNav":
                     sim.add_crate()
                 rng = np.random.default_rng([SEED, len(task), b, len(split)])
+                count = episodes_per_building(task, split, b)
                 episodes = [SAMPLERS[task](rng, sim, split, f"{name}/{k:03d}").to_dict() for k in range(count)]
                 sim.close()
                 _write(out / "episodes" / task / f"{name}.json", json.dumps(episodes, indent=0) + "\n")
-            log(f"{task} {split}: {count} episodes in each of {len(names[family, split])} buildings")
+            counts = [episodes_per_building(task, split, b) for b in range(len(names[family, split]))]
+            log(f"{task} {split}: {sum(counts)} episodes in {len(counts)} buildings ({counts[0]} in the first)")
 
     data_files = [p for p in sorted(out.rglob("*")) if p.is_file() and p.name != "splits.json"]
     files = {str(p.relative_to(out)): sha256_file(p) for p in data_files}
     manifest = {
         "benchmark_version": BENCHMARK_VERSION,
-        "tasks": {task: {split: names[family, split] for split in BUILDINGS_PER_SPLIT}
+        "tasks": {task: {split: names[family, split] for split in RL_SPLITS}
                   for task, family in FAMILY_OF_TASK.items()},
+        "vision": sorted(names["nav", "vision"] + names["large", "vision"]),
         "buildings": info,
         "files": files,
     }

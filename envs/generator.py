@@ -4,8 +4,10 @@ The floor plan is a binary space partition of a rectangular footprint. Every spl
 wall with one door (sometimes two) placed between the T-junctions that later splits make on it, so
 each split connects its two halves and the whole plan is connected by construction. Large regions
 are sometimes split by a corridor instead: two parallel walls, each with its doors, around a
-narrow room of type "corridor". Rooms get a type, a floor texture and furniture of the categories
-their type calls for, kept off doorways.
+narrow room of type "corridor". Rooms get a type, a floor texture of a material their type calls
+for (tiles in bathrooms, wood or carpet in bedrooms, ...) and furniture of the categories their type
+calls for, each in one of its materials, kept off doorways. Every texture comes from the split's
+own textures (:mod:`.textures`).
 
 This module only writes specs. ``midbench make-splits`` runs it once for the frozen splits; the
 benchmark itself reads the frozen files, so editing this code cannot move the benchmark.
@@ -20,6 +22,7 @@ from itertools import pairwise
 import numpy as np
 
 from .buildings import ROOM_TYPES, BuildingSpec, Room, SceneObject
+from .textures import CEILING_MATERIALS, FLOOR_MATERIALS, FURNITURE_MATERIALS, WALL_MATERIALS, texture_names
 
 WALL_THICKNESS = 0.12
 WALL_HEIGHT = 2.6
@@ -29,6 +32,7 @@ MIN_ROOM_SIDE = 2.6
 CORRIDOR_WIDTH = (1.3, 1.7)  # m
 CORRIDOR_CHANCE = 0.4  # of splitting a region of over twice the largest room area by a corridor
 DOOR_KEEP_OUT = 1.1  # furniture keeps this far (m) from a door centre
+ROOM_LIGHT = (0.8, 1.1)  # range of a room's light level
 FURNITURE_GAP = 0.55  # free space kept between two pieces of furniture (m)
 
 ROOM_FURNITURE = {
@@ -155,7 +159,12 @@ def _object_boxes(category, cx, cy, yaw) -> list[list[float]]:
     return boxes
 
 
-def _place_furniture(rng, room_id, room: Room, doors_xy, textures, placed) -> list[SceneObject]:
+def _texture(rng, split: str, materials: tuple[str, ...]) -> str:
+    """One of the split's textures of one of ``materials`` (drawn uniformly, then the texture)."""
+    return str(rng.choice(texture_names(split, str(rng.choice(materials)))))
+
+
+def _place_furniture(rng, room_id, room: Room, doors_xy, split, placed) -> list[SceneObject]:
     x0, y0, x1, y1 = room.rect
     objects = []
     if room.type == "corridor":
@@ -187,13 +196,14 @@ def _place_furniture(rng, room_id, room: Room, doors_xy, textures, placed) -> li
         if near_door or overlaps:
             continue
         placed.append((lo, hi))
-        objects.append(SceneObject(category, room_id, str(rng.choice(textures)), _object_boxes(category, cx, cy, yaw)))
+        texture = _texture(rng, split, FURNITURE_MATERIALS[category])
+        objects.append(SceneObject(category, room_id, texture, _object_boxes(category, cx, cy, yaw)))
     return objects
 
 
 def generate_building(name: str, split: str, family: str, area: float, max_room_area: float,
-                      textures: list[str], seed: int) -> BuildingSpec:
-    """A building whose footprint is about ``area`` m^2, all textures drawn from ``textures``."""
+                      seed: int) -> BuildingSpec:
+    """A building whose footprint is about ``area`` m^2, all textures drawn from ``split``'s."""
     rng = np.random.default_rng(seed)
     aspect = rng.uniform(1.0, 1.7)
     width = round(math.sqrt(area * aspect), 1)
@@ -204,9 +214,12 @@ def generate_building(name: str, split: str, family: str, area: float, max_room_
 
     half = WALL_THICKNESS / 2
     room_types = [t for t in ROOM_TYPES if t != "corridor"]
-    rooms = [Room("corridor" if is_corridor else str(rng.choice(room_types)),
-                  [round(x0 + half, 4), round(y0 + half, 4), round(x1 - half, 4), round(y1 - half, 4)],
-                  str(rng.choice(textures))) for (x0, y0, x1, y1), is_corridor in cells]
+    rooms = []
+    for (x0, y0, x1, y1), is_corridor in cells:
+        kind = "corridor" if is_corridor else str(rng.choice(room_types))
+        rect = [round(x0 + half, 4), round(y0 + half, 4), round(x1 - half, 4), round(y1 - half, 4)]
+        rooms.append(Room(kind, rect, _texture(rng, split, FLOOR_MATERIALS[kind]),
+                          round(float(rng.uniform(*ROOM_LIGHT)), 3)))
     walls, doors_xy = [], []
     for s in splits:
         doors = _doors(rng, s, splits)
@@ -217,9 +230,9 @@ def generate_building(name: str, split: str, family: str, area: float, max_room_
 
     objects, placed = [], []
     for room_id, room in enumerate(rooms):
-        objects += _place_furniture(rng, room_id, room, doors_xy, textures, placed)
+        objects += _place_furniture(rng, room_id, room, doors_xy, split, placed)
     return BuildingSpec(
         name=name, split=split, family=family, wall_height=WALL_HEIGHT,
-        wall_texture=str(rng.choice(textures)), ceiling_texture=str(rng.choice(textures)),
+        wall_texture=_texture(rng, split, WALL_MATERIALS), ceiling_texture=_texture(rng, split, CEILING_MATERIALS),
         rooms=rooms, walls=walls, objects=objects,
     )

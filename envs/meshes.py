@@ -33,6 +33,9 @@ class Part:
     # open surfaces such as scans, whose sections only block where they are drawn.
     solid_ids: np.ndarray | None = None
     color: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    # (n_vertices,) factors on the shading, interpolated across faces: the light of the room a
+    # surface faces, darker toward the floor on vertical surfaces; None for uniform light.
+    vertex_light: np.ndarray | None = None
 
     @property
     def class_id(self) -> int:
@@ -113,8 +116,35 @@ def _part(name, category, room, texture, arrays_list, closed=True) -> Part:
                 np.concatenate(solid_ids) if closed else None)
 
 
+FLOOR_SHADOW = 0.8  # light at the foot of a vertical surface, rising linearly to 1 at the ceiling
+
+
+def room_of_points(rooms: list[Room], xy: np.ndarray) -> np.ndarray:
+    """Index of the room containing each point, -1 for none."""
+    index = np.full(len(xy), -1)
+    for i, room in enumerate(rooms):
+        x0, y0, x1, y1 = room.rect
+        inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+        index[inside & (index < 0)] = i
+    return index
+
+
+def _with_light(part: Part, rooms: list[Room], wall_height: float) -> Part:
+    """The part with the light of the room each vertex faces (a vertex is moved 15 cm along its
+    normal first, so a wall's two sides take their own rooms) and the falloff toward the floor."""
+    mesh = part.mesh
+    normals = np.asarray(mesh.vertex_normals)
+    room = room_of_points(rooms, np.asarray(mesh.vertices)[:, :2] + 0.15 * normals[:, :2])
+    light = np.array([r.light for r in rooms] + [1.0])[room]
+    vertical = np.abs(normals[:, 2]) < 0.5
+    height = np.clip(np.asarray(mesh.vertices)[:, 2] / wall_height, 0.0, 1.0)
+    part.vertex_light = light * np.where(vertical, FLOOR_SHADOW + (1 - FLOOR_SHADOW) * height, 1.0)
+    return part
+
+
 def scene_from_spec(spec: BuildingSpec) -> Scene:
-    """The meshes of a generated building: walls, one floor per room, the ceiling, furniture."""
+    """The meshes of a generated building: walls, one floor and one ceiling per room, furniture,
+    each lit by its room (:func:`_with_light`)."""
     pad = 0.06  # floors reach under the walls so door openings have floor
     # Drawing order matters to TinyRenderer: near surfaces first make hidden pixels fail the depth
     # test early, so furniture comes first, then walls, then floors and the ceiling.
@@ -128,11 +158,12 @@ def scene_from_spec(spec: BuildingSpec) -> Scene:
         x0, y0, x1, y1 = room.rect
         parts.append(_part(f"floor_{i}", "floor", i, room.floor_texture,
                            [quad_arrays((x0 - pad, y0 - pad, x1 + pad, y1 + pad), 0.0, True)], closed=False))
-    lo = np.min([r.rect[:2] for r in spec.rooms], axis=0) - pad
-    hi = np.max([r.rect[2:] for r in spec.rooms], axis=0) + pad
-    parts.append(_part("ceiling", "ceiling", -1, spec.ceiling_texture,
-                       [quad_arrays((*lo, *hi), spec.wall_height, False)], closed=False))
-    return Scene(spec.name, parts, 0.0, list(spec.rooms))
+    for i, room in enumerate(spec.rooms):
+        x0, y0, x1, y1 = room.rect
+        parts.append(_part(f"ceiling_{i}", "ceiling", i, spec.ceiling_texture,
+                           [quad_arrays((x0 - pad, y0 - pad, x1 + pad, y1 + pad), spec.wall_height, False)],
+                           closed=False))
+    return Scene(spec.name, [_with_light(p, spec.rooms, spec.wall_height) for p in parts], 0.0, list(spec.rooms))
 
 
 def _floor_height(mesh: trimesh.Trimesh) -> float | None:

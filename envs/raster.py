@@ -1,4 +1,6 @@
-"""MidBench's CPU rasteriser: textured triangles, z-buffer, one fixed light, compiled by numba.
+"""MidBench's CPU rasteriser: textured triangles, z-buffer, one fixed light shading each face,
+times a light per vertex interpolated across the face (the rooms' light, falloff toward the
+floor: see ``meshes.py``), compiled by numba.
 
 Why not pybullet's TinyRenderer (still available as ``renderer="tiny"``): it pays for every
 covered pixel, overdraw included, and on this project's 2-core machine
@@ -11,9 +13,10 @@ texture coordinates, and one of two texture filters (``FILTERS``):
   surfaces alias: their texels are far smaller than a pixel, and a 1 cm move changes which texel
   a pixel samples.
 - ``mipmap``: a prefiltered pyramid per texture (2 x 2 box averages down to 1 x 1); each pixel
-  takes the level whose texels match its footprint (the screen-space derivatives of the
-  perspective-correct texture coordinates, computed exactly from each triangle's plane equations)
-  and samples it bilinearly.
+  takes the nearest texel of the level whose texels match its footprint (the screen-space
+  derivatives of the perspective-correct texture coordinates, computed exactly from each
+  triangle's plane equations). Bilinear sampling would smooth magnified texels too, but costs
+  more than the rest of the render at 64 x 64, where most close-up views are magnified.
 
 Determinism: float64 arithmetic with no fast-math, so the same scene and pose give the same bytes
 in every process; pixel centres are sampled at (i + 0.5, j + 0.5).
@@ -48,23 +51,6 @@ def _wrap(i, n):
 
 
 @njit(cache=True)
-def _bilinear(mip, off, h, w, u, v, shade, out):
-    """Bilinear sample at texture coordinates (u, v) of one pyramid level (wrapping), times shade."""
-    x = u * w - 0.5
-    y = v * h - 0.5
-    fx, fy = math.floor(x), math.floor(y)
-    ax, ay = x - fx, y - fy
-    c0, r0 = _wrap(int(fx), w), _wrap(int(fy), h)
-    c1, r1 = c0 + 1 if c0 + 1 < w else 0, r0 + 1 if r0 + 1 < h else 0
-    i00, i01 = off + (r0 * w + c0) * 3, off + (r0 * w + c1) * 3
-    i10, i11 = off + (r1 * w + c0) * 3, off + (r1 * w + c1) * 3
-    w00, w01, w10, w11 = (1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay
-    for k in range(3):
-        value = mip[i00 + k] * w00 + mip[i01 + k] * w01 + mip[i10 + k] * w10 + mip[i11 + k] * w11
-        out[k] = np.uint8(min(255.0, value * shade))
-
-
-@njit(cache=True)
 def _gradient(inv_area, x0, y0, x1, y1, x2, y2, a):
     """(d/dx, d/dy) on screen of the attribute interpolated linearly from the vertex values ``a``."""
     dx = -((y2 - y1) * a[0] + (y0 - y2) * a[1] + (y1 - y0) * a[2]) * inv_area
@@ -73,9 +59,11 @@ def _gradient(inv_area, x0, y0, x1, y1, x2, y2, a):
 
 
 @njit(cache=True)
-def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_size, mip, mip_off, mip_shape,
+def _raster_triangle(p, q, iz, uz, vz, sz, flat, tri, tex_id, color, textures, tex_size, mip, mip_off, mip_shape,
                      mip_levels, filtering, rgb, depth, ids, n):
-    """Rasterise one screen-space triangle (already clipped, front-facing)."""
+    """Rasterise one screen-space triangle (already clipped, front-facing): its shade is ``flat``
+    when the face is lit uniformly (flat >= 0), else interpolated from the vertex shades over
+    depth ``sz`` (perspective-correct)."""
     x0, y0, x1, y1, x2, y2 = p[0], q[0], p[1], q[1], p[2], q[2]
     area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
     if area <= 0.0:
@@ -84,6 +72,7 @@ def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_
     diz_x, diz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, iz)
     duz_x, duz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, uz)
     dvz_x, dvz_y = _gradient(inv_area, x0, y0, x1, y1, x2, y2, vz)
+    shade = flat
     c0 = max(0, int(math.floor(min(x0, min(x1, x2)))))
     c1 = min(n - 1, int(math.ceil(max(x0, max(x1, x2)))))
     r0 = max(0, int(math.floor(min(y0, min(y1, y2)))))
@@ -104,6 +93,8 @@ def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_
                 continue
             depth[r, c] = z
             ids[r, c] = tri
+            if flat < 0.0:
+                shade = (b0 * sz[0] + b1 * sz[1] + b2 * sz[2]) * z
             if tex_id >= 0 and filtering == 1:
                 u = (b0 * uz[0] + b1 * uz[1] + b2 * uz[2]) * z
                 v = (b0 * vz[0] + b1 * vz[1] + b2 * vz[2]) * z
@@ -117,12 +108,9 @@ def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_
                     level += 1
                     bound *= 4.0
                 off, h, w = mip_off[tex_id, level], mip_shape[tex_id, level, 0], mip_shape[tex_id, level, 1]
-                if footprint < 1.0:  # magnified: texels larger than pixels, interpolate between them
-                    _bilinear(mip, off, h, w, u, v, shade, rgb[r, c])
-                else:  # minified: the level's texels are about a pixel, already averaged
-                    i = off + (_wrap(int(math.floor(v * h)), h) * w + _wrap(int(math.floor(u * w)), w)) * 3
-                    for k in range(3):
-                        rgb[r, c, k] = np.uint8(min(255.0, mip[i + k] * shade))
+                i = off + (_wrap(int(math.floor(v * h)), h) * w + _wrap(int(math.floor(u * w)), w)) * 3
+                for k in range(3):
+                    rgb[r, c, k] = np.uint8(min(255.0, mip[i + k] * shade))
             elif tex_id >= 0:
                 size = tex_size[tex_id]
                 u = (b0 * uz[0] + b1 * uz[1] + b2 * uz[2]) * z
@@ -137,7 +125,7 @@ def _raster_triangle(p, q, iz, uz, vz, tri, tex_id, color, shade, textures, tex_
 
 
 @njit(cache=True)
-def _clip_near(cam, uv, near, out_cam, out_uv):
+def _clip_near(cam, uv, shade, near, out_cam, out_uv, out_shade):
     """Sutherland-Hodgman clip of a triangle against z >= near; returns the vertex count (0-4)."""
     count = 0
     for i in range(3):
@@ -146,11 +134,13 @@ def _clip_near(cam, uv, near, out_cam, out_uv):
         if zi >= near:
             out_cam[count] = cam[i]
             out_uv[count] = uv[i]
+            out_shade[count] = shade[i]
             count += 1
         if (zi >= near) != (zj >= near):
             t = (near - zi) / (zj - zi)
             out_cam[count] = cam[i] + t * (cam[j] - cam[i])
             out_uv[count] = uv[i] + t * (uv[j] - uv[i])
+            out_shade[count] = shade[i] + t * (shade[j] - shade[i])
             count += 1
     return count
 
@@ -177,6 +167,8 @@ def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, mip, mip_
     iz = np.empty(3)
     uz = np.empty(3)
     vz = np.empty(3)
+    sz = np.empty(3)
+    clipped_shade = np.empty(4)
     for t in range(vertices.shape[0]):
         for i in range(3):
             dx = vertices[t, i, 0] - eye[0]
@@ -197,7 +189,8 @@ def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, mip, mip_
                     outside = True
         if outside:
             continue
-        count = _clip_near(cam, uvs[t], near, clipped, clipped_uv)
+        count = _clip_near(cam, uvs[t], shades[t], near, clipped, clipped_uv, clipped_shade)
+        flat = shades[t, 0] if shades[t, 0] == shades[t, 1] and shades[t, 1] == shades[t, 2] else -1.0
         for k in range(1, count - 1):
             for m, vi in enumerate((0, k, k + 1)):
                 z = clipped[vi, 2]
@@ -206,13 +199,15 @@ def render(vertices, uvs, tex_ids, colors, shades, textures, tex_size, mip, mip_
                 iz[m] = 1.0 / z
                 uz[m] = clipped_uv[vi, 0] / z
                 vz[m] = clipped_uv[vi, 1] / z
+                sz[m] = clipped_shade[vi] / z
             # Counter-clockwise in the world is clockwise on screen (rows grow downwards).
             sx[1], sx[2] = sx[2], sx[1]
             syy[1], syy[2] = syy[2], syy[1]
             iz[1], iz[2] = iz[2], iz[1]
             uz[1], uz[2] = uz[2], uz[1]
             vz[1], vz[2] = vz[2], vz[1]
-            _raster_triangle(sx, syy, iz, uz, vz, t, tex_ids[t], colors[t], shades[t], textures, tex_size, mip,
+            sz[1], sz[2] = sz[2], sz[1]
+            _raster_triangle(sx, syy, iz, uz, vz, sz, flat, t, tex_ids[t], colors[t], textures, tex_size, mip,
                              mip_off, mip_shape, mip_levels, filtering, rgb, depth, ids, n)
     return rgb, depth, ids
 
@@ -261,6 +256,7 @@ class RasterScene:
         self._arrays = None
         self._body_slices: dict[int, slice] = {}
         self._body_local: dict[int, np.ndarray] = {}
+        self._body_light: dict[int, np.ndarray] = {}
 
     def texture(self, name: str, image: np.ndarray) -> int:
         if name not in self._texture_index:
@@ -269,10 +265,13 @@ class RasterScene:
             self._arrays = None
         return self._texture_index[name]
 
-    def add_mesh(self, body: int, mesh, uvs: np.ndarray, texture: int, color) -> None:
+    def add_mesh(self, body: int, mesh, uvs: np.ndarray, texture: int, color, vertex_light=None) -> None:
+        """A body's triangles; ``vertex_light`` (n_vertices,) multiplies the face shading per vertex."""
         faces = np.asarray(mesh.faces)
+        light = np.ones(len(mesh.vertices)) if vertex_light is None else np.asarray(vertex_light, float)
         self._chunks.append((np.asarray(mesh.vertices, float)[faces], np.asarray(uvs, float)[faces], texture,
-                             np.asarray(color[:3], float) * 255, face_shades(np.asarray(mesh.face_normals)), body))
+                             np.asarray(color[:3], float) * 255, face_shades(np.asarray(mesh.face_normals)), body,
+                             light[faces]))
         self._body_local[body] = np.asarray(mesh.vertices, float)[faces]
         self._arrays = None
 
@@ -285,7 +284,7 @@ class RasterScene:
         arrays["vertices"][self._body_slices[body]] = world
         normals = np.cross(world[:, 1] - world[:, 0], world[:, 2] - world[:, 0])
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        arrays["shades"][self._body_slices[body]] = face_shades(normals)
+        arrays["shades"][self._body_slices[body]] = face_shades(normals)[:, None] * self._body_light[body]
         arrays["normals"][self._body_slices[body]] = normals
 
     def _build(self) -> dict:
@@ -297,13 +296,14 @@ class RasterScene:
             start = 0
             for chunk in self._chunks:
                 self._body_slices[chunk[5]] = slice(start, start + len(chunk[0]))
+                self._body_light[chunk[5]] = chunk[6]
                 start += len(chunk[0])
             self._arrays = {
                 "vertices": np.ascontiguousarray(np.concatenate([c[0] for c in self._chunks])),
                 "uvs": np.ascontiguousarray(np.concatenate([c[1] for c in self._chunks])),
                 "tex_ids": np.concatenate([np.full(len(c[0]), c[2], np.int64) for c in self._chunks]),
                 "colors": np.concatenate([np.tile(c[3], (len(c[0]), 1)) for c in self._chunks]),
-                "shades": np.concatenate([c[4] for c in self._chunks]),
+                "shades": np.concatenate([c[4][:, None] * c[6] for c in self._chunks]),  # (T, 3) per vertex
                 "bodies": np.concatenate([np.full(len(c[0]), c[5], np.int64) for c in self._chunks]),
                 "textures": atlas,
                 "tex_size": sizes,

@@ -43,7 +43,7 @@ RAY_BATCH = 16_000  # pybullet takes at most 16 x 1024 rays a batch
 MIN_RESOLUTION, MAX_RESOLUTION = 16, 512
 # "raster": MidBench's rasteriser (the benchmark's pixels); "tiny": pybullet's TinyRenderer.
 RENDERERS = ("raster", "tiny")
-TEXTURE_FILTER = "nearest"  # the raster's texture filter in benchmark 1.0 (raster.FILTERS)
+TEXTURE_FILTER = "mipmap"  # the raster's texture filter (raster.FILTERS; benchmark 1.0 sampled the nearest texel)
 
 
 def data_path(*parts: str) -> Path:
@@ -124,7 +124,7 @@ class Simulator:
             self._textures[name] = (self._call(pybullet.loadTexture, str(path)), self.raster.texture(name, image[::-1]))
         return self._textures[name]
 
-    def _load_body(self, mesh, uvs, texture, color, class_id) -> int:
+    def _load_body(self, mesh, uvs, texture, color, class_id, vertex_light=None) -> int:
         vertices = mesh.vertices.tolist()
         indices = mesh.faces.ravel().tolist()
         visual = self._call(pybullet.createVisualShape, pybullet.GEOM_MESH, vertices=vertices, indices=indices,
@@ -136,12 +136,12 @@ class Simulator:
         if texture is not None:
             tiny_texture, raster_texture = self._texture(texture)
             self._call(pybullet.changeVisualShape, body, -1, textureUniqueId=tiny_texture, rgbaColor=[1, 1, 1, 1])
-        self.raster.add_mesh(body, mesh, uvs, raster_texture, color if texture is None else (1, 1, 1, 1))
+        self.raster.add_mesh(body, mesh, uvs, raster_texture, color if texture is None else (1, 1, 1, 1), vertex_light)
         self.body_class[body] = class_id
         return body
 
     def _load_part(self, part: Part) -> int:
-        return self._load_body(part.mesh, part.uvs, part.texture, part.color, part.class_id)
+        return self._load_body(part.mesh, part.uvs, part.texture, part.color, part.class_id, part.vertex_light)
 
     def add_crate(self) -> None:
         """The MidNav target: a wooden crate, identical in every building."""

@@ -1,6 +1,7 @@
 """The frozen train / val / test splits: which buildings each task uses, and their checksums.
 
-``envs/data/splits.json`` (the manifest) lists, per task and split, the building names, and the
+``envs/data/splits.json`` (the manifest) lists, per task and split, the building names, the
+buildings of the ``vision`` split (frames for the feature bank only, never an RL episode), and the
 SHA-256 of every data file (building specs, textures, frozen episode lists). Loading a building
 checks its files against the manifest, and the manifest itself against
 :data:`MANIFEST_SHA256`, so the benchmark cannot change silently: a changed file fails loudly,
@@ -19,9 +20,10 @@ from .episodes import Episode
 from .simulator import data_path
 
 SPLITS = ("train", "val", "test")
+VIEW_SPLITS = SPLITS + ("vision",)  # the splits first-person views can be drawn from
 TASKS = ("MidNav", "MidExplore", "MidPlan")
 # The SHA-256 of envs/data/splits.json; `midbench make-splits` prints the new value.
-MANIFEST_SHA256 = "d7f9b15129018468bdd431f9c808a00e3d0a85e5888904b6a30b58c6aedd20a0"
+MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"
 
 
 class FrozenDataError(RuntimeError):
@@ -53,6 +55,19 @@ def check_split(split: str) -> str:
 def buildings(task: str, split: str) -> list[str]:
     """Names of the buildings of ``task``'s ``split``; the first of test is the main test building."""
     return list(manifest()["tasks"][task][check_split(split)])
+
+
+def vision_buildings() -> list[str]:
+    """Names of the vision split's buildings: where the feature bank's training frames come from."""
+    return list(manifest()["vision"])
+
+
+def view_buildings(split: str) -> list[str]:
+    """The buildings first-person views of a split are drawn from: both families' (MidNav's and
+    MidExplore's) for the RL splits, the vision split's own."""
+    if split == "vision":
+        return vision_buildings()
+    return sorted(set(buildings("MidNav", split)) | set(buildings("MidExplore", split)))
 
 
 def _checked_path(relative: str) -> Path:

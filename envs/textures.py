@@ -1,28 +1,70 @@
-"""Procedural texture bank, split into disjoint train / val / test textures.
+"""Procedural indoor materials, split into disjoint train / val / test textures.
 
-Every texture is a small RGB image drawn from a seed by one of a few pattern families (wood grain,
-tiles, bricks, stripes, noise, dots, checkers). The bank is generated once by
-``midbench make-splits`` and shipped as PNG files under ``envs/data/textures``; the simulator only
-ever reads the shipped files, so changing this generator cannot move the benchmark.
+Every texture is a tileable RGB image of one metre square (:data:`TEXTURE_SIZE` pixels; surfaces
+map one tile per metre) drawn from a seed by the generator of one material family: painted
+plaster, wallpaper, brick, concrete, wood planks, parquet, ceramic tiles, stone tiles, carpet,
+ceiling plaster, wood veneer, upholstery fabric, appliance metal and plastic, and foliage. Colours
+are drawn from the ranges the real materials have (:data:`PALETTES`, in HSV), not from the whole
+hue circle: walls and ceilings are muted, woods are browns, plastics are greys.
 
-Names are ``<split>_<index:02d>``: a name says which split owns it, and a test asserts that no
-building uses a texture of another split. The wooden crate of MidNav has its own texture
-(``crate``), shown identically in every split.
+The bank is generated once by ``midbench make-splits`` and shipped as PNG files under
+``envs/data/textures``; the simulator only ever reads the shipped files, so changing this
+generator cannot move the benchmark. Names are ``<split>_<material>_<index:02d>``: a name says
+which split owns it (a test asserts that no building uses a texture of another split), and every
+split draws its seeds from its own range, so no image repeats across splits. The wooden crate of
+MidNav has its own texture (``crate``), shown identically in every split.
 """
 
 from __future__ import annotations
 
+import colorsys
+
 import numpy as np
 
-TEXTURE_SIZE = 64
-TEXTURES_PER_SPLIT = {"train": 24, "val": 12, "test": 24}
+TEXTURE_SIZE = 64  # pixels per metre
+SPLITS = ("train", "val", "test", "vision")
 # Seeds are disjoint per split, so no image can repeat across splits.
-SPLIT_SEED_OFFSET = {"train": 1_000, "val": 2_000, "test": 3_000}
-FAMILIES = ("wood", "tiles", "bricks", "stripes", "noise", "dots", "checkers")
+SPLIT_SEED_OFFSET = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "vision": 4_000_000}
+TEXTURES_PER_MATERIAL = {"train": 3, "val": 3, "test": 4, "vision": 8}
+
+# (hue range in degrees, saturation range, value range) of each material's base colour.
+PALETTES = {
+    "plaster": ((0, 360), (0.02, 0.2), (0.66, 0.93)),
+    "wallpaper": ((0, 360), (0.04, 0.22), (0.62, 0.90)),
+    "brick": ((5, 22), (0.35, 0.55), (0.38, 0.62)),
+    "concrete": ((30, 60), (0.0, 0.06), (0.50, 0.72)),
+    "planks": ((22, 38), (0.35, 0.60), (0.35, 0.78)),
+    "parquet": ((24, 40), (0.35, 0.55), (0.40, 0.75)),
+    "ceramic": ((0, 360), (0.0, 0.18), (0.70, 0.95)),
+    "stone": ((25, 50), (0.04, 0.18), (0.50, 0.78)),
+    "carpet": ((0, 360), (0.08, 0.32), (0.30, 0.62)),
+    "ceiling": ((30, 60), (0.0, 0.05), (0.86, 0.96)),
+    "veneer": ((20, 38), (0.30, 0.60), (0.30, 0.80)),
+    "fabric": ((0, 360), (0.10, 0.42), (0.28, 0.72)),
+    "appliance": ((0, 360), (0.0, 0.04), (0.15, 0.92)),
+    "foliage": ((85, 135), (0.40, 0.65), (0.25, 0.50)),
+}
+MATERIALS = tuple(PALETTES)
+# Which materials each kind of surface takes (the generator draws among a split's textures of them).
+WALL_MATERIALS = ("plaster", "plaster", "wallpaper", "brick", "concrete")
+CEILING_MATERIALS = ("ceiling",)
+FLOOR_MATERIALS = {
+    "kitchen": ("ceramic", "stone", "planks"), "bathroom": ("ceramic", "stone"),
+    "bedroom": ("planks", "parquet", "carpet"), "living_room": ("planks", "parquet", "carpet"),
+    "office": ("carpet", "concrete", "planks"), "dining_room": ("planks", "parquet", "stone"),
+    "corridor": ("planks", "stone", "ceramic", "carpet"),
+}
+FURNITURE_MATERIALS = {
+    "chair": ("veneer", "fabric"), "table": ("veneer",), "desk": ("veneer", "appliance"), "sofa": ("fabric",),
+    "bed": ("fabric",), "shelf": ("veneer",), "cabinet": ("veneer", "appliance"), "plant": ("foliage",),
+    "fridge": ("appliance",), "bathtub": ("ceramic",), "toilet": ("ceramic",), "tv": ("appliance",),
+}
 
 
-def texture_names(split: str) -> list[str]:
-    return [f"{split}_{i:02d}" for i in range(TEXTURES_PER_SPLIT[split])]
+def texture_names(split: str, material: str | None = None) -> list[str]:
+    """The split's texture names, of one material or of all."""
+    materials = MATERIALS if material is None else (material,)
+    return [f"{split}_{m}_{i:02d}" for m in materials for i in range(TEXTURES_PER_MATERIAL[split])]
 
 
 def _smooth_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
@@ -36,49 +78,157 @@ def _smooth_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray
     return rows[:, i0] * (1 - frac)[None, :] + rows[:, i1] * frac[None, :]
 
 
-def _palette(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    base = rng.uniform(40, 230, 3)
-    accent = np.clip(base + rng.uniform(-110, 110, 3), 0, 255)
-    return base, accent
+def _fractal(rng: np.random.Generator, n: int, octaves=(4, 8, 16, 32)) -> np.ndarray:
+    """Tileable multi-octave noise, zero mean, about unit spread."""
+    total = sum(_smooth_noise(rng, n, cells) / (k + 1) for k, cells in enumerate(octaves))
+    return (total - total.mean()) / (total.std() + 1e-9)
 
 
-def _pattern(family: str, rng: np.random.Generator, n: int) -> np.ndarray:
-    """A [0, 1] mixing mask between the palette's base and accent colours."""
+def _colour(rng: np.random.Generator, material: str) -> np.ndarray:
+    (h0, h1), (s0, s1), (v0, v1) = PALETTES[material]
+    h, s, v = rng.uniform(h0, h1) / 360 % 1.0, rng.uniform(s0, s1), rng.uniform(v0, v1)
+    return np.array(colorsys.hsv_to_rgb(h, s, v)) * 255
+
+
+def _tone(base: np.ndarray, shade: np.ndarray) -> np.ndarray:
+    """The base colour brightened or darkened per pixel by ``shade`` (1 = unchanged)."""
+    return base * shade[..., None]
+
+
+def _boards(rng, n: int, boards: int, grain_period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(shade, seams) of rows of boards across the tile: per-board tone, grain along the boards
+    (lines about ``grain_period`` pixels apart, wavering), a staggered end joint per board row."""
+    y, x = np.mgrid[0:n, 0:n]
+    row = y * boards // n
+    tones = 1 + rng.normal(0, 0.09, boards)
+    offsets = rng.integers(0, n, boards)
+    grain = np.sin(2 * np.pi * (y / grain_period + 0.6 * _smooth_noise(rng, n, 4) + 0.2 * _smooth_noise(rng, n, 16)))
+    fine = _smooth_noise(rng, n, 32)
+    shade = tones[row] * (1 + 0.05 * grain + 0.06 * (fine - 0.5))
+    seams = ((y * boards) % n < boards) | ((x - offsets[row]) % n == 0)
+    return shade, seams
+
+
+def _planks(rng, n, base):
+    shade, seams = _boards(rng, n, int(rng.choice([4, 5, 6, 8])), rng.uniform(3.0, 6.0))
+    return np.where(seams[..., None], base * 0.62, _tone(base, shade))
+
+
+def _parquet(rng, n, base):
+    block = int(rng.choice([16, 32]))
+    strips = 4
+    y, x = np.mgrid[0:n, 0:n]
+    by, bx = y // block, x // block
+    turned = (by + bx) % 2 == 1
+    along = np.where(turned, x, y) % block  # position across the strips of a block
+    strip = along * strips // block + 8 * (by * 5 + bx)
+    tones = 1 + rng.normal(0, 0.1, strips * 8 * 64)
+    grain = _smooth_noise(rng, n, 32)
+    shade = tones[strip % len(tones)] * (1 + 0.08 * (grain - 0.5))
+    seams = (along % (block // strips) == 0) | (y % block == 0) | (x % block == 0)
+    return np.where(seams[..., None], base * 0.7, _tone(base, shade))
+
+
+def _tiles(rng, n, base, variation: float, grout_colour: np.ndarray):
+    k = int(rng.choice([2, 3, 4]))  # tiles per metre
+    y, x = np.mgrid[0:n, 0:n]
+    tile = (y * k // n) * k + x * k // n
+    tones = 1 + rng.normal(0, variation, k * k)
+    shade = tones[tile] * (1 + 0.03 * _fractal(rng, n))
+    grout = ((y * k) % n < k) | ((x * k) % n < k)
+    return np.where(grout[..., None], grout_colour, _tone(base, shade))
+
+
+def _brick(rng, n, base):
+    rows = 16  # 6.25 cm courses, 25 cm bricks
+    y, x = np.mgrid[0:n, 0:n]
+    course = y * rows // n
+    shifted = (x + (course % 2) * (n // 8)) % n
+    brick = course * 8 + shifted * 4 // n
+    tones = 1 + rng.normal(0, 0.1, rows * 8)
+    shade = tones[brick] * (1 + 0.05 * _fractal(rng, n))
+    mortar = ((y * rows) % n < rows) | (shifted % (n // 4) == 0)
+    return np.where(mortar[..., None], np.array([200.0, 196, 186]) * rng.uniform(0.75, 1.0), _tone(base, shade))
+
+
+def _wallpaper(rng, n, base):
     y, x = np.mgrid[0:n, 0:n] / n
-    if family == "wood":
-        rings = np.sin((y * rng.integers(3, 9) + 0.4 * _smooth_noise(rng, n, 4)) * 2 * np.pi)
-        return 0.5 + 0.5 * rings
-    if family == "tiles":
-        k = int(rng.integers(2, 5))
-        grout = ((x * k) % 1 < 0.06) | ((y * k) % 1 < 0.06)
-        return np.where(grout, 1.0, 0.15 * _smooth_noise(rng, n, 8))
-    if family == "bricks":
-        rows = int(rng.integers(4, 9))
-        offset = (np.floor(y * rows) % 2) * 0.5
-        mortar = ((y * rows) % 1 < 0.1) | (((x * rows / 2) + offset) % 1 < 0.05)
-        return np.where(mortar, 1.0, 0.25 * _smooth_noise(rng, n, 16))
-    if family == "stripes":
-        k = int(rng.integers(2, 8))
-        return (np.floor((x + y * rng.integers(0, 2)) * k) % 2).astype(float)
-    if family == "noise":
-        return _smooth_noise(rng, n, int(rng.integers(4, 16)))
-    if family == "dots":
-        k = int(rng.integers(3, 7))
-        return (np.hypot((x * k) % 1 - 0.5, (y * k) % 1 - 0.5) < 0.25).astype(float)
-    if family == "checkers":
-        k = int(rng.integers(2, 6))
-        return ((np.floor(x * k) + np.floor(y * k)) % 2).astype(float)
-    raise ValueError(f"unknown texture family {family!r}; allowed: {', '.join(FAMILIES)}")
+    k = int(rng.choice([4, 8, 16]))
+    if rng.random() < 0.5:  # stripes
+        pattern = (np.floor(x * k) % 2) * 0.5 + 0.5 * (np.abs(((x * k) % 1) - 0.5) < 0.08)
+    else:  # a small repeating motif
+        pattern = (np.hypot((x * k) % 1 - 0.5, (y * k + 0.5 * (np.floor(x * k) % 2)) % 1 - 0.5) < 0.18)
+    contrast = rng.uniform(0.04, 0.1)
+    return _tone(base, 1 + contrast * (pattern.astype(float) - 0.5) + 0.015 * _fractal(rng, n))
 
 
-def make_texture(split: str, index: int) -> np.ndarray:
-    """The (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 image of texture ``<split>_<index>``."""
-    rng = np.random.default_rng(SPLIT_SEED_OFFSET[split] + index)
-    family = FAMILIES[int(rng.integers(len(FAMILIES)))]
-    base, accent = _palette(rng)
-    mask = _pattern(family, rng, TEXTURE_SIZE)[..., None]
-    grain = rng.normal(0, 6, (TEXTURE_SIZE, TEXTURE_SIZE, 1))
-    return np.clip(base * (1 - mask) + accent * mask + grain, 0, 255).astype(np.uint8)
+def _carpet(rng, n, base):
+    pile = rng.normal(0, 1, (n, n))
+    return _tone(base, 1 + 0.05 * pile + 0.05 * _fractal(rng, n, (2, 4, 8)))
+
+
+def _fabric(rng, n, base):
+    y, x = np.mgrid[0:n, 0:n]
+    weave = ((x + y) % 2) * 0.5 + 0.25 * ((x // 2 + y // 2) % 2)
+    return _tone(base, 1 + 0.05 * (weave - 0.5) + 0.04 * _fractal(rng, n, (4, 8)))
+
+
+def _appliance(rng, n, base):
+    y, _ = np.mgrid[0:n, 0:n]
+    brushed = rng.normal(0, 1, n)[y] * rng.uniform(0, 0.03)  # horizontal brushing, if any
+    return _tone(base, 1 + brushed + 0.01 * _fractal(rng, n))
+
+
+def _foliage(rng, n, base):
+    leaves = _fractal(rng, n, (8, 16, 32))
+    return _tone(base, 1 + 0.25 * np.tanh(leaves))
+
+
+def _plain(rng, n, base, roughness: float):
+    return _tone(base, 1 + roughness * _fractal(rng, n))
+
+
+def _draw(material: str, rng: np.random.Generator, n: int) -> np.ndarray:
+    base = _colour(rng, material)
+    if material in ("plaster", "ceiling"):
+        return _plain(rng, n, base, 0.015)
+    if material == "concrete":
+        return _tone(base, 1 + 0.03 * _fractal(rng, n) + 0.025 * rng.normal(0, 1, (n, n)))
+    if material == "planks":
+        return _planks(rng, n, base)
+    if material == "parquet":
+        return _parquet(rng, n, base)
+    if material == "veneer":
+        shade, _ = _boards(rng, n, 1, rng.uniform(5.0, 10.0))
+        return _tone(base, shade)
+    if material == "ceramic":
+        return _tiles(rng, n, base, 0.02, base * 0.8 if rng.random() < 0.5 else np.array([215.0, 212, 205]))
+    if material == "stone":
+        return _tiles(rng, n, base, 0.07, base * 0.7)
+    if material == "brick":
+        return _brick(rng, n, base)
+    if material == "wallpaper":
+        return _wallpaper(rng, n, base)
+    if material == "carpet":
+        return _carpet(rng, n, base)
+    if material == "fabric":
+        return _fabric(rng, n, base)
+    if material == "appliance":
+        return _appliance(rng, n, base)
+    if material == "foliage":
+        return _foliage(rng, n, base)
+    raise ValueError(f"unknown material {material!r}; allowed: {', '.join(MATERIALS)}")
+
+
+def make_texture(name: str) -> np.ndarray:
+    """The (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 image of the texture ``<split>_<material>_<index>``."""
+    split, material, index = name.rsplit("_", 2)
+    if split not in SPLITS or material not in MATERIALS or not index.isdigit():
+        raise ValueError(f"{name!r} is not a texture name: <split>_<material>_<index> with a split of "
+                         f"{', '.join(SPLITS)} and a material of {', '.join(MATERIALS)}")
+    seed = SPLIT_SEED_OFFSET[split] + 1000 * MATERIALS.index(material) + int(index)
+    rng = np.random.default_rng(seed)
+    return np.clip(_draw(material, rng, TEXTURE_SIZE), 0, 255).round().astype(np.uint8)
 
 
 def make_crate_texture() -> np.ndarray:

@@ -102,6 +102,10 @@ def splits():
             area = sum(manifest["buildings"][n]["area_m2"] for n in names)
             click.echo(f"{task:10s} {split:5s} {len(names):2d} buildings {area:7.1f} m^2  "
                        f"hash {frozen.split_hash(task, split)[:16]}  {', '.join(names)}")
+    vision = frozen.vision_buildings()
+    area = sum(manifest["buildings"][n]["area_m2"] for n in vision)
+    click.echo(f"vision (feature bank frames only, no episodes): {len(vision)} buildings {area:.1f} m^2  "
+               f"{vision[0]} ... {vision[-1]}")
 
 
 @main.group()

@@ -81,7 +81,8 @@ def sweep(zoo, out, backend, workers, address, dry_run):
 @click.option("--precisions", default="fp32,bf16", show_default=True,
               help="Precisions to measure side by side (fp32, bf16, auto); the first is the reference of the speed-up.")
 @click.option("--threads", type=click.IntRange(1), default=1, show_default=True, help="torch threads.")
-def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads):
+@click.option("--device", type=click.Choice(DEVICES), default="cpu", show_default=True)
+def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads, device):
     """Training throughput (env frames per second, learning included, no evaluations) in each precision:
     median of repeats, the share of time in rollouts and in PPO updates, and the updates and env steps
     against the same work done standalone."""
@@ -99,7 +100,10 @@ def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads
     for agent in agents.split(","):
         reference = None
         for precision in names:
-            r = training_throughput(task, agent.strip(), frames, repeats, bank, epochs, precision)
+            try:
+                r = training_throughput(task, agent.strip(), frames, repeats, bank, epochs, precision, device)
+            except ValueError as error:
+                raise click.ClickException(str(error)) from None
             reference = reference or r["frames_per_second"]
             click.echo(f"{agent.strip():24s} {r['precision']}: {r['frames_per_second']:5.0f} frames/s "
                        f"({r['frames_per_second'] / reference:.2f}x)  rollouts {r['rollout_share']:.0%}, "

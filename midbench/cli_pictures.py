@@ -10,6 +10,7 @@ import click
 from . import ENV_IDS
 
 SPLIT_CHOICE = click.Choice(["train", "val", "test"])
+VIEW_SPLIT_CHOICE = click.Choice(["train", "val", "test", "vision"])
 FILTER_OPTION = click.option("--texture-filter", type=click.Choice(["benchmark", "nearest", "mipmap"]),
                              default="benchmark", show_default=True,
                              help="The rasteriser's texture filter: the benchmark's, or another to compare.")
@@ -53,7 +54,7 @@ def demo(out: Path, steps: int, seed: int, split: str, resolution: int):
 
 
 @click.command()
-@click.option("--split", type=SPLIT_CHOICE, default="train", show_default=True)
+@click.option("--split", type=VIEW_SPLIT_CHOICE, default="train", show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The PNG to write.")
 @click.option("--count", type=click.IntRange(1, 1024), default=48, show_default=True, help="Views on the sheet.")
 @click.option("--resolution", type=click.IntRange(16, 512), default=64, show_default=True,
@@ -75,7 +76,7 @@ def gallery(split, out, count, resolution, columns, cell, seed, texture_filter):
 
 
 @click.command("bench-frames")
-@click.option("--splits", "split_names", default="train,val,test", show_default=True)
+@click.option("--splits", "split_names", default="train,val,test,vision", show_default=True)
 @click.option("--views", type=click.IntRange(1), default=256, show_default=True, help="Random views per split.")
 @click.option("--resolution", type=click.IntRange(16, 512), default=64, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -88,9 +89,9 @@ def bench_frames(split_names, views, resolution, seed, texture_filter, json_path
     from .gallery import frame_statistics
 
     names = [s.strip() for s in split_names.split(",") if s.strip()]
-    bad = [s for s in names if s not in SPLIT_CHOICE.choices]
+    bad = [s for s in names if s not in VIEW_SPLIT_CHOICE.choices]
     if bad or not names:
-        raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: train, val, test",
+        raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: train, val, test, vision",
                                  param_hint="--splits")
     chosen = _texture_filter(texture_filter)
     rows = [frame_statistics(split, views, resolution, seed, progress=True, texture_filter=chosen) for split in names]

@@ -215,7 +215,7 @@ def plot_trajectories(agent_file, task, split, episodes, seed, out):
 @click.option("--seeds", type=click.IntRange(1), default=3, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)
 @click.option("--agent-file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Also time `evaluate` of this agent on the 100 episodes of the first test building.")
+              help="Also time `evaluate` of this agent on every frozen episode of the first test building.")
 @click.option("--task", type=TASK_CHOICE, default="MidNav", show_default=True)
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path))
 def bench_scoring(agents, seeds, repeats, agent_file, task, bank_dir):

@@ -2,7 +2,8 @@
 materials or image formation must move in the right direction.
 
 - :func:`random_views`: ``count`` poses uniform over the navigable floor of a split's buildings
-  (MidNav's and MidExplore's), rendered at a resolution, the same for a seed in every process.
+  (``splits.view_buildings``: MidNav's and MidExplore's, or the vision split's), rendered at a
+  resolution, the same for a seed in every process.
 - :func:`contact_sheet`: those frames as one picture (``midbench gallery``).
 - :func:`frame_statistics` (``midbench bench-frames``): the median HSV saturation of every pixel
   of the views (real indoor scenes are mostly muted: low saturation), and the shimmer, the mean
@@ -26,18 +27,13 @@ from midbench.envs.simulator import TEXTURE_FILTER, Pose, Simulator
 SIDEWAYS = 0.01  # m between the two renders of the shimmer measure
 
 
-def split_buildings(split: str) -> list[str]:
-    """The buildings of a split that first-person views are drawn from (both building families)."""
-    return sorted(set(splits.buildings("MidNav", split)) | set(splits.buildings("MidExplore", split)))
-
-
 def random_views(split: str, count: int, resolution: int, seed: int = 0, shifted: bool = False,
                  progress: bool = False, texture_filter: str = TEXTURE_FILTER) -> tuple[np.ndarray, np.ndarray | None]:
     """(count, resolution, resolution, 3) uint8 frames spread evenly over the split's buildings,
     with the MidNav crate at a random spot of each building; with ``shifted``, also each view
     rendered again :data:`SIDEWAYS` metres to its right. ``texture_filter`` overrides the
     rasteriser's (to measure another one)."""
-    names = split_buildings(split)
+    names = splits.view_buildings(split)
     rng = np.random.default_rng([seed, len(split), resolution])
     per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
     frames, moved = [], []

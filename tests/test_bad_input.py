@@ -63,7 +63,7 @@ def test_numpy_actions_are_fine(make_env):
 
 @pytest.mark.parametrize("options,message", [
     ({"episode_idx": 3}, r"reset options \['episode_idx'\] are not allowed; allowed: \['episode', 'episode_index'\]"),
-    ({"episode_index": 100}, r"episode_index 100 is not allowed; allowed: 0 to 99"),
+    ({"episode_index": 105}, r"episode_index 105 is not allowed; allowed: 0 to 104"),
     ({"episode_index": -1}, r"episode_index -1 is not allowed"),
     ({"episode": {"start": [1, 2]}}, r"episode start must be \[x, y, yaw\]"),
     ({"episode": {"begin": [1, 2, 0]}}, r"an episode needs 'start'"),

@@ -240,3 +240,25 @@ def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch)
     CliRunner().invoke(main, ["evaluate", str(example), "--task", "MidNav", "--split", "val", "--seeds", "1",
                               "--episodes", "1", "--out", str(again)])
     assert load(again, allow_partial=True).episodes == load(out, allow_partial=True).episodes  # sampling is seeded
+
+
+def test_a_run_another_process_is_training_is_refused_and_a_sweep_leaves_it_to_that_process(tmp_path):
+    from midbench.baselines.sweep import run_local
+    from midbench.baselines.train import RunBusy, run_directory
+
+    config = RunConfig(task="MidNav", agent="random_actions", seed=0, final_split="val", final_episodes=1)
+    run_dir = run_directory(tmp_path, "MidNav", "random_actions", 0)
+    run_dir.mkdir(parents=True)
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, sys, time\n"
+                               f"f = open({str(run_dir / '.lock')!r}, 'w'); fcntl.flock(f, fcntl.LOCK_EX)\n"
+                               "print('locked', flush=True); time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(RunBusy, match="being trained by another process"):
+            train_run(config, tmp_path, progress=False)
+        assert run_local([config], tmp_path) == []  # skipped, not trained twice
+        assert not (run_dir / "results_val.json").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert train_run(config, tmp_path, progress=False) == run_dir / "results_val.json"  # free again

@@ -40,7 +40,8 @@ def test_bench_refuses_unknown_envs():
 def test_splits_lists_every_task_and_split():
     result = CliRunner().invoke(main, ["splits"])
     assert result.exit_code == 0
-    assert result.output.count("buildings") == 9 and "nav_test_09" in result.output
+    assert result.output.count(" buildings ") == 10 and "nav_test_09" in result.output  # 9 task splits, vision
+    assert "vision (feature bank frames only, no episodes): 128 buildings" in result.output
 
 
 def test_console_script_is_installed():

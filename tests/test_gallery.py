@@ -34,7 +34,7 @@ def test_frame_statistics_and_the_command(tmp_path):
     assert result.exit_code == 0, result.output
     assert "median saturation" in result.output and json.loads(out.read_text())[0]["views"] == 4
     bad = CliRunner().invoke(main, ["bench-frames", "--splits", "train,holdout"])
-    assert bad.exit_code != 0 and "allowed: train, val, test" in bad.output
+    assert bad.exit_code != 0 and "allowed: train, val, test, vision" in bad.output
 
 
 def test_gallery_writes_a_contact_sheet(tmp_path):

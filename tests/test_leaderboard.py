@@ -22,7 +22,7 @@ from scoring_helpers import made_up_results
 
 from midbench.cli import main
 from midbench.cli_leaderboard import reference_results
-from midbench.results import parse, save
+from midbench.results import expected_episodes, parse, save
 
 HOSTILE_NAME = '<img src=x onerror="document.title=\'pwned\'"><script>document.title="pwned"</script>'
 
@@ -92,7 +92,7 @@ def test_api_against_a_real_sqlite_file(server, store_and_token):
     page = httpx.get(server.url + "/boards/MidNav-val.html").text
     assert "feature:normal" in page and "RR_blind" in page
     submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
-    assert submission["agent"] == "feature:normal" and submission["episodes"] == 450
+    assert submission["agent"] == "feature:normal" and submission["episodes"] == 3 * len(expected_episodes("MidNav", "val"))
     assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
     assert httpx.get(server.url + "/submissions/999.html").status_code == 404
 

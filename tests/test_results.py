@@ -6,7 +6,7 @@ import orjson
 import pytest
 from scoring_helpers import made_up_results
 
-from midbench.results import ResultsError, checksum, load, parse, save
+from midbench.results import ResultsError, checksum, expected_episodes, load, parse, save
 
 
 @pytest.fixture
@@ -26,7 +26,7 @@ def test_round_trip(saved):
     results = load(saved)
     original = made_up_results("MidPlan", "agent_a", [0, 1], mean=-5.0)
     assert results.episodes == original.episodes and results.seeds == [0, 1] and results.agent == "agent_a"
-    assert results.values("return")[1].shape == (150,)
+    assert results.values("return")[1].shape == (len(expected_episodes("MidPlan", "val")),)
     assert not list(saved.parent.glob(".*partial"))  # the temporary file is gone
 
 
@@ -42,12 +42,12 @@ def test_tampered_file_fails_its_checksum(saved):
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda d: d.update(benchmark_version="0.9"), "benchmark version 0.9"),
+    (lambda d: d.update(benchmark_version="1.0"), "benchmark version 1.0; this MidBench is version 2.0"),
     (lambda d: d.update(split_hash="0" * 64), "another MidPlan val split"),
     (lambda d: d.update(split="train"), "split 'train' is not allowed"),
     (lambda d: d.update(schema="other/2"), "schema 'other/2'"),
     (lambda d: d.update(task="MidFly"), "task 'MidFly'"),
-    (lambda d: d["episodes"].pop(), "seed 1 lacks 1 of the 150 frozen val episodes"),
+    (lambda d: d["episodes"].pop(), "seed 1 lacks 1 of the 120 frozen val episodes"),
     (lambda d: d["episodes"].append(dict(d["episodes"][0])), "appears twice for seed 0"),
     (lambda d: d.update(seeds=[0, 0]), "duplicate seeds"),
     (lambda d: d["episodes"][0].update(seed=7), "seed 7, not one of the file's seeds"),

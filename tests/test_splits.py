@@ -15,7 +15,7 @@ from midbench.envs.meshes import scene_from_spec
 from midbench.envs.simulator import Simulator, data_path
 
 # Pinned here as well as in the package: changing the frozen data takes two deliberate edits.
-FROZEN_MANIFEST_SHA256 = "d7f9b15129018468bdd431f9c808a00e3d0a85e5888904b6a30b58c6aedd20a0"
+FROZEN_MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"
 
 
 def test_manifest_is_the_pinned_one():
@@ -56,7 +56,35 @@ def test_buildings_and_textures_are_disjoint_across_splits():
                 for texture in spec.textures():
                     assert texture.startswith(f"{split}_"), (name, texture)
                     assert owner_of_texture.setdefault(texture, split) == split
-    assert {"train", "val", "test"} == set(owner_of_building.values())
+    for name in splits.vision_buildings():
+        assert owner_of_building.setdefault(name, "vision") == "vision"
+        spec = splits.load_spec(name)
+        assert spec.split == "vision"
+        for texture in spec.textures():
+            assert texture.startswith("vision_") and owner_of_texture.setdefault(texture, "vision") == "vision"
+    assert {"train", "val", "test", "vision"} == set(owner_of_building.values())
+
+
+def test_the_vision_split_has_many_buildings_of_both_families_and_no_episodes():
+    names = splits.vision_buildings()
+    assert len(names) >= 100
+    assert {splits.load_spec(n).family for n in names} == {"nav", "large"}
+    files = splits.manifest()["files"]
+    assert not [f for f in files if f.startswith("episodes/") and any(f"/{n}.json" in f for n in names)]
+
+
+@pytest.mark.parametrize("task", splits.TASKS)
+def test_a_complete_test_evaluation_of_one_seed_fits_the_step_budget_and_val_costs_less(task):
+    import gymnasium as gym
+    from midbench.envs.freeze import TEST_STEP_BUDGET
+
+    limit = gym.spec(f"{task}-v0").max_episode_steps
+    episodes = {split: [len(splits.load_episodes(task, n)) for n in splits.buildings(task, split)]
+                for split in ("val", "test")}
+    assert sum(episodes["test"]) * limit <= TEST_STEP_BUDGET
+    assert sum(episodes["val"]) < sum(episodes["test"])
+    main, *others = episodes["test"]
+    assert main >= 40 and main > max(others) and min(others) >= 12  # main building result, per-building ranks
 
 
 @pytest.mark.parametrize("task,train_area,test_area", [("MidNav", 40.2, 415.6), ("MidExplore", 154.9, 1270.1),
@@ -70,9 +98,12 @@ def test_split_areas_are_the_papers(task, train_area, test_area):
 
 @pytest.mark.parametrize("task", splits.TASKS)
 def test_frozen_episodes_are_valid(task):
-    for split, count in (("val", 50), ("test", 100)):
-        for name in splits.buildings(task, split):
+    from midbench.envs.freeze import episodes_per_building
+
+    for split in ("val", "test"):
+        for index, name in enumerate(splits.buildings(task, split)):
             episodes = splits.load_episodes(task, name)
+            count = episodes_per_building(task, split, index)
             assert len(episodes) == count and len({e.episode_id for e in episodes}) == count
             sim = Simulator(scene_from_spec(splits.load_spec(name)), 16)
             try:

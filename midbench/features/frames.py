@@ -1,8 +1,9 @@
 """Frames for training and scoring the feature bank: RGB renders with what the simulator knows.
 
-``render_frames(split, count, seed)`` walks the split's buildings (MidNav's and MidExplore's,
-which are disjoint from each other within a split), draws poses uniform over the floor the agent
-fits on, and renders each at 64 x 64 with its label images. Train frames come only from train
+``render_frames(split, count, seed)`` walks the split's buildings (``splits.view_buildings``:
+MidNav's and MidExplore's, which are disjoint from each other within a split, or the vision
+split's), draws poses uniform over the floor the agent fits on, and renders each at 64 x 64 with
+its label images. Train frames come only from train
 buildings and scores only from val buildings, so no encoder ever sees a test building.
 """
 
@@ -67,7 +68,7 @@ def _room_layout(sim: Simulator, pose) -> tuple[int, np.ndarray]:
 
 def render_frames(split: str, count: int, seed: int, progress: bool = True) -> Frames:
     """``count`` labelled frames from the buildings of ``split``, spread evenly over them."""
-    names = sorted(set(splits.buildings("MidNav", split)) | set(splits.buildings("MidExplore", split)))
+    names = splits.view_buildings(split)
     rng = np.random.default_rng([seed, len(split)])
     columns = {f: [] for f in Frames.__dataclass_fields__}
     per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
