@@ -92,7 +92,8 @@ def test_api_against_a_real_sqlite_file(server, store_and_token):
     page = httpx.get(server.url + "/boards/MidNav-val.html").text
     assert "feature:normal" in page and "RR_blind" in page
     submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
-    assert submission["agent"] == "feature:normal" and submission["episodes"] == 3 * len(expected_episodes("MidNav", "val"))
+    assert submission["agent"] == "feature:normal"
+    assert submission["episodes"] == 3 * len(expected_episodes("MidNav", "val"))
     assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
     assert httpx.get(server.url + "/submissions/999.html").status_code == 404
 
