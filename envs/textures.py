@@ -184,40 +184,34 @@ def _foliage(rng, n, base):
     return _tone(base, 1 + 0.25 * np.tanh(leaves))
 
 
-def _plain(rng, n, base, roughness: float):
-    return _tone(base, 1 + roughness * _fractal(rng, n))
+def _plaster(rng, n, base):
+    return _tone(base, 1 + 0.015 * _fractal(rng, n))
 
 
-def _draw(material: str, rng: np.random.Generator, n: int) -> np.ndarray:
-    base = _colour(rng, material)
-    if material in ("plaster", "ceiling"):
-        return _plain(rng, n, base, 0.015)
-    if material == "concrete":
-        return _tone(base, 1 + 0.03 * _fractal(rng, n) + 0.025 * rng.normal(0, 1, (n, n)))
-    if material == "planks":
-        return _planks(rng, n, base)
-    if material == "parquet":
-        return _parquet(rng, n, base)
-    if material == "veneer":
-        shade, _ = _boards(rng, n, 1, rng.uniform(5.0, 10.0))
-        return _tone(base, shade)
-    if material == "ceramic":
-        return _tiles(rng, n, base, 0.02, base * 0.8 if rng.random() < 0.5 else np.array([215.0, 212, 205]))
-    if material == "stone":
-        return _tiles(rng, n, base, 0.07, base * 0.7)
-    if material == "brick":
-        return _brick(rng, n, base)
-    if material == "wallpaper":
-        return _wallpaper(rng, n, base)
-    if material == "carpet":
-        return _carpet(rng, n, base)
-    if material == "fabric":
-        return _fabric(rng, n, base)
-    if material == "appliance":
-        return _appliance(rng, n, base)
-    if material == "foliage":
-        return _foliage(rng, n, base)
-    raise ValueError(f"unknown material {material!r}; allowed: {', '.join(MATERIALS)}")
+def _concrete(rng, n, base):
+    return _tone(base, 1 + 0.03 * _fractal(rng, n) + 0.025 * rng.normal(0, 1, (n, n)))
+
+
+def _veneer(rng, n, base):
+    shade, _ = _boards(rng, n, 1, rng.uniform(5.0, 10.0))
+    return _tone(base, shade)
+
+
+def _ceramic(rng, n, base):
+    grout = base * 0.8 if rng.random() < 0.5 else np.array([215.0, 212, 205])
+    return _tiles(rng, n, base, 0.02, grout)
+
+
+def _stone(rng, n, base):
+    return _tiles(rng, n, base, 0.07, base * 0.7)
+
+
+# Each material's drawing function: (rng, size, base colour) -> float RGB image.
+DRAW = {
+    "plaster": _plaster, "wallpaper": _wallpaper, "brick": _brick, "concrete": _concrete, "planks": _planks,
+    "parquet": _parquet, "ceramic": _ceramic, "stone": _stone, "carpet": _carpet, "ceiling": _plaster,
+    "veneer": _veneer, "fabric": _fabric, "appliance": _appliance, "foliage": _foliage,
+}
 
 
 def make_texture(name: str) -> np.ndarray:
@@ -228,7 +222,8 @@ def make_texture(name: str) -> np.ndarray:
                          f"{', '.join(SPLITS)} and a material of {', '.join(MATERIALS)}")
     seed = SPLIT_SEED_OFFSET[split] + 1000 * MATERIALS.index(material) + int(index)
     rng = np.random.default_rng(seed)
-    return np.clip(_draw(material, rng, TEXTURE_SIZE), 0, 255).round().astype(np.uint8)
+    base = _colour(rng, material)
+    return np.clip(DRAW[material](rng, TEXTURE_SIZE, base), 0, 255).round().astype(np.uint8)
 
 
 def make_crate_texture() -> np.ndarray:
