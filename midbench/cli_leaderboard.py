@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from importlib import resources
 from pathlib import Path
 
@@ -36,12 +37,16 @@ def leaderboard():
 @click.option("--daily-cap", type=click.IntRange(0), default=5, show_default=True,
               help="Test submissions per user per UTC day (val is free).")
 def serve(db, host, port, daily_cap):
-    """Serve the leaderboard's pages and JSON API."""
+    """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
     from .leaderboard.server import create_app
 
-    uvicorn.run(create_app(_store(db), daily_cap), host=host, port=port, log_level="warning")
+    app = create_app(_store(db), daily_cap)
+    click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {daily_cap} test submissions a user a "
+               "day); Ctrl+C stops it")
+    sys.stdout.flush()  # before uvicorn's own lines, also when stdout is a file
+    uvicorn.run(app, host=host, port=port, log_level="info", access_log=True)
 
 
 @leaderboard.command("add-user")

@@ -267,3 +267,25 @@ def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
     tasks = {json.loads(p.read_text())["task"] for p in reference}
     assert {b["task"] for b in store.boards()} == tasks
     assert all(e["user"] == "midbench-baselines" for b in store.boards() for e in b["entries"])
+
+
+def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):
+    port, log = _free_port(), tmp_path / "serve.log"
+    with log.open("w") as out:
+        process = subprocess.Popen([sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db",
+                                    str(tmp_path / "board.sqlite"), "--port", str(port)], stdout=out,
+                                   stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and "GET /index.html" not in log.read_text():
+            try:
+                httpx.get(f"http://127.0.0.1:{port}/index.html", timeout=1)
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.3)
+        text = log.read_text()
+        assert f"MidBench leaderboard on http://127.0.0.1:{port}/" in text
+        assert "GET /index.html" in text and "200" in text
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
