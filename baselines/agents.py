@@ -22,9 +22,8 @@ import numpy as np
 import torch
 from torch.nn import functional
 
-from midbench import precision as numerics
 from midbench.features import FEATURES, check_feature
-from midbench.features.bank import encode_frames
+from midbench.features.bank import encode_frames, frozen_encoder
 
 FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 RANDOM_PROJECTION_SEED = 10_000
@@ -97,15 +96,14 @@ class FrameEncoder:
         if spec.kind == "features":
             from midbench.features.bank import FeatureBank
 
-            self.encoders = FeatureBank(list(spec.features), bank_dir, precision, device).encoders
-            self.channels = 8 * len(self.encoders)
+            bank = FeatureBank(list(spec.features), bank_dir, precision, device)
+            self.encoders, self.channels = bank.encoders, bank.channels
         elif spec.kind == "random_projection":
-            from midbench.features.networks import random_projection
+            from midbench.features.networks import FEATURE_SHAPE, random_projection
 
             self.random_projection_seed = RANDOM_PROJECTION_SEED + seed
-            encoder = numerics.prepare(random_projection(self.random_projection_seed).to(device), precision)
-            self.encoders = [numerics.frozen(encoder, precision)]
-            self.channels = 8
+            self.encoders = [frozen_encoder(random_projection(self.random_projection_seed), precision, device)]
+            self.channels = FEATURE_SHAPE[0]
         elif spec.kind == "pixels":
             self.channels = 8
         else:

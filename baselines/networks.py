@@ -111,14 +111,14 @@ class MidBenchExtractor(BaseFeaturesExtractor):
             return self._forward(self._to_bf16(observations)).float()
 
     def _to_bf16(self, raw: dict) -> dict:
-        """Raw observations (images uint8, unscaled, n x h x w x c or n x c x h x w) -> bf16 n x c x h x w
-        in channels_last memory, images in [0, 1]."""
+        """Raw observations -> bf16: images (uint8, unscaled, n x h x w x c) become n x c x h x w
+        views in channels_last memory scaled to [0, 1]; other maps (the features) keep their layout."""
         converted = {}
         for key, x in raw.items():
             if key in self.channels_last_images:
                 x = x.permute(0, 3, 1, 2).to(torch.bfloat16)  # a channels_last view: no copy but the cast
             elif x.dim() == 4:
-                x = x.to(dtype=torch.bfloat16, copy=True)
+                x = x.to(torch.bfloat16)  # float32 features: the cast is a new tensor
             converted[key] = x.mul_(1 / 255) if key in self.images else x
         return converted
 

@@ -5,13 +5,13 @@ PPO bit for bit), and one for both: minibatches become tensors without a second 
 1. A rollout runs inside one autocast region, so the towers' bf16 copies of their weights are made
    once per rollout rather than at every step (the policy does not change during a rollout; the
    heads stay float32, see ``MidBenchPolicy``).
-2. The rollout's log-probabilities are recomputed with the update's own numerics before the first
-   epoch. Why: a rollout step evaluates the policy on ``n_envs`` observations, an update on ``batch_size``;
-in bf16 the two batch shapes take different kernels and the same policy gives log-probabilities a
-few 1e-5 apart, so PPO's ratio would not be 1 before the policy has moved. Recomputing them in
-chunks of ``batch_size`` (per-sample results do not depend on a chunk's other samples) makes the
-first ratios exactly 1, at the cost of one forward pass over the rollout (about 4 % of an update
-of 8 epochs).
+2. The rollout's log-probabilities are recomputed with the update's own numerics before the
+   first epoch. Why: a rollout step evaluates the policy on ``n_envs`` observations, an update on
+   ``batch_size``; in bf16 the two batch shapes take different kernels and the same policy gives
+   log-probabilities that differ in their last bits, so PPO's ratio would not be 1 before the
+   policy has moved. Recomputing them in chunks of ``batch_size`` (per-sample results do not depend
+   on a chunk's other samples) makes the first ratios exactly 1 (tests/test_precision.py), for one
+   forward pass over the rollout against the update's ``n_epochs`` forward and backward passes.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from midbench import precision as numerics
 
 class RolloutBuffer(DictRolloutBuffer):
     """SB3's buffer, except that a sampled minibatch (already a fresh array, gathered by index) is
-    wrapped as a tensor instead of copied once more: 12.6 MB a minibatch for the scratch agent."""
+    wrapped as a tensor instead of copied once more (for the scratch agent 256 x 64 x 64 x 12 bytes,
+    12.6 MB, a minibatch). Callers that pass views (``_recompute_old_log_probs``) only read them."""
 
     def to_torch(self, array, copy: bool = True) -> torch.Tensor:
         return torch.as_tensor(array, device=self.device)

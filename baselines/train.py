@@ -227,7 +227,8 @@ def _new_model(config: RunConfig, venv):
                device=device, verbose=0,
                policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": [],
                               "features_extractor_kwargs": {"precision": precision},
-                              # the fast path also takes torch's fused Adam (one kernel for all tensors)
+                              # bf16 also takes torch's fused Adam (one kernel for all tensors), with the
+                              # eps SB3 gives Adam by default (None: SB3's defaults, fp32 as it was)
                               "optimizer_kwargs": {"eps": 1e-5, "fused": True} if precision == "bf16" else None})
 
 
@@ -244,10 +245,11 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
 
     from .vec import make_training_env
 
+    precision, device = config.compute()
     venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed,
-                             channels_last_images=config.compute()[0] == "bf16")
+                             channels_last_images=precision == "bf16")
     checkpoint = run_dir / "model.zip"
-    model = _load_model(checkpoint, venv, config.compute()[1]) if checkpoint.is_file() else _new_model(config, venv)
+    model = _load_model(checkpoint, venv, device) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
     agent = ZooAgent(model, spec, encoder)

@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 SPEC_FORMAT = 2  # 2: rooms have a light level
+RL_SPLITS = ("train", "val", "test")  # the splits tasks have episodes in
+DATA_SPLITS = RL_SPLITS + ("vision",)  # every split of the frozen data (vision: frames for the feature bank)
 
 ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room", "corridor")
 FURNITURE_CATEGORIES = (

@@ -26,12 +26,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .buildings import BuildingSpec, sha256_file
+from .buildings import DATA_SPLITS, RL_SPLITS, BuildingSpec, sha256_file
 from .episodes import SAMPLERS
 from .generator import generate_building
 from .meshes import scene_from_spec
 from .simulator import Simulator
-from .textures import SPLITS as TEXTURE_SPLITS
 from .textures import make_crate_texture, make_texture, texture_names
 
 BENCHMARK_VERSION = "2.0"
@@ -44,7 +43,6 @@ SPLIT_AREA = {
     ("nav", "vision"): VISION_BUILDINGS * 41.6, ("large", "vision"): VISION_BUILDINGS * 127.0,
 }
 BUILDINGS_PER_SPLIT = {"train": 1, "val": 3, "test": 10, "vision": VISION_BUILDINGS}
-RL_SPLITS = ("train", "val", "test")
 MAX_ROOM_AREA = {"nav": 16.0, "large": 22.0}
 TEST_STEP_BUDGET = 150_000
 # Frozen episodes per building: (main test building, each other test building, each val building).
@@ -96,7 +94,7 @@ def _write(path: Path, text: str) -> None:
 def freeze(out: Path, log=print) -> dict:
     out = Path(out)
     (out / "textures").mkdir(parents=True, exist_ok=True)
-    for split in TEXTURE_SPLITS:
+    for split in DATA_SPLITS:
         for name in texture_names(split):
             Image.fromarray(make_texture(name)).save(out / "textures" / f"{name}.png", optimize=False)
     Image.fromarray(make_crate_texture()).save(out / "textures" / "crate.png", optimize=False)

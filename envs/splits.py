@@ -15,12 +15,11 @@ import json
 from functools import lru_cache
 from pathlib import Path
 
-from .buildings import BuildingSpec, sha256_file
+from .buildings import RL_SPLITS, BuildingSpec, sha256_file
 from .episodes import Episode
 from .simulator import data_path
 
-SPLITS = ("train", "val", "test")
-VIEW_SPLITS = SPLITS + ("vision",)  # the splits first-person views can be drawn from
+SPLITS = RL_SPLITS
 TASKS = ("MidNav", "MidExplore", "MidPlan")
 # The SHA-256 of envs/data/splits.json; `midbench make-splits` prints the new value.
 MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"

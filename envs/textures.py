@@ -21,8 +21,9 @@ import colorsys
 
 import numpy as np
 
+from .buildings import DATA_SPLITS
+
 TEXTURE_SIZE = 64  # pixels per metre
-SPLITS = ("train", "val", "test", "vision")
 # Seeds are disjoint per split, so no image can repeat across splits.
 SPLIT_SEED_OFFSET = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "vision": 4_000_000}
 TEXTURES_PER_MATERIAL = {"train": 3, "val": 3, "test": 4, "vision": 8}
@@ -217,9 +218,9 @@ DRAW = {
 def make_texture(name: str) -> np.ndarray:
     """The (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 image of the texture ``<split>_<material>_<index>``."""
     split, material, index = name.rsplit("_", 2)
-    if split not in SPLITS or material not in MATERIALS or not index.isdigit():
+    if split not in DATA_SPLITS or material not in MATERIALS or not index.isdigit():
         raise ValueError(f"{name!r} is not a texture name: <split>_<material>_<index> with a split of "
-                         f"{', '.join(SPLITS)} and a material of {', '.join(MATERIALS)}")
+                         f"{', '.join(DATA_SPLITS)} and a material of {', '.join(MATERIALS)}")
     seed = SPLIT_SEED_OFFSET[split] + 1000 * MATERIALS.index(material) + int(index)
     rng = np.random.default_rng(seed)
     base = _colour(rng, material)

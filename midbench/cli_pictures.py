@@ -8,9 +8,10 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
+from .envs.buildings import DATA_SPLITS, RL_SPLITS
 
-SPLIT_CHOICE = click.Choice(["train", "val", "test"])
-VIEW_SPLIT_CHOICE = click.Choice(["train", "val", "test", "vision"])
+SPLIT_CHOICE = click.Choice(RL_SPLITS)
+VIEW_SPLIT_CHOICE = click.Choice(DATA_SPLITS)
 FILTER_OPTION = click.option("--texture-filter", type=click.Choice(["benchmark", "nearest", "mipmap"]),
                              default="benchmark", show_default=True,
                              help="The rasteriser's texture filter: the benchmark's, or another to compare.")
@@ -91,7 +92,7 @@ def bench_frames(split_names, views, resolution, seed, texture_filter, json_path
     names = [s.strip() for s in split_names.split(",") if s.strip()]
     bad = [s for s in names if s not in VIEW_SPLIT_CHOICE.choices]
     if bad or not names:
-        raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: train, val, test, vision",
+        raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: {', '.join(DATA_SPLITS)}",
                                  param_hint="--splits")
     chosen = _texture_filter(texture_filter)
     rows = [frame_statistics(split, views, resolution, seed, progress=True, texture_filter=chosen) for split in names]

@@ -27,22 +27,33 @@ from midbench.envs.simulator import TEXTURE_FILTER, Pose, Simulator
 SIDEWAYS = 0.01  # m between the two renders of the shimmer measure
 
 
+def view_simulators(split: str, count: int, resolution: int, texture_filter: str = TEXTURE_FILTER):
+    """(building, simulator, views) for each building of a split, ``count`` views spread evenly over
+    them (``splits.view_buildings``); each simulator has the MidNav crate added and is closed when
+    the caller moves on. Shared by the contact sheets and the feature bank's frames."""
+    names = splits.view_buildings(split)
+    per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
+    for name, n in zip(names, per_building, strict=True):
+        if n == 0:
+            continue
+        sim = Simulator(scene_from_spec(splits.load_spec(name)), resolution, texture_filter=texture_filter)
+        sim.add_crate()
+        try:
+            yield name, sim, int(n)
+        finally:
+            sim.close()
+
+
 def random_views(split: str, count: int, resolution: int, seed: int = 0, shifted: bool = False,
                  progress: bool = False, texture_filter: str = TEXTURE_FILTER) -> tuple[np.ndarray, np.ndarray | None]:
     """(count, resolution, resolution, 3) uint8 frames spread evenly over the split's buildings,
     with the MidNav crate at a random spot of each building; with ``shifted``, also each view
     rendered again :data:`SIDEWAYS` metres to its right. ``texture_filter`` overrides the
     rasteriser's (to measure another one)."""
-    names = splits.view_buildings(split)
     rng = np.random.default_rng([seed, len(split), resolution])
-    per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
     frames, moved = [], []
     bar = tqdm(total=count, desc=f"render {split} views", unit="view", disable=not progress)
-    for name, n in zip(names, per_building, strict=True):
-        if n == 0:
-            continue
-        sim = Simulator(scene_from_spec(splits.load_spec(name)), resolution, texture_filter=texture_filter)
-        sim.add_crate()
+    for _, sim, n in view_simulators(split, count, resolution, texture_filter):
         spot = sample_start(rng, sim)
         sim.place_crate(spot.x, spot.y, spot.yaw)
         for _ in range(n):
@@ -52,7 +63,6 @@ def random_views(split: str, count: int, resolution: int, seed: int = 0, shifted
                 right = Pose(pose.x + SIDEWAYS * math.sin(pose.yaw), pose.y - SIDEWAYS * math.cos(pose.yaw), pose.yaw)
                 moved.append(sim.render_rgb(right))
             bar.update()
-        sim.close()
     bar.close()
     return np.stack(frames), (np.stack(moved) if shifted else None)
 

@@ -2,10 +2,11 @@
 
 - ``fp32``: everything in float32, default memory layout (the 1.0 learner, bit for bit).
 - ``bf16``: the towers (convolutions and linear layers) and the frozen encoders run under bf16
-  autocast on channels_last tensors, the format the CPU's matrix units (AMX, AVX-512 BF16) and
-  CUDA's tensor cores take. Weights, gradients and Adam's state stay float32 (autocast casts a
-  copy for each call), and the towers hand float32 to the policy and value heads, so
-  log-probabilities, entropy and PPO's ratio are computed in float32.
+  autocast, with channels_last tensors where that is faster (the AtariNet towers, the encoders),
+  the format the CPU's matrix units (AMX, AVX-512 BF16) and CUDA's tensor cores take. Trained
+  weights, gradients and Adam's state stay float32 (autocast casts a copy for each call; weights
+  that never change are stored in bf16, :func:`frozen`), and the towers hand float32 to the policy
+  and value heads, so log-probabilities, entropy and PPO's ratio are computed in float32.
 - ``auto``: bf16 on CUDA and on a CPU with bf16 matrix support, fp32 elsewhere.
 
 Devices: ``cpu``, ``cuda``, or ``auto`` (CUDA when torch sees a GPU, else the CPU).

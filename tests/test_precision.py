@@ -4,6 +4,7 @@ checkpoints, resumes and evaluations that keep a run's precision."""
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -54,6 +55,10 @@ def _collect(model) -> None:
 
 def test_precision_and_device_choices():
     assert numerics.resolve_precision("auto", "cuda") == "bf16"
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():  # the kernel's own word on the CPU's bf16 units, not torch's
+        flags = set(cpuinfo.read_text().split())
+        assert numerics.cpu_has_bf16() == bool(flags & {"avx512_bf16", "amx_bf16"})
     assert numerics.resolve_precision("auto", "cpu") == ("bf16" if numerics.cpu_has_bf16() else "fp32")
     assert numerics.resolve_precision("fp32", "cuda") == "fp32"
     with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):

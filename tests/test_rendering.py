@@ -118,3 +118,26 @@ def test_mipmapped_textures_shimmer_less_and_change_only_texture_colours():
     assert np.abs(a.astype(int) - c.astype(int)).mean() < 25  # the same scene, prefiltered
     with pytest.raises(ValueError, match="allowed: nearest, mipmap"):
         Simulator(scene_from_spec(splits.load_spec(splits.buildings("MidNav", "val")[0])), 16, texture_filter="cubic")
+
+
+def _wall_view(distance: float, texture_filter: str) -> np.ndarray:
+    """A 64 x 64 view of a large wall ``distance`` metres ahead, textured with one-texel checkers."""
+    import trimesh
+    from midbench.envs.raster import RasterScene
+
+    scene = RasterScene(texture_filter)
+    checkers = (np.indices((64, 64)).sum(0) % 2 * 255).astype(np.uint8)
+    texture = scene.texture("checkers", np.repeat(checkers[..., None], 3, -1))
+    y, z = 60.0, 60.0  # half-sizes: the wall fills the view
+    vertices = np.array([[distance, y, -z], [distance, -y, -z], [distance, -y, z], [distance, y, z]])
+    mesh = trimesh.Trimesh(vertices, [[0, 1, 2], [0, 2, 3]], process=False)  # facing the camera (-x)
+    scene.add_mesh(0, mesh, vertices[:, 1:], texture, (1, 1, 1, 1))
+    return scene.draw([0.0, 0.0, 0.0], 0.0, 64, np.tan(np.radians(37.5)), 0.05, 1000.0)[0].astype(float)
+
+
+def test_mipmaps_pick_the_full_texture_up_close_and_a_prefiltered_level_far_away():
+    near_mip, near_nearest = _wall_view(0.5, "mipmap"), _wall_view(0.5, "nearest")
+    assert np.array_equal(near_mip, near_nearest)  # texels as large as pixels: level 0, the same texels
+    far_mip, far_nearest = _wall_view(20.0, "mipmap"), _wall_view(20.0, "nearest")
+    assert far_nearest.std() > 50  # nearest texels alias into black and white noise
+    assert far_mip.std() < 5 and abs(far_mip.mean() - near_nearest.mean()) < 10  # the checkers' average grey

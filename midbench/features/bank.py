@@ -34,8 +34,7 @@ class FeatureBank:
         self.names = [check_feature(n) for n in names]
         self.directory = Path(directory) if directory is not None else shipped_bank()
         self.precision, self.device = precision, device
-        self.encoders = [numerics.frozen(numerics.prepare(self._load(n).to(device), precision), precision)
-                         for n in self.names]
+        self.encoders = [frozen_encoder(self._load(n), precision, device) for n in self.names]
 
     def _load(self, name: str) -> Encoder:
         path = self.directory / f"{name}.pt"
@@ -59,6 +58,12 @@ class FeatureBank:
         return encode_frames(self.encoders, rgb, self.precision, self.device)
 
 
+def frozen_encoder(encoder: Encoder, precision: str = "fp32", device: str = "cpu") -> Encoder:
+    """A frozen encoder on ``device`` in the layout and weight type of ``precision`` (bf16 weights
+    in bf16: what autocast would compute from float32 ones, without casting at every call)."""
+    return numerics.frozen(numerics.prepare(encoder.to(device), precision), precision)
+
+
 @torch.no_grad()
 def encode_frames(encoders: list[Encoder], rgb: np.ndarray, precision: str = "fp32", device: str = "cpu") -> np.ndarray:
     """Frames (n, H, W, 3) uint8, resized to the encoders' 64 x 64 when needed, through each
@@ -67,6 +72,7 @@ def encode_frames(encoders: list[Encoder], rgb: np.ndarray, precision: str = "fp
     x = torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(0, 3, 1, 2).float()
     if x.shape[-1] != INPUT_SIZE or x.shape[-2] != INPUT_SIZE:
         x = functional.interpolate(x, size=(INPUT_SIZE, INPUT_SIZE), mode="area")
+    x = numerics.layout(x, precision)
     with numerics.autocast(precision, x.device.type):
-        maps = torch.cat([encoder(numerics.layout(x, precision)) for encoder in encoders], 1)
+        maps = torch.cat([encoder(x) for encoder in encoders], 1)
     return maps.float().cpu().numpy()

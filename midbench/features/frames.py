@@ -15,11 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from midbench.envs import splits
 from midbench.envs.buildings import FURNITURE_CATEGORIES, ROOM_TYPES, SEMANTIC_CLASSES
 from midbench.envs.episodes import sample_start
-from midbench.envs.meshes import scene_from_spec
 from midbench.envs.simulator import Simulator
+from midbench.gallery import view_simulators
 
 FRAME_SIZE = 64
 OBJECT_CLASSES = ("crate",) + FURNITURE_CATEGORIES  # class_object's multi-label vector
@@ -68,14 +67,10 @@ def _room_layout(sim: Simulator, pose) -> tuple[int, np.ndarray]:
 
 def render_frames(split: str, count: int, seed: int, progress: bool = True) -> Frames:
     """``count`` labelled frames from the buildings of ``split``, spread evenly over them."""
-    names = splits.view_buildings(split)
     rng = np.random.default_rng([seed, len(split)])
     columns = {f: [] for f in Frames.__dataclass_fields__}
-    per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
     bar = tqdm(total=count, desc=f"render {split} frames", disable=not progress, unit="frame")
-    for name, n in zip(names, per_building, strict=True):
-        sim = Simulator(scene_from_spec(splits.load_spec(name)), FRAME_SIZE)
-        sim.add_crate()
+    for name, sim, n in view_simulators(split, count, FRAME_SIZE):
         for _ in range(n):
             pose = sample_start(rng, sim)
             if rng.random() < CRATE_CHANCE:
@@ -91,7 +86,6 @@ def render_frames(split: str, count: int, seed: int, progress: bool = True) -> F
                                ("room_type", room_type), ("room_layout", layout), ("building", name)):
                 columns[key].append(value)
             bar.update()
-        sim.close()
     bar.close()
     return Frames(**{k: np.asarray(v) for k, v in columns.items()})
 
