@@ -115,13 +115,13 @@ class MidBenchEnv(gym.Env):
             raise ValueError(f"reset options {unknown} are not allowed; allowed: {sorted(allowed)}")
         if "episode" in options:
             episode = options["episode"]
-            return self._checked_episode(episode if isinstance(episode, Episode) else Episode.from_dict(dict(episode)))
+            return self._checked_episode(episode if isinstance(episode, Episode) else Episode.from_dict(episode))
         if self.episodes is not None:
             count = len(self.episodes)
             index = options.get("episode_index", None)
             if index is None:
                 index = int(self.np_random.integers(count))
-            if not isinstance(index, (int, np.integer)) or not 0 <= index < count:
+            if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < count:
                 raise ValueError(f"episode_index {index!r} is not allowed; allowed: 0 to {count - 1}")
             return self.episodes[index]
         if "episode_index" in options:
@@ -130,16 +130,20 @@ class MidBenchEnv(gym.Env):
         return SAMPLERS[self.task](self.np_random, self.sim, self.split, f"{self.building}/sampled-{self._sampled:06d}")
 
     def _checked_episode(self, episode: Episode) -> Episode:
-        """A hand-made episode must start clear of geometry and, where the task has one, name a goal."""
+        """A hand-made episode must start clear of geometry and, where the task has one, name a goal
+        on the building's free floor."""
         x, y, _ = episode.start
         if not self.sim.navgrid.inside([x, y]) or self.sim.collides(x, y):
             raise ValueError(f"episode start ({x}, {y}) is inside geometry or outside building {self.building!r}")
         if self.needs_goal and len(episode.goal) != 2:
             raise ValueError(f"{self.task} episodes need goal [x, y], got {episode.goal!r}")
+        if self.needs_goal and not self.sim.navgrid.fits_at(episode.goal):
+            raise ValueError(f"episode goal ({episode.goal[0]}, {episode.goal[1]}) is inside geometry or outside "
+                             f"building {self.building!r}; allowed: a point of its floor where the agent fits")
         return episode
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not allowed; allowed: 0 ({ACTION_MEANINGS[0]}), "
                              f"1 ({ACTION_MEANINGS[1]}), 2 ({ACTION_MEANINGS[2]})")
         if self.episode is None:

@@ -207,6 +207,7 @@ def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
         raise ValueError(f"mesh file {str(path)!r} holds no triangles")
     if up_axis == "y":
         mesh.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
+    _check_extent(mesh, path)
     floor_z = _floor_height(mesh)
     if floor_z is None:
         raise ValueError(f"mesh file {str(path)!r} holds no floor (no upward-facing area of 1 m^2 or more)")
@@ -220,6 +221,24 @@ def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
             uvs = np.asarray(visual.uv, float)
     part = Part(path.stem, "unlabeled", -1, texture, mesh, uvs, closed_component_ids(mesh))
     return Scene(path.stem, [part], floor_z, [], images)
+
+
+MAX_MESH_EXTENT = 500.0  # m: a building, and a navigation grid of at most 5,000 x 5,000 cells
+MAX_MESH_COORDINATE = 10_000.0  # m: beyond this, float32 rendering loses centimetres
+
+
+def _check_extent(mesh: trimesh.Trimesh, path: Path) -> None:
+    vertices = np.asarray(mesh.vertices)
+    if not np.isfinite(vertices).all():
+        raise ValueError(f"mesh file {str(path)!r} has vertices that are not finite numbers (NaN or inf)")
+    lo, hi = vertices.min(0), vertices.max(0)
+    size = hi - lo
+    if size.max() > MAX_MESH_EXTENT or np.abs(vertices).max() > MAX_MESH_COORDINATE:
+        raise ValueError(
+            f"mesh file {str(path)!r} spans {size[0]:.4g} x {size[1]:.4g} x {size[2]:.4g} m, from "
+            f"{np.round(lo, 1).tolist()} to {np.round(hi, 1).tolist()}; allowed: at most {MAX_MESH_EXTENT:g} m "
+            f"across, within {MAX_MESH_COORDINATE:g} m of the origin, in metres (a mesh in millimetres or "
+            "centimetres needs scaling; one far from the origin needs centring)")
 
 
 def closed_component_ids(mesh: trimesh.Trimesh) -> np.ndarray:

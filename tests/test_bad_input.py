@@ -32,6 +32,16 @@ def test_mesh_without_floor(tmp_path):
         gym.make("MidExplore-v0", building=str(path))
 
 
+@pytest.mark.parametrize("extent,offset", [((1e7, 4, 0.1), (0, 0, 0)), ((4, 4, 0.1), (1e18, 0, 0))])
+def test_mesh_of_huge_coordinates(extent, offset, tmp_path):
+    floor = trimesh.creation.box(extents=extent)
+    floor.apply_translation(offset)
+    path = tmp_path / "huge.obj"
+    floor.export(path)
+    with pytest.raises(ValueError, match=r"spans .* m, from .*; allowed: at most 500 m across, within 10000 m"):
+        gym.make("MidExplore-v0", building=str(path))
+
+
 def test_mesh_of_an_unknown_format(tmp_path):
     path = tmp_path / "home.xyz"
     path.write_text("1 2 3\n")
@@ -46,7 +56,7 @@ def test_unreadable_mesh(tmp_path):
         gym.make("MidPlan-v0", building=str(path))
 
 
-@pytest.mark.parametrize("action", [3, -1, 1.5, "0", None, np.int64(7)])
+@pytest.mark.parametrize("action", [3, -1, 1.5, "0", None, np.int64(7), True, np.bool_(False)])
 def test_bad_actions(action, make_env):
     env = make_env("MidNav-v0", resolution=16)
     env.reset(seed=0)
@@ -70,6 +80,13 @@ def test_numpy_actions_are_fine(make_env):
     ({"episode": {"start": [-50.0, 2.0, 0.0], "goal": [1, 1]}},
      r"episode start \(-50.0, 2.0\) is inside geometry or outside"),
     ({"episode": {"start": [0.0, 0.0, 0.0], "goal": [1, 1]}}, r"episode start \(0.0, 0.0\) is inside geometry"),
+    ({"episode_index": True}, r"episode_index True is not allowed; allowed: 0 to 104"),
+    ({"episode": 7}, r"an episode is a dict with 'start' and optionally .*, not int 7"),
+    ({"episode": {"start": [1.0, 2.0, float("nan")]}}, r"episode start must be \[x, y, yaw\] of finite numbers"),
+    ({"episode": {"start": [1.0, "2", 0.0]}}, r"episode start must be \[x, y, yaw\] of finite numbers"),
+    ({"episode": {"start": [1.0, 2.0, 0.0], "goal": [float("nan"), 1.0]}}, r"episode goal must be \[x, y\]"),
+    ({"episode": {"start": [1.0, 2.0, 0.0], "goal": [1.0, 2.0], "goal_yaw": "north"}},
+     r"episode goal_yaw must be a finite number, got \['north'\]"),
 ])
 def test_bad_reset_options(options, message, make_env):
     env = make_env("MidPlan-v0", split="test", resolution=16)
@@ -82,6 +99,21 @@ def test_hand_made_episode_needs_a_goal(make_env):
     _, info = env.reset(seed=0)
     with pytest.raises(ValueError, match=r"MidNav episodes need goal \[x, y\], got \[\]"):
         env.reset(options={"episode": {"start": list(info["pose"])}})
+
+
+@pytest.mark.parametrize("task", ["MidNav-v0", "MidPlan-v0"])
+@pytest.mark.parametrize("where", ["far away", "in a wall"])
+def test_hand_made_goals_must_lie_on_free_floor(task, where, make_env):
+    env = make_env(task, resolution=16)
+    _, info = env.reset(seed=0)
+    grid = env.unwrapped.sim.navgrid
+    if where == "far away":
+        goal = [1e6, 3.0]
+    else:  # the centre of a floor-less or blocked cell inside the building's footprint
+        rows, cols = np.nonzero(~grid.fits)
+        goal = list(map(float, grid.cell_centers(rows[len(rows) // 2], cols[len(cols) // 2])))
+    with pytest.raises(ValueError, match=r"episode goal .* is inside geometry or outside building .*agent fits"):
+        env.reset(options={"episode": {"start": list(info["pose"]), "goal": goal}})
 
 
 def test_calibration_floors_are_the_papers():
