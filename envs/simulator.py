@@ -13,13 +13,14 @@ part of a policy's observation.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import pybullet
 import trimesh
 from PIL import Image
 
@@ -27,6 +28,24 @@ from .buildings import ROOM_TYPES, SEMANTIC_CLASSES
 from .meshes import Part, Scene, box_arrays
 from .navgrid import NavGrid, build_navgrid
 from .raster import RasterScene
+
+
+def _import_pybullet_quietly():
+    """pybullet prints "pybullet build time: ..." on standard error when imported, into every
+    command's output; that line goes to /dev/null instead (an import error is still raised)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
+
+
+pybullet = _import_pybullet_quietly()
 
 FORWARD_STEP = 0.10  # m (paper)
 TURN_STEP = 0.24  # rad (paper)

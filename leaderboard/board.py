@@ -1,10 +1,11 @@
 """A task's ranking from its stored submissions (recomputed on every submission).
 
-Each submission is one entry (its agent, submitter and seeds). Entries are ranked by RR_blind;
-significance is a one-sided seed-aware test of every entry against the control (the reference
-``scratch`` entry, or the first scratch submitted) with Benjamini-Hochberg across all the board's
-entries at Q = 20 % (:func:`midbench.compare.compare_task`). Without a scratch or a blind entry
-the board still ranks by mean return and says what is missing.
+Each submission is one entry (its agent, submitter and seeds), named ``<agent> (#<id>)``.
+Calibration needs only a blind entry: with one, every entry gets RR_blind with its interval and
+entries are ranked by it (:func:`midbench.compare.compare_task`); with a scratch entry as well,
+every other entry is tested against it (one-sided, seed-aware) with Benjamini-Hochberg across the
+board's entries at Q = 20 %. The reference entries (submitted by ``midbench-baselines``) are
+preferred as blind and scratch. What cannot be computed yet is said in plain words in ``notes``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import numpy as np
 from midbench import compare
 
 Q = 0.2
+FORMAT = 2  # of the board data; a store recomputes boards of another format when it opens
+METRICS = ("success", "spl", "coverage_m2")
 
 
 def _episodes(metrics: dict) -> dict[int, list[dict]]:
@@ -33,7 +36,12 @@ def _pick(rows: list[dict], agent: str, reference_user: str) -> dict | None:
 
 
 def entry_key(row: dict) -> str:
-    return f"#{row['id']}"
+    return f"{row['agent']} (#{row['id']})"
+
+
+def _mean(episodes: dict[int, list[dict]], metric: str) -> float | None:
+    values = [e[metric] for eps in episodes.values() for e in eps if e.get(metric) is not None]
+    return float(np.mean(values)) if values else None
 
 
 def compute_board(task: str, split: str, rows: list[dict], reference_user: str) -> dict:
@@ -42,30 +50,39 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
     by_key = {entry_key(r): r for r in rows}
     control, calibrate = _pick(rows, "scratch", reference_user), _pick(rows, "blind", reference_user)
     notes = []
-    if control is None or calibrate is None:
-        missing = [name for name, row in (("scratch", control), ("blind", calibrate)) if row is None]
-        notes.append(f"no {' or '.join(missing)} entry yet: no calibration or significance")
+    if calibrate is None:
+        notes.append("No blind entry yet: RR_blind divides by blind's reward, so there is no calibration and no "
+                     "significance; entries are ranked by mean return until a blind entry arrives.")
         ranked = sorted(entries, key=lambda k: -np.mean([np.mean([e["return"] for e in eps])
                                                          for eps in entries[k].values()]))
         table = [_row(by_key[k], None, entries[k]) for k in ranked]
     else:
-        comparison = compare.compare_task(entries, task, split, entry_key(control), entry_key(calibrate), Q)
-        notes += comparison.warnings
-        table = [_row(by_key[r.agent], r, entries[r.agent]) for r in comparison.rows]
+        against = entry_key(control) if control is not None else entry_key(calibrate)
+        comparison = compare.compare_task(entries, task, split, against, entry_key(calibrate), Q)
+        table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None) for r in comparison.rows]
+        if control is None:
+            notes.append("No scratch entry yet: RR_blind is computed, but the significance tests (each entry "
+                         "against scratch) wait for a scratch entry.")
+        else:
+            notes += comparison.warnings
     for rank, row in enumerate(table, 1):
         row["rank"] = rank
-    return {"task": task, "split": split, "q": Q, "control": entry_key(control) if control else None,
+    return {"format": FORMAT, "task": task, "split": split, "q": Q,
+            "control": entry_key(control) if control else None,
             "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes}
 
 
-def _row(stored: dict, compared, episodes: dict) -> dict:
+def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
     returns = [e["return"] for eps in episodes.values() for e in eps]
-    row = {"id": stored["id"], "agent": stored["agent"], "user": stored["user"], "seeds": sorted(episodes),
-           "created": str(stored["created"])[:19], "mean_return": float(np.mean(returns))}
-    if compared is None:
-        return {**row, "rr_blind": None, "rr_low": None, "rr_high": None, "success": None, "spl": None,
-                "coverage_m2": None, "p_value": None, "q_value": None, "significant": False, "note": ""}
-    return {**row, "rr_blind": compared.rr_blind, "rr_low": compared.rr_low, "rr_high": compared.rr_high,
-            "success": compared.success, "spl": compared.spl, "coverage_m2": compared.coverage_m2,
-            "p_value": compared.p_value, "q_value": compared.q_value, "significant": compared.significant,
-            "note": compared.note}
+    seed_means = {seed: float(np.mean([e["return"] for e in eps])) for seed, eps in sorted(episodes.items())}
+    row = {"id": stored["id"], "key": entry_key(stored), "agent": stored["agent"], "user": stored["user"],
+           "seeds": sorted(episodes), "episodes": len(returns), "created": str(stored["created"])[:16],
+           "mean_return": float(np.mean(returns)), "seed_mean_returns": list(seed_means.values()),
+           **{m: _mean(episodes, m) for m in METRICS},
+           "rr_blind": None, "rr_low": None, "rr_high": None, "p_value": None, "q_value": None,
+           "significant": False, "note": ""}
+    if compared is not None:
+        row.update(rr_blind=compared.rr_blind, rr_low=compared.rr_low, rr_high=compared.rr_high, note=compared.note)
+        if tested:
+            row.update(p_value=compared.p_value, q_value=compared.q_value, significant=compared.significant)
+    return row

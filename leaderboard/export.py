@@ -7,7 +7,7 @@ from pathlib import Path
 
 from midbench.envs import splits
 
-from .pages import board_page, index_page, submission_page
+from .pages import board_chart, board_page, has_chart, index_page, submission_page
 from .store import Store
 
 
@@ -15,10 +15,13 @@ def export_site(store: Store, directory: str | Path) -> list[Path]:
     directory = Path(directory)
     written = []
 
-    def write(relative: str, text: str) -> None:
+    def write(relative: str, content: str | bytes) -> None:
         path = directory / relative
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+        if isinstance(content, bytes):
+            path.write_bytes(content)
+        else:
+            path.write_text(content)
         written.append(path)
 
     boards = store.boards()
@@ -26,6 +29,8 @@ def export_site(store: Store, directory: str | Path) -> list[Path]:
     for board in boards:
         write(f"boards/{board['task']}-{board['split']}.html", board_page(board, splits.benchmark_version()))
         write(f"api/boards/{board['task']}/{board['split']}.json", json.dumps(board, indent=1))
+        if has_chart(board):
+            write(f"boards/{board['task']}-{board['split']}.png", board_chart(board))
     for submission_id in store.submission_ids():
         submission = store.submission(submission_id)
         write(f"submissions/{submission_id}.html", submission_page(submission))

@@ -1,66 +1,141 @@
-"""The leaderboard's HTML pages (Jinja2 with autoescaping: nothing a submitter writes reaches a
-page unescaped). The server and the static export render the same pages at the same relative
-paths: ``index.html``, ``boards/<task>-<split>.html``, ``submissions/<id>.html``.
+"""The leaderboard's HTML pages and the board's RR_blind chart (Jinja2 with autoescaping: nothing a
+submitter writes reaches a page unescaped). The server and the static export render the same
+pages at the same relative paths: ``index.html``, ``boards/<task>-<split>.html`` (with its chart
+``boards/<task>-<split>.png``), ``submissions/<id>.html``.
 """
 
 from __future__ import annotations
 
-from jinja2 import DictLoader, Environment, select_autoescape
+import io
 
-STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:72em}table{border-collapse:collapse}
-td,th{padding:.3em .7em;border-bottom:1px solid #ddd;text-align:right}td.l,th.l{text-align:left}
-tr.sig td{background:#e8f5e9}.note{color:#8a6d3b}"""
+from jinja2 import DictLoader, Environment, select_autoescape
+from midbench.envs import splits
+
+from midbench.results import EVALUATED_SPLITS
+
+STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:80em;line-height:1.4}
+table{border-collapse:collapse}
+td,th{padding:.25em .45em;border-bottom:1px solid #ddd;text-align:right;white-space:nowrap}
+td.name{white-space:normal;min-width:12em;max-width:22em;overflow-wrap:anywhere}
+td.l,th.l{text-align:left}th{cursor:pointer;white-space:nowrap}th[data-order=asc]::after{content:" \\25B2"}
+th[data-order=desc]::after{content:" \\25BC"}td.date{white-space:nowrap}tr.sig td{background:#e8f5e9}
+.note{color:#8a6d3b}.how{background:#f6f8fa;padding:.6em 1em;border-radius:4px;max-width:60em}"""
+
+SORT_SCRIPT = """<script>
+document.querySelectorAll("table.sortable th").forEach((th, column) => th.addEventListener("click", () => {
+  const body = th.closest("table").tBodies[0], rows = Array.from(body.rows);
+  const ascending = th.dataset.order !== "asc";
+  th.closest("tr").querySelectorAll("th").forEach(other => delete other.dataset.order);
+  th.dataset.order = ascending ? "asc" : "desc";
+  const key = row => { const cell = row.cells[column], value = cell.dataset.value ?? cell.textContent.trim();
+                       const number = parseFloat(value); return isNaN(number) ? value.toLowerCase() : number; };
+  rows.sort((a, b) => { const x = key(a), y = key(b); return (x > y ? 1 : x < y ? -1 : 0) * (ascending ? 1 : -1); });
+  rows.forEach(row => body.appendChild(row));
+}));
+</script>"""
 
 BASE = """<!doctype html><html lang="en"><head><meta charset="utf-8"><title>{{ title }}</title>
 <style>{{ style }}</style></head><body><p><a href="{{ root }}index.html">MidBench leaderboard</a></p>
 <h1>{{ title }}</h1>{% block body %}{% endblock %}</body></html>"""
 
 INDEX = """{% extends "base" %}{% block body %}
-<p>Agents ranked by reward relative to blind (RR_blind) on each task; significance: one-sided
-seed-aware tests against scratch, Benjamini-Hochberg at Q = 20 % across the board's entries.</p>
-<ul>{% for b in boards %}<li><a href="boards/{{ b.task }}-{{ b.split }}.html">{{ b.task }} ({{ b.split }})</a>:
-{{ b.entries | length }} entries</li>{% else %}<li>No submissions yet.</li>{% endfor %}</ul>
-{% endblock %}"""
+<p>Agents ranked by reward relative to blind (RR_blind) on each task of MidBench {{ version }};
+significance: one-sided seed-aware tests against scratch, Benjamini-Hochberg at Q = 20 % across a
+board's entries. Submit with <code>midbench submit RESULTS --server URL --token TOKEN</code>.</p>
+<table><thead><tr><th class="l">task</th>{% for split in splits %}<th class="l">{{ split }}</th>{% endfor %}
+</tr></thead><tbody>{% for task in tasks %}<tr><td class="l">{{ task }}</td>{% for split in splits %}
+{% set b = boards.get((task, split)) %}<td class="l">{% if b %}<a href="boards/{{ task }}-{{ split }}.html">
+{{ plural(b.entries | length, "entry", "entries") }}</a>{% else %}no entries yet{% endif %}</td>{% endfor %}
+</tr>{% endfor %}</tbody></table>{% endblock %}"""
 
 BOARD = """{% extends "base" %}{% block body %}
-<table id="board"><thead><tr><th>rank</th><th class="l">agent</th><th class="l">submitter</th><th>RR_blind [95% CI]</th>
-<th>{{ "coverage m²" if board.task == "MidExplore" else "success" }}</th>
-{% if board.task != "MidExplore" %}<th>SPL</th>{% endif %}<th>mean return</th><th>q vs scratch</th><th>significant</th>
-<th>seeds</th><th class="l">date</th></tr></thead><tbody>
+<p>MidBench {{ version }}: every entry is a complete evaluation (every frozen {{ board.split }} episode,
+for each seed: one seed is one trained policy). {{ plural(board.entries | length, "entry", "entries") }}.</p>
+{% if has_chart %}<p><img id="chart" src="{{ board.task }}-{{ board.split }}.png"
+alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
+<table id="board" class="sortable"><thead><tr><th>rank</th><th class="l">agent</th><th class="l">submitter</th>
+<th>RR_blind</th><th>95% interval</th>{% if explore %}<th>coverage m²</th>{% else %}<th>success</th><th>SPL</th>
+{% endif %}<th>mean return</th><th>p vs scratch</th><th>q</th><th>significant</th><th>seeds</th><th>episodes</th>
+<th class="l">submitted (UTC)</th><th class="l">note</th></tr></thead><tbody>
+{% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
-<td class="l"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td><td class="l">{{ e.user }}</td>
-<td>{% if e.rr_blind is not none %}{{ "%.3f" % e.rr_blind }}
-[{{ "%.3f" % e.rr_low }}, {{ "%.3f" % e.rr_high }}]{% else %}-{% endif %}</td>
-<td>{{ fmt(e.coverage_m2 if board.task == "MidExplore" else e.success) }}</td>
-{% if board.task != "MidExplore" %}<td>{{ fmt(e.spl) }}</td>{% endif %}<td>{{ fmt(e.mean_return) }}</td>
-<td>{{ fmt(e.q_value) }}</td>
-<td>{{ "yes" if e.significant else ("control" if ("#" ~ e.id) == board.control else "") }}</td>
-<td>{{ e.seeds | length }}</td><td class="l">{{ e.created }}</td></tr>{% endfor %}
+<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td><td class="l">{{ e.user }}</td>
+{{ cell(e.rr_blind) }}<td data-value="{{ num(e.rr_low) }}">{% if e.rr_low is not none %}[{{ fmt(e.rr_low) }},
+{{ fmt(e.rr_high) }}]{% else %}-{% endif %}</td>
+{% if explore %}{{ cell(e.coverage_m2) }}{% else %}{{ cell(e.success) }}{{ cell(e.spl) }}{% endif %}
+{{ cell(e.mean_return) }}{{ cell(e.p_value) }}{{ cell(e.q_value) }}
+<td>{{ "yes" if e.significant else ("control" if e.key == board.control else "") }}</td>
+<td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td><td class="l date">{{ e.created }}</td>
+<td class="l note">{{ e.note }}</td></tr>{% endfor %}
 </tbody></table>{% for n in board.notes %}<p class="note">{{ n }}</p>{% endfor %}
-<p>Benchmark version {{ version }}. JSON: <code>/api/boards/{{ board.task }}/{{ board.split }}</code></p>
+<div class="how"><h2>How to read this</h2>
+<p><b>RR_blind</b> is an entry's mean return relative to the blind agent's, each measured from the task's
+floor r_min ({{ r_min }}): (R - r_min) / (R_blind - r_min). 1 is blind's level; above 1 the entry uses
+what it sees. The interval is a 95 % bootstrap over seeds. "unstable" marks a board where blind is
+close to r_min, so the ratio magnifies small differences.</p>
+<p><b>p vs scratch</b> is a one-sided test that the entry's seeds score above scratch's: an exact
+rank test on the seed means (the seed is the unit, because episodes of one policy are not
+independent). <b>q</b> is the Benjamini-Hochberg adjusted p across the board; "significant" means q &le; {{ board.q }}:
+among the entries marked, at most {{ (board.q * 100) | round | int }} % are expected to be false discoveries.
+Click a column's header to sort by it.</p></div>
+<p>JSON: <code>/api/boards/{{ board.task }}/{{ board.split }}</code></p>""" + SORT_SCRIPT + """
 {% endblock %}"""
 
 SUBMISSION = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
+</tbody></table><h2>Mean return per seed</h2><table><thead><tr><th>seed</th><th>mean return</th></tr></thead>
+<tbody>{% for seed, value in per_seed %}<tr><td>{{ seed }}</td><td>{{ fmt(value) }}</td></tr>{% endfor %}
 </tbody></table>{% endblock %}"""
 
 _environment = Environment(loader=DictLoader({"base": BASE, "index": INDEX, "board": BOARD, "submission": SUBMISSION}),
                            autoescape=select_autoescape(default=True, default_for_string=True))
-_environment.globals["fmt"] = lambda v: "-" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
+_environment.globals.update(
+    fmt=lambda v: "-" if v is None else ("yes" if v is True else "no" if v is False else
+                                         f"{v:.3g}" if isinstance(v, float) and 0 < abs(v) < 1e-3 else
+                                         f"{v:.3f}" if isinstance(v, float) else str(v)),
+    num=lambda v: "-1e308" if v is None else repr(float(v)),  # sort keys: a missing value sorts lowest
+    plural=lambda n, one, many: f"{n} {one if n == 1 else many}")
 _templates = {name: _environment.get_template(name) for name in ("index", "board", "submission")}
 
 
 def index_page(boards: list[dict]) -> str:
-    return _templates["index"].render(title="MidBench leaderboard", style=STYLE, root="", boards=boards)
+    by_name = {(b["task"], b["split"]): b for b in boards}
+    return _templates["index"].render(title="MidBench leaderboard", style=STYLE, root="", boards=by_name,
+                                      tasks=splits.TASKS, splits=EVALUATED_SPLITS, version=splits.benchmark_version())
+
+
+def has_chart(board: dict) -> bool:
+    return any(e.get("rr_blind") is not None for e in board["entries"])
 
 
 def board_page(board: dict, version: str) -> str:
+    from midbench.compare import R_MIN
+
     return _templates["board"].render(title=f"{board['task']} ({board['split']})", style=STYLE, root="../",
-                                      board=board, version=version)
+                                      board=board, version=version, explore=board["task"] == "MidExplore",
+                                      has_chart=has_chart(board), r_min=R_MIN[board["task"]])
+
+
+def board_chart(board: dict) -> bytes:
+    """The harness's RR_blind bar chart (``midbench plot bars``) of a board, as PNG bytes."""
+    from midbench.compare import Row, TaskComparison
+    from midbench.plots import rr_bars
+
+    rows = [Row(agent=e["key"], seeds=len(e["seeds"]), episodes=e["episodes"], mean_return=e["mean_return"],
+                rr_blind=e["rr_blind"], rr_low=e["rr_low"], rr_high=e["rr_high"], success=e["success"],
+                spl=e["spl"], coverage_m2=e["coverage_m2"], p_value=e["p_value"], q_value=e["q_value"],
+                significant=e["significant"], note=e["note"]) for e in board["entries"] if e["rr_blind"] is not None]
+    comparison = TaskComparison(board["task"], board["split"], board["control"] or "scratch",
+                                board["calibration"], "seeds", board["q"], rows)
+    buffer = io.BytesIO()
+    rr_bars(comparison, buffer)
+    return buffer.getvalue()
 
 
 def submission_page(submission: dict) -> str:
-    fields = [(k, submission[k]) for k in ("id", "agent", "user", "task", "split", "seeds", "episodes",
-                                            "mean_return_per_seed", "benchmark_version", "checksum", "created")]
+    fields = [(k, submission[k]) for k in ("id", "agent", "user", "task", "split", "episodes", "benchmark_version",
+                                            "checksum", "created")]
+    fields.insert(5, ("seeds", ", ".join(map(str, submission["seeds"]))))
+    per_seed = sorted((int(s), v) for s, v in submission["mean_return_per_seed"].items())
     return _templates["submission"].render(title=f"Submission {submission['id']}: {submission['agent']}",
-                                           style=STYLE, root="../", fields=fields)
+                                           style=STYLE, root="../", fields=fields, per_seed=per_seed)

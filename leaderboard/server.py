@@ -1,6 +1,7 @@
 """The leaderboard web app (FastAPI): HTML pages and a JSON API over a :class:`~.store.Store`.
 
-- ``GET /``, ``/index.html``, ``/boards/<task>-<split>.html``, ``/submissions/<id>.html``: pages.
+- ``GET /``, ``/index.html``, ``/boards/<task>-<split>.html``, ``/submissions/<id>.html``: pages;
+  ``/boards/<task>-<split>.png``: the board's RR_blind chart.
 - ``GET /api/boards/<task>/<split>``, ``GET /api/submissions/<id>``: JSON.
 - ``POST /api/submissions`` with ``Authorization: Bearer <token>`` and a results file as the body:
   201 and the new id, or a 4xx with ``{"error": reason}`` (401 token, 409 duplicate, 413 too
@@ -12,11 +13,11 @@ Run it with ``midbench leaderboard serve``.
 from __future__ import annotations
 
 from fastapi import FastAPI, Request
-from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from midbench.envs import splits
 from starlette.concurrency import run_in_threadpool
 
-from .pages import board_page, index_page, submission_page
+from .pages import board_chart, board_page, has_chart, index_page, submission_page
 from .store import DEFAULT_DAILY_CAP, MAX_SUBMISSION_BYTES, Store, SubmissionError
 
 
@@ -58,6 +59,14 @@ def create_app(store: Store, daily_cap: int = DEFAULT_DAILY_CAP) -> FastAPI:
         if board is None:
             return HTMLResponse("<!doctype html><title>not found</title><p>No such board.</p>", status_code=404)
         return board_page(board, splits.benchmark_version())
+
+    @app.get("/boards/{name}.png")
+    async def board_png(name: str):
+        task, _, split = name.partition("-")
+        board = await run_in_threadpool(store.board, task, split)
+        if board is None or not has_chart(board):
+            return _error(404, f"no chart for {name}: the board has no entries or no blind entry yet")
+        return Response(await run_in_threadpool(board_chart, board), media_type="image/png")
 
     @app.get("/submissions/{submission_id}.html", response_class=HTMLResponse)
     async def submission_html(submission_id: int):

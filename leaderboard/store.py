@@ -38,6 +38,7 @@ from sqlalchemy.engine import Engine
 
 from midbench.results import Results, ResultsError, parse
 
+from .board import FORMAT as BOARD_FORMAT
 from .board import compute_board
 
 SCHEMA_VERSION = 1
@@ -109,8 +110,17 @@ class Store:
         if url.startswith("sqlite"):
             _sqlite_pragmas(self.engine)
         self._migrate()
+        self._refresh_boards()
         if reference_dir is not None:
             self.load_reference(reference_dir)
+
+    def _refresh_boards(self) -> None:
+        """Recompute the boards a MidBench of another board format stored (the submissions are the truth)."""
+        with self.engine.begin() as connection:
+            stored = connection.execute(select(boards.c.task, boards.c.split, boards.c.data)).all()
+            for task, split, data in stored:
+                if json.loads(data).get("format") != BOARD_FORMAT:
+                    self._recompute(connection, task, split, _utc())
 
     def _migrate(self) -> None:
         with self.engine.begin() as connection:

@@ -83,6 +83,9 @@ def submit(results, server, db, token):
 
     if (server is None) == (db is None):
         raise click.UsageError("give exactly one of --server URL and --db DB")
+    if server is not None and not server.startswith(("http://", "https://")):
+        raise click.BadParameter(f"{server!r} has no scheme; allowed: an http:// or https:// URL, "
+                                 f"e.g. http://{server}", param_hint="--server")
     try:
         load(results)  # the same checks the board makes, before anything is sent
     except ResultsError as error:

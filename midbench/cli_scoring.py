@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
+from .cli_options import option_group
 
 TASK_CHOICE = click.Choice([env_id.removesuffix("-v0") for env_id in ENV_IDS])  # without importing the envs
 
@@ -26,7 +27,8 @@ def _seeds(text: str | None) -> list[int] | None:
 @click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
 @click.option("--seeds", help="Comma-separated seeds of the agent file (default: all its SEEDS).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
-              help="The results file (default: results/<agent>_<task>_<split>.json).")
+              help="The results file (default: results/<agent>_<task>_<split>.json, or ..._partial.json when "
+                   "--buildings or --episodes leave episodes out).")
 @click.option("--buildings", help="Comma-separated buildings of the split (a partial evaluation).")
 @click.option("--episodes", "episodes_per_building", type=click.IntRange(1),
               help="Only the first N episodes of each building (a partial evaluation).")
@@ -43,7 +45,7 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
     """Run AGENT_FILE on the frozen episodes of a split and write a results file."""
     from .agents import AgentError
     from .evaluate import evaluate as run_evaluation
-    from .results import save
+    from .results import expected_episodes, save
 
     try:
         results = run_evaluation(agent_file, task, split, _seeds(seeds),
@@ -51,11 +53,14 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
                                  step_limit, bank_dir)
     except (AgentError, ValueError) as error:
         raise click.ClickException(str(error)) from None
-    out = out or Path("results") / f"{_file_safe(results.agent)}_{task}_{split}.json"
+    frozen = len(expected_episodes(task, split)) * len(results.seeds)
+    partial = len(results.episodes) < frozen
+    out = out or Path("results") / f"{_file_safe(results.agent)}_{task}_{split}{'_partial' if partial else ''}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     save(results, out)
     returns = [e["return"] for e in results.episodes]
-    click.echo(f"{results.agent} on {task} {split}: {len(returns)} episodes, seeds {results.seeds}, "
+    coverage = f" (partial: {len(returns)} of the {frozen} frozen episodes of these seeds)" if partial else ""
+    click.echo(f"{results.agent} on {task} {split}: {len(returns)} episodes{coverage}, seeds {results.seeds}, "
                f"mean return {sum(returns) / len(returns):.3f} -> {out}")
 
 
@@ -75,24 +80,30 @@ def _load_board(paths, allow_partial):
         raise click.ClickException(str(error)) from None
 
 
+_comparison_options = option_group(
+    click.option("--control", default="scratch", show_default=True, help="The agent every other is tested against."),
+    click.option("--calibrate", default="blind", show_default=True, help="The agent RR_blind divides by."),
+    click.option("--q", type=click.FloatRange(0, 1, min_open=True), default=0.2, show_default=True,
+                 help="Benjamini-Hochberg false discovery rate."),
+    click.option("--test", type=click.Choice(["seeds", "datta-satten", "pooled"]), default="seeds",
+                 show_default=True, help="seeds: exact rank test on seed means; datta-satten: clustered rank sum; "
+                                         "pooled: the paper's Mann-Whitney U on pooled episodes (ignores seeds)."),
+    click.option("--allow-partial", is_flag=True,
+                 help="Accept results that miss frozen episodes (marked partial; never for claims)."),
+)  # shared by `compare` and `plot bars`
+
+
 @click.command()
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--control", default="scratch", show_default=True, help="The agent every other is tested against.")
-@click.option("--calibrate", default="blind", show_default=True, help="The agent RR_blind divides by.")
-@click.option("--q", type=click.FloatRange(0, 1, min_open=True), default=0.2, show_default=True,
-              help="Benjamini-Hochberg false discovery rate.")
-@click.option("--test", type=click.Choice(["seeds", "datta-satten", "pooled"]), default="seeds", show_default=True,
-              help="seeds: exact rank test on seed means; datta-satten: clustered rank sum; "
-                   "pooled: the paper's Mann-Whitney U on pooled episodes (ignores seeds).")
+@_comparison_options
 @click.option("--reps", type=click.IntRange(100), default=2000, show_default=True, help="Bootstrap repetitions.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
 @click.option("--reversal", help="TASK_A,TASK_B: rank-reversal tests between two tasks.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--allow-partial", is_flag=True, help="Accept results that miss frozen episodes (never for claims).")
-def compare(results, control, calibrate, q, test, reps, seed, reversal, csv_path, json_path, markdown_path,
-            allow_partial):
+def compare(results, control, calibrate, q, test, allow_partial, reps, seed, reversal, csv_path, json_path,
+            markdown_path):
     """Compare agents: RR_blind with intervals and FDR-controlled one-sided tests against a control."""
     from . import compare as cmp
 
@@ -135,17 +146,14 @@ def plot():
 
 @plot.command("bars")
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
-@click.option("--control", default="scratch", show_default=True)
-@click.option("--calibrate", default="blind", show_default=True)
-@click.option("--q", type=click.FloatRange(0, 1, min_open=True), default=0.2, show_default=True)
-@click.option("--test", type=click.Choice(["seeds", "datta-satten", "pooled"]), default="seeds", show_default=True)
-def plot_bars(results, out, control, calibrate, q, test):
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The PNG to write.")
+@_comparison_options
+def plot_bars(results, out, control, calibrate, q, test, allow_partial):
     """RR_blind bars of one task with the significant agents marked."""
     from . import compare as cmp
     from .plots import rr_bars
 
-    board = _load_board(results, False)
+    board = _load_board(results, allow_partial)
     if len(board) != 1:
         raise click.UsageError(f"give the results of one task and split; these hold {sorted(board)}")
     (task, split), agents = next(iter(board.items()))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from midbench.envs.nav import MidNavEnv
 from midbench.envs.plan import MidPlanEnv
 
 from . import scoring
-from .results import Results
+from .results import Results, expected_episodes
 
 UNSTABLE = "unstable: blind is close to r_min"
 R_MIN = {env.task: env.r_min() for env in (MidNavEnv, MidExploreEnv, MidPlanEnv)}
@@ -47,6 +47,7 @@ class Row:
     q_value: float | None = None  # BH-adjusted
     significant: bool = False
     note: str = ""
+    partial: bool = False  # some seed lacks frozen episodes of the split (ranked after complete rows)
 
 
 @dataclass
@@ -99,18 +100,22 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     returns = {a: _per_seed(seeds, "return") for a, seeds in agents.items()}
     blind_means = np.array([v.mean() for v in returns[calibrate].values()])
     rows, warnings = [], _test_warnings(test, task, agents, control, q)
+    frozen = len(expected_episodes(task, split))
     for k, (name, seeds) in enumerate(sorted(agents.items())):
         agent_means = np.array([v.mean() for v in returns[name].values()])
         rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, seed + k)
+        fewest = min(len(e) for e in seeds.values())
+        notes = ([UNSTABLE] if rr.unstable else []) + ([f"partial: {fewest} of {frozen} episodes"] if fewest < frozen
+                                                       else [])
         rows.append(Row(name, len(seeds), sum(len(e) for e in seeds.values()), float(agent_means.mean()),
                         rr.estimate, rr.low, rr.high, _mean_of(seeds, "success"), _mean_of(seeds, "spl"),
-                        _mean_of(seeds, "coverage_m2"), note=UNSTABLE if rr.unstable else ""))
+                        _mean_of(seeds, "coverage_m2"), note="; ".join(notes), partial=fewest < frozen))
     tested = [row for row in rows if row.agent != control]
     p = [scoring.compare_agents(returns[row.agent], returns[control], test) for row in tested]
     adjusted, rejected = scoring.benjamini_hochberg(p, q)
     for row, p_value, q_value, significant in zip(tested, p, adjusted, rejected, strict=True):
         row.p_value, row.q_value, row.significant = float(p_value), float(q_value), bool(significant)
-    rows.sort(key=lambda row: -row.rr_blind)
+    rows.sort(key=lambda row: (row.partial, -row.rr_blind))
     return TaskComparison(task, split, control, calibrate, test, q, rows, warnings)
 
 
@@ -210,8 +215,7 @@ def rank_positions(board: Board, task: str, split: str) -> dict[str, int]:
 
 
 # --- output formats -------------------------------------------------------------------------------
-COLUMNS = ("agent", "seeds", "episodes", "mean_return", "rr_blind", "rr_low", "rr_high", "success", "spl",
-           "coverage_m2", "p_value", "q_value", "significant", "note")
+COLUMNS = tuple(f.name for f in fields(Row))
 
 
 def _fmt(value) -> str:
@@ -264,7 +268,8 @@ def to_json(comparisons: list[TaskComparison], aggregates: list[Aggregate], reve
 
 
 def _markdown_escape(text: str) -> str:
-    return text.replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;")
+    """Table cells stay cells and names cannot open HTML tags; '>' reads as itself."""
+    return text.replace("|", "\\|").replace("<", "&lt;")
 
 
 def to_markdown(comparisons: list[TaskComparison]) -> str:
@@ -273,13 +278,13 @@ def to_markdown(comparisons: list[TaskComparison]) -> str:
         out += [f"### {c.task} ({c.split})", "",
                 f"Against {c.control}, calibrated by {c.calibrate}; test {c.test}, Benjamini-Hochberg at Q = {c.q:g}; "
                 "**bold**: significant.", "",
-                "| agent | seeds | return | RR_blind [95% CI] | success | SPL | coverage m² | p | q |",
-                "|---|---:|---:|---|---:|---:|---:|---:|---:|"]
+                "| agent | seeds | return | RR_blind [95% CI] | success | SPL | coverage m² | p | q | note |",
+                "|---|---:|---:|---|---:|---:|---:|---:|---:|---|"]
         for r in c.rows:
             name = _markdown_escape(r.agent)
             name = f"**{name}**" if r.significant else name
             out.append(f"| {name} | {r.seeds} | {_fmt(r.mean_return)} | {r.rr_blind:.3f} [{r.rr_low:.3f}, "
                        f"{r.rr_high:.3f}] | {_fmt(r.success)} | {_fmt(r.spl)} | {_fmt(r.coverage_m2)} | "
-                       f"{_fmt(r.p_value)} | {_fmt(r.q_value)} |")
+                       f"{_fmt(r.p_value)} | {_fmt(r.q_value)} | {_markdown_escape(r.note)} |")
         out += [""] + [f"> warning: {_markdown_escape(w)}" for w in c.warnings] + [""]
     return "\n".join(out)

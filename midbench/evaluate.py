@@ -53,10 +53,15 @@ def plan_chunks(task: str, split: str, seeds: list[int], buildings: list[str] | 
     unknown = [b for b in chosen if b not in names]
     if unknown:
         raise ValueError(f"buildings {unknown} are not in the {task} {split} split; allowed: {', '.join(names)}")
+    counts = {b: len(splits.load_episodes(task, b)) for b in chosen}
+    if episodes_per_building is not None and episodes_per_building > max(counts.values()):
+        raise ValueError(f"episodes {episodes_per_building} is more than any chosen building of {task} {split} has "
+                         f"(at most {max(counts.values())}); allowed: 1 to {max(counts.values())}, or leave it out "
+                         "for every episode")
     chunks = []
     for seed in seeds:
         for building in chosen:
-            count = len(splits.load_episodes(task, building))
+            count = counts[building]
             if episodes_per_building is not None:
                 count = min(count, episodes_per_building)
             chunks += [Chunk(seed, building, tuple(range(start, min(start + CHUNK, count))))
@@ -256,9 +261,11 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
                          "(train samples its episodes; there is nothing frozen to score)")
     agent_file = load_agent_file(agent_path)
     seeds = agent_file.seeds if seeds is None else list(seeds)
-    bad = [s for s in seeds if s not in agent_file.seeds]
-    if bad or len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds {seeds} are not distinct seeds of {agent_file.path.name}; allowed: {agent_file.seeds}")
+    unknown = [s for s in seeds if s not in agent_file.seeds]
+    if unknown:
+        raise ValueError(f"seeds {unknown} are not in the SEEDS of {agent_file.path.name}; allowed: {agent_file.seeds}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds {seeds} name a seed twice; give each seed once")
     chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building)
     by_building = sorted(chunks, key=lambda c: c.building)  # run order: a worker's envs serve a building's chunks
     bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{agent_file.name} on {task} {split}",

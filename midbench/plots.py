@@ -33,7 +33,11 @@ def rr_bars(comparison: TaskComparison, path: str | Path) -> Path:
     ax.errorbar([r.rr_blind for r in rows], y, xerr=[[r.rr_blind - r.rr_low for r in rows],
                                                       [r.rr_high - r.rr_blind for r in rows]],
                 fmt="none", ecolor="black", capsize=2, linewidth=0.8)
-    ax.set_yticks(y, [f"{r.agent} *" if r.significant else r.agent for r in rows])
+    ax.set_yticks(y, [_shortened(r.agent) + (" *" if r.significant else "") + (" (partial)" if r.partial else "")
+                      for r in rows])
+    for bar, row in zip(ax.patches, rows, strict=True):
+        if row.partial:
+            bar.set_hatch("//")
     ax.axvline(1.0, color="black", linestyle=":", linewidth=1)
     ax.set_xlabel("reward relative to blind (1 = blind), 95% bootstrap interval")
     ax.set_title(f"{comparison.task} {comparison.split}: * better than {comparison.control} "
@@ -121,10 +125,19 @@ def trajectories(pictures: list[tuple[np.ndarray, str]], title: str, path: str |
     return _save(fig, path)
 
 
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _shortened(label: str, limit: int = 32) -> str:
+    """Axis labels stay readable: a long name keeps its start and end."""
+    return label if len(label) <= limit else label[:limit // 2 - 1] + "..." + label[-(limit // 2 - 2):]
+
+
+def _save(fig, path):
+    """Write the figure as PNG to ``path`` (a file path, or a binary file object) and close it."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    if hasattr(path, "write"):
+        fig.savefig(path, dpi=110, format="png")
+    else:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -240,7 +240,8 @@ def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:
                 missing = next(e for e in expected if e not in seen[seed])
                 raise ResultsError(f"{source}: seed {seed} lacks {len(expected) - len(seen[seed])} of the "
                                    f"{len(expected)} frozen {document['split']} episodes (first missing: "
-                                   f"{missing[0]}/{missing[1]})")
+                                   f"{missing[1]}); to look at partial results anyway, pass --allow-partial "
+                                   "to compare or plot bars (rows marked partial; not for claims)")
 
 
 @lru_cache(maxsize=16)

@@ -85,7 +85,8 @@ def test_markdown_escapes_submitted_names(tmp_path):
              for k, (a, m) in enumerate((("scratch", -6), ("blind", -7), ("<script>x|y</script>", -2)))]
     board = cmp.collect([load(p) for p in paths])
     markdown = cmp.to_markdown([cmp.compare_task(board[("MidNav", "val")], "MidNav", "val")])
-    assert "<script>" not in markdown and "&lt;script&gt;x\\|y&lt;/script&gt;" in markdown
+    assert "<script>" not in markdown and "&lt;script>x\\|y&lt;/script>" in markdown
+    assert "&gt;" not in markdown
 
 
 def _is_png(path):
@@ -119,3 +120,23 @@ def test_pictures(board_files, tmp_path):
                                   "--split", "val", "--episodes", "2", "--out", str(tmp_path / "paths.png")])
     assert result.exit_code == 0, result.output
     assert _is_png(tmp_path / "paths.png")
+
+
+def test_partial_rows_are_marked_and_ranked_after_complete_ones(tmp_path):
+    full = [made_up_results("MidNav", a, [0, 1], m) for a, m in (("scratch", -6), ("blind", -7))]
+    partial = made_up_results("MidNav", "lucky", [0, 1], 5)
+    kept = {e["episode_id"] for e in partial.episodes[:15]}
+    partial.episodes = [e for e in partial.episodes if e["episode_id"] in kept]
+    paths = [save(r, tmp_path / f"{r.agent}.json") for r in full + [partial]]
+    result = CliRunner().invoke(main, ["compare", *map(str, paths), "--markdown", str(tmp_path / "t.md")])
+    assert result.exit_code == 1 and "--allow-partial" in result.output
+    comparison = cmp.compare_task(cmp.collect([load(p, allow_partial=True) for p in paths])[("MidNav", "val")],
+                                  "MidNav", "val")
+    assert [r.agent for r in comparison.rows][-1] == "lucky"  # the best return, but partial: last
+    row = comparison.rows[-1]
+    assert row.partial and "partial: 15 of 120 episodes" in row.note
+    assert not any(r.partial for r in comparison.rows[:-1])
+    assert "partial: 15 of 120 episodes" in cmp.table(comparison) and "partial" in cmp.to_markdown([comparison])
+    result = CliRunner().invoke(main, ["plot", "bars", *map(str, paths), "--allow-partial", "--out",
+                                       str(tmp_path / "bars.png")])
+    assert result.exit_code == 0, result.output and _is_png(tmp_path / "bars.png")

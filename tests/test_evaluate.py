@@ -126,13 +126,29 @@ def test_failing_agents_are_stopped_naming_the_episode_and_leave_no_results_file
     assert not out.exists() and not list(tmp_path.glob(".*partial"))
 
 
+def test_partial_evaluations_get_their_own_file_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(main, ["evaluate", str(EXAMPLES / "random_agent.py"), "--task", "MidPlan", "--split",
+                                       "val", "--seeds", "0", "--episodes", "1"])
+    assert result.exit_code == 0, result.output
+    assert "partial: 3 of the 120 frozen episodes" in result.output
+    assert (tmp_path / "results" / "random_actions_MidPlan_val_partial.json").is_file()
+    assert not (tmp_path / "results" / "random_actions_MidPlan_val.json").exists()
+    result = CliRunner().invoke(main, ["evaluate", str(EXAMPLES / "random_agent.py"), "--task", "MidPlan", "--split",
+                                       "val", "--episodes", "60"])
+    assert result.exit_code == 1 and "episodes 60 is more than any chosen building" in result.output
+    assert "allowed: 1 to 40" in result.output
+
+
 def test_agent_file_attributes():
     agent_file = load_agent_file(EXAMPLES / "random_agent.py")
     assert (agent_file.name, agent_file.seeds, agent_file.features) == ("random_actions", [0, 1, 2], [])
     with pytest.raises(AgentError, match="seed 5 is not one of the file's SEEDS"):
         agent_file.make(5)
-    with pytest.raises(ValueError, match="seeds"):
-        evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", seeds=[9], progress=False)
+    with pytest.raises(ValueError, match=r"seeds \[9\] are not in the SEEDS of random_agent.py; allowed: \[0, 1, 2\]"):
+        evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", seeds=[0, 9], progress=False)
+    with pytest.raises(ValueError, match=r"seeds \[1, 1\] name a seed twice"):
+        evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", seeds=[1, 1], progress=False)
     with pytest.raises(ValueError, match="split 'train' is not allowed"):
         evaluate(EXAMPLES / "random_agent.py", "MidNav", "train", progress=False)
     with pytest.raises(ValueError, match="buildings"):

@@ -197,32 +197,79 @@ def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_
         parse(document)  # every stored entry is whole
 
 
-def test_the_page_in_a_real_headless_browser(server, store_and_token):
+def _browser():
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = "/usr/bin/chromium"
+    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                     "--window-size=1400,1200"):
+        options.add_argument(argument)
+    return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+
+
+def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
     from selenium.webdriver.common.by import By
 
     _, token = store_and_token
-    for agent, mean in (("scratch", -6), ("blind", -7), (HOSTILE_NAME[:80], -1)):
+    for agent, mean in (("scratch", -6), ("blind", -7), (HOSTILE_NAME[:80], -1), ("feature:normal", -5.5)):
         assert server.submit(_body("MidNav", agent, mean=mean), token).status_code == 201
-    options = webdriver.ChromeOptions()
-    options.binary_location = "/usr/bin/chromium"
-    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
-        options.add_argument(argument)
-    driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+    driver = _browser()
     try:
         driver.get(server.url + "/boards/MidNav-val.html")
         assert driver.title == "MidNav (val)"
+        driver.save_screenshot(str(tmp_path / "board.png"))
+        print(f"screenshot: {tmp_path / 'board.png'}")
         rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
-        assert len(rows) >= 3
+        assert len(rows) == 5  # and the reference random_actions entry
+        cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
+        assert [c[1].text for c in cells][:1] == [HOSTILE_NAME[:80]]  # ranked by RR_blind, shown as text
+        assert "sig" in rows[0].get_attribute("class")
+        headers = [h.text for h in driver.find_elements(By.CSS_SELECTOR, "#board th")]
+        assert {"RR_blind", "success", "SPL", "mean return", "q", "episodes"} <= set(headers)
+        assert all(c[headers.index("success")].text not in ("", "-") for c in cells)  # episode-level metrics
+        assert driver.execute_script("return document.getElementById('chart').naturalWidth") > 300
+        assert "How to read this" in driver.page_source
+        # sorting: a click on "mean return" orders the rows by it, a second click reverses them
+        column = headers.index("mean return")
+        header = driver.find_elements(By.CSS_SELECTOR, "#board th")[column]
+        header.click()
+        ascending = [float(r.find_elements(By.TAG_NAME, "td")[column].text)
+                     for r in driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")]
+        assert ascending == sorted(ascending)
+        header.click()
+        descending = [float(r.find_elements(By.TAG_NAME, "td")[column].text)
+                      for r in driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")]
+        assert descending == sorted(ascending, reverse=True)
+        rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
         hostile = [r for r in rows if r.find_elements(By.TAG_NAME, "td")[1].text == HOSTILE_NAME[:80]]
-        assert len(hostile) == 1  # shown as text, not run as markup
-        assert "sig" in hostile[0].get_attribute("class")
         hostile[0].find_element(By.TAG_NAME, "a").click()
         assert driver.title.endswith(HOSTILE_NAME[:80])  # the name as text; run as script it would be "pwned"
         assert not driver.find_elements(By.TAG_NAME, "img")
+        assert "Mean return per seed" in driver.page_source
+        assert "{" not in driver.find_element(By.TAG_NAME, "table").text  # no raw Python dict
+        driver.get(server.url + "/index.html")
+        index = driver.find_element(By.TAG_NAME, "table").text
+        assert "MidNav" in index and "5 entries" in index and "test" in index and "no entries yet" in index
     finally:
         driver.quit()
+
+
+def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(server, store_and_token):
+    _, token = store_and_token
+    for agent, mean in (("blind", -7), ("feature:normal", -5)):
+        assert server.submit(_body("MidPlan", agent, mean=mean), token).status_code == 201
+    board = httpx.get(server.url + "/api/boards/MidPlan/val").json()
+    assert all(e["rr_blind"] is not None and e["q_value"] is None for e in board["entries"])
+    assert any("No scratch entry yet" in n for n in board["notes"])
+    page = httpx.get(server.url + "/boards/MidPlan-val.html").text
+    assert "No scratch entry yet" in page and "3 entries" in page and 'id="chart"' in page
+    assert server.submit(_body("MidExplore", "scratch", mean=5), token).status_code == 201
+    explore = httpx.get(server.url + "/api/boards/MidExplore/val").json()
+    assert explore["entries"][0]["coverage_m2"] is not None and explore["entries"][0]["rr_blind"] is None
+    assert any("No blind entry yet" in n for n in explore["notes"])
+    assert httpx.get(server.url + "/boards/MidExplore-val.png").status_code == 404
 
 
 def test_static_export_has_the_same_pages(server, store_and_token, tmp_path):
@@ -231,9 +278,12 @@ def test_static_export_has_the_same_pages(server, store_and_token, tmp_path):
         server.submit(_body("MidPlan", agent, mean=mean), token)
     written = export_site(store, tmp_path / "site")
     assert (tmp_path / "site" / "index.html").is_file()
-    assert len(written) == 1 + 2 * len(store.boards()) + 2 * len(store.submission_ids())
+    charts = [b for b in store.boards() if any(e["rr_blind"] is not None for e in b["entries"])]
+    assert len(written) == 1 + 2 * len(store.boards()) + len(charts) + 2 * len(store.submission_ids())
     exported = (tmp_path / "site" / "boards" / "MidPlan-val.html").read_text()
     assert exported == httpx.get(server.url + "/boards/MidPlan-val.html").text
+    chart = (tmp_path / "site" / "boards" / "MidPlan-val.png").read_bytes()
+    assert chart[:8] == b"\x89PNG\r\n\x1a\n" and chart == httpx.get(server.url + "/boards/MidPlan-val.png").content
     result = CliRunner().invoke(main, ["leaderboard", "export", str(tmp_path / "site2"), "--db",
                                        str(server.db)])
     assert result.exit_code == 0 and (tmp_path / "site2" / "index.html").is_file()

@@ -73,7 +73,8 @@ def test_nan_and_infinities_are_refused(saved):
 
 def test_partial_results_load_only_when_allowed(saved):
     path = _rewrite(saved, lambda d: d.update(episodes=d["episodes"][:10]))
-    with pytest.raises(ResultsError, match="lacks"):
+    with pytest.raises(ResultsError, match=r"lacks .* \(first missing: [a-z]+_val_\d\d/\d+\); to look at partial "
+                                           r"results anyway, pass --allow-partial"):
         load(path)
     assert len(load(path, allow_partial=True).episodes) == 10
 
