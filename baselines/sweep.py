@@ -10,6 +10,9 @@ A zoo file::
       final_episodes: 10
     ppo:                      # optional: any PPOConfig field
       n_epochs: 4
+    search:                   # optional: named points of a hyperparameter search, PPOConfig fields
+      paper: {}               # over the ppo block; each point's runs go to <out>/<point>/
+      lr3e-4: {learning_rate: 3.0e-4}
 
 Finished runs (their results file exists) are skipped, a run that was stopped resumes from its
 checkpoint, and a run that another process is training is left to it, so a sweep can be started
@@ -28,7 +31,7 @@ from tqdm import tqdm
 
 from .train import PPOConfig, RunBusy, RunConfig, run_directory, train_run
 
-ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo"}
+ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
 
 
 def load_zoo(path: str | Path) -> list[RunConfig]:
@@ -44,29 +47,38 @@ def load_zoo(path: str | Path) -> list[RunConfig]:
     missing = sorted({"tasks", "agents", "seeds"} - set(zoo))
     if unknown or missing:
         raise ValueError(f"{path}: unknown keys {unknown}, missing keys {missing}; allowed: {sorted(ZOO_KEYS)}")
-    run_fields = {f.name for f in fields(RunConfig)} - {"task", "agent", "seed", "ppo", "frames"}
+    run_fields = {f.name for f in fields(RunConfig)} - {"task", "agent", "seed", "ppo", "frames", "variant"}
     ppo_fields = {f.name for f in fields(PPOConfig)}
     overrides, ppo = zoo.get("run") or {}, zoo.get("ppo") or {}
-    for name, given, allowed in (("run", overrides, run_fields), ("ppo", ppo, ppo_fields)):
+    search = zoo.get("search") or {"": {}}
+    if not isinstance(search, dict) or not all(isinstance(v, dict) for v in search.values()):
+        raise ValueError(f"{path}: search maps point names to PPOConfig fields, e.g. {{lr3e-4: {{learning_rate: "
+                         "3.0e-4}}}")
+    checks = [("run", overrides, run_fields), ("ppo", ppo, ppo_fields)]
+    checks += [(f"search point {name!r}", point, ppo_fields) for name, point in search.items()]
+    for name, given, allowed in checks:
         bad = sorted(set(given) - allowed)
         if bad:
             raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
     runs = []
-    for task in zoo["tasks"]:
-        for agent in zoo["agents"]:
-            for seed in zoo["seeds"]:
-                config = RunConfig(task=task, agent=str(agent), seed=int(seed), frames=int(zoo.get("frames", 100_000)),
-                                   ppo=PPOConfig(**ppo), **overrides)
-                try:
-                    config.check()
-                except ValueError as error:
-                    raise ValueError(f"{path}: {error}") from None
-                runs.append(config)
+    for variant, point in search.items():
+        for task in zoo["tasks"]:
+            for agent in zoo["agents"]:
+                for seed in zoo["seeds"]:
+                    config = RunConfig(task=task, agent=str(agent), seed=int(seed),
+                                       frames=int(zoo.get("frames", 100_000)), ppo=PPOConfig(**{**ppo, **point}),
+                                       variant=str(variant), **overrides)
+                    try:
+                        config.check()
+                    except ValueError as error:
+                        raise ValueError(f"{path}: {error}") from None
+                    runs.append(config)
     return runs
 
 
 def is_finished(config: RunConfig, out: str | Path) -> bool:
-    return (run_directory(out, config.task, config.agent, config.seed) / f"results_{config.final_split}.json").is_file()
+    run_dir = run_directory(out, config.task, config.agent, config.seed, config.variant)
+    return (run_dir / f"results_{config.final_split}.json").is_file()
 
 
 def _train_quietly(config: RunConfig, out: str) -> str | None:

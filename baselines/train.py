@@ -11,7 +11,10 @@ Every hyperparameter is in :class:`PPOConfig` (paper values where the paper give
   episodes that ended since the last point (``train``, train buildings) and of the first
   ``eval_episodes`` frozen episodes of the main test building (``test``), every ``eval_every`` frames;
 - ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
-  episodes of the split, or the first ``final_episodes`` of each building).
+  episodes of the split, or the first ``final_episodes`` of each building);
+- ``compute.json``: the wall seconds spent training (test-curve evaluations included and also
+  counted apart) and in the final evaluation, summed over resumes (up to each checkpoint), and the
+  torch threads: what a study's compute budget is measured with.
 
 A finished run (its results file exists) is never trained again, and a run that another process
 is training (it holds the run directory's ``.lock``) is refused with :class:`RunBusy`, so two
@@ -27,6 +30,7 @@ import json
 import math
 import os
 import platform
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -77,6 +81,8 @@ class RunConfig:
     affinity: str = "auto"  # for max_coverage agents
     precision: str = numerics.DEFAULT_PRECISION  # auto, fp32 or bf16 (midbench.precision)
     device: str = numerics.DEFAULT_DEVICE  # auto, cpu or cuda
+    protocol: str = ""  # the study protocol the run belongs to (benchmarks/study/PROTOCOL.md), recorded
+    variant: str = ""  # a hyperparameter-search point: its runs live under <out>/<variant>/
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
     def compute(self) -> tuple[str, str]:
@@ -95,8 +101,8 @@ class RunConfig:
         self.compute()
 
 
-def run_directory(out: str | Path, task: str, agent: str, seed: int) -> Path:
-    return Path(out) / task / agent.replace(":", "-") / f"seed{seed}"
+def run_directory(out: str | Path, task: str, agent: str, seed: int, variant: str = "") -> Path:
+    return Path(out) / variant / task / agent.replace(":", "-") / f"seed{seed}"
 
 
 def _config_document(config: RunConfig, spec, encoder) -> dict:
@@ -149,6 +155,31 @@ class Curves:
         os.replace(temporary, self.path)
 
 
+class Stopwatch:
+    """Wall seconds by phase, kept in ``compute.json`` and summed over resumes (a run killed
+    between checkpoints loses the seconds since its last write)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.saved = json.loads(path.read_text())["wall_seconds"] if path.is_file() else {}
+        self.started: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def timing(self, phase: str):
+        self.started[phase] = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.saved[phase] = self.saved.get(phase, 0.0) + time.perf_counter() - self.started.pop(phase)
+
+    def write(self) -> None:
+        now = time.perf_counter()
+        totals = {phase: self.saved.get(phase, 0.0) + (now - self.started[phase] if phase in self.started else 0.0)
+                  for phase in sorted(set(self.saved) | set(self.started))}
+        self.path.write_text(json.dumps({"wall_seconds": totals, "torch_threads": torch.get_num_threads()},
+                                        indent=1) + "\n")
+
+
 def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = 8) -> ChunkRunner:
     """The harness's chunk runner for an in-memory zoo agent (keep it to reuse its envs; close it)."""
     return ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
@@ -189,7 +220,7 @@ def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path
     """Train (or resume, or skip when finished) one run; returns its results file. Raises
     :class:`RunBusy` when another process is training it."""
     config.check()
-    run_dir = run_directory(out, config.task, config.agent, config.seed)
+    run_dir = run_directory(out, config.task, config.agent, config.seed, config.variant)
     with _locked(run_dir):
         return _train_locked(config, run_dir, progress)
 
@@ -207,12 +238,15 @@ def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
         return results_path
     config_path.write_text(json.dumps(document, indent=1) + "\n")
     torch.set_num_threads(max(1, torch.get_num_threads()))
-    agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress)
+    stopwatch = Stopwatch(run_dir / "compute.json")
+    agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress, stopwatch)
     runner = policy_runner(agent, config.agent, config.task, config.final_split)
     try:
-        records = evaluate_policy(runner, config.seed, config.final_episodes)
+        with stopwatch.timing("final_evaluation"):
+            records = evaluate_policy(runner, config.seed, config.final_episodes)
     finally:
         runner.close()
+    stopwatch.write()
     return save(Results(config.task, config.final_split, config.agent, records, [config.seed]), results_path)
 
 
@@ -240,7 +274,7 @@ def _load_model(path: Path, venv, device: str):
                          f"{type(error).__name__}: {error}") from None
 
 
-def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> ZooAgent:
+def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stopwatch: Stopwatch) -> ZooAgent:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from .vec import make_training_env
@@ -273,6 +307,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
             if self.num_timesteps >= self.next_checkpoint:
                 _save_model(self.model, checkpoint)
                 curves.write()
+                stopwatch.write()
                 self.next_checkpoint += config.checkpoint_every
             return True
 
@@ -280,8 +315,9 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
             self.last_eval = self.num_timesteps
             curves.add(self.num_timesteps, "train", self.train_returns)
             self.train_returns = []
-            records = evaluate_policy(test_runner, config.seed, config.eval_episodes,
-                                      buildings=splits.buildings(config.task, "test")[:1])
+            with stopwatch.timing("test_curve_evaluation"):
+                records = evaluate_policy(test_runner, config.seed, config.eval_episodes,
+                                          buildings=splits.buildings(config.task, "test")[:1])
             curves.add(self.num_timesteps, "test", [r["return"] for r in records])
             self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
 
@@ -292,7 +328,8 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool) -> Z
 
     remaining = config.frames - model.num_timesteps
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=not resumed)
+        with stopwatch.timing("training"):
+            model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=not resumed)
     _save_model(model, checkpoint)
     curves.write()
     venv.close()

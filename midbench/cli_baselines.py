@@ -62,7 +62,7 @@ def sweep(zoo, out, backend, workers, address, dry_run):
         runs = load_zoo(zoo)
         if dry_run:
             for r in runs:
-                click.echo(f"{r.task:10s} {r.agent:28s} seed {r.seed}  "
+                click.echo(f"{r.variant + '  ' if r.variant else ''}{r.task:10s} {r.agent:28s} seed {r.seed}  "
                            f"{'finished' if is_finished(r, out) else 'to run'}")
             return
         done = run_ray(runs, out, address) if backend == "ray" else run_local(runs, out, workers)

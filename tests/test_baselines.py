@@ -125,6 +125,9 @@ def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_
                                                                                  ["256", "test"]]
     results = load(results_path, allow_partial=True)
     assert results.agent == "feature:normal" and results.seeds == [1] and len(results.episodes) == 3
+    spent = json.loads((run_dir / "compute.json").read_text())["wall_seconds"]
+    assert set(spent) == {"training", "test_curve_evaluation", "final_evaluation"}
+    assert 0 < spent["test_curve_evaluation"] < spent["training"] and spent["final_evaluation"] > 0
     modified = (run_dir / "model.zip").stat().st_mtime
     assert train_run(config, tmp_path, progress=False) == results_path
     assert (run_dir / "model.zip").stat().st_mtime == modified
@@ -201,6 +204,22 @@ def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
     assert result.output.count("finished") == 4
 
 
+def test_a_search_zoo_runs_each_point_in_its_own_directory(tmp_path):
+    zoo = tmp_path / "search.yaml"
+    zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [random_actions]").replace(
+        "seeds: [0, 1]", "seeds: [0]") + "search:\n  paper: {}\n  fast: {learning_rate: 3.0e-4, n_epochs: 2}\n")
+    runs = load_zoo(zoo)
+    assert [(r.variant, r.ppo.learning_rate, r.ppo.n_epochs, r.ppo.n_envs) for r in runs] == [
+        ("paper", 1e-4, 1, 2), ("fast", 3e-4, 2, 2)]
+    assert len(run_local(runs, tmp_path / "runs", workers=1)) == 2
+    for variant, rate in (("paper", 1e-4), ("fast", 3e-4)):
+        config = json.loads((tmp_path / "runs" / variant / "MidPlan" / "random_actions" / "seed0" /
+                             "config.json").read_text())
+        assert config["variant"] == variant and config["ppo"]["learning_rate"] == rate
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs"), "--dry-run"])
+    assert "fast  MidPlan" in result.output and result.output.count("finished") == 2
+
+
 def test_sweep_on_a_local_ray_instance(tmp_path):
     pytest.importorskip("ray", reason="the ray extra is not installed")
     zoo = tmp_path / "zoo.yaml"
@@ -216,6 +235,9 @@ def test_sweep_on_a_local_ray_instance(tmp_path):
     ("tasks: [MidFly]\nagents: [scratch]\nseeds: [0]\n", "task 'MidFly'"),
     ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nppo: {lr: 1}\n", "ppo has unknown fields \\['lr'\\]"),
     ("tasks: [MidPlan\n", "cannot read zoo file"),
+    ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: {a: {lr: 1}}\n",
+     "search point 'a' has unknown fields \\['lr'\\]"),
+    ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: [1, 2]\n", "search maps point names"),
 ])
 def test_bad_zoo_files_are_refused(tmp_path, text, message):
     zoo = tmp_path / "zoo.yaml"
