@@ -1,4 +1,6 @@
-"""A random agent: uniform over the three actions (the benchmark's `random_actions` control).
+"""A random agent: uniform over the three actions, the simplest agent file to copy. (The zoo's
+`random_actions` control does the same; this file has a name of its own, so its results can be
+compared with the reference entries.)
 
     midbench evaluate examples/random_agent.py --task MidNav --split val
 
@@ -7,7 +9,7 @@ One policy per seed: the seed fixes the agent's random generator, so each seed i
 
 import numpy as np
 
-NAME = "random_actions"
+NAME = "uniform_random"
 SEEDS = [0, 1, 2]
 
 

@@ -1,11 +1,13 @@
 """A task's ranking from its stored submissions (recomputed on every submission).
 
-Each submission is one entry (its agent, submitter and seeds), named ``<agent> (#<id>)``.
-Calibration needs only a blind entry: with one, every entry gets RR_blind with its interval and
-entries are ranked by it (:func:`midbench.compare.compare_task`); with a scratch entry as well,
-every other entry is tested against it (one-sided, seed-aware) with Benjamini-Hochberg across the
-board's entries at Q = 20 %. The reference entries (submitted by ``midbench-baselines``) are
-preferred as blind and scratch. What cannot be computed yet is said in plain words in ``notes``.
+Each submission is one entry (its agent, submitter and seeds), named ``<agent> (#<id>)``. The
+calibration (blind) and the control (scratch) come only from the benchmark's reference entries
+(submitted by the store's reference user from ``baselines/reference``): a submitter's own entry
+named ``blind`` or ``scratch`` is just an entry and never sets anyone's RR_blind or significance.
+With a reference blind, every entry gets RR_blind with its interval and entries are ranked by it
+(:func:`midbench.compare.compare_task`); with a reference scratch as well, every other entry is
+tested against it (one-sided, seed-aware) with Benjamini-Hochberg across the board's entries at
+Q = 20 %. What cannot be computed yet is said in plain words in ``notes``.
 """
 
 from __future__ import annotations
@@ -29,10 +31,9 @@ def _episodes(metrics: dict) -> dict[int, list[dict]]:
     return out
 
 
-def _pick(rows: list[dict], agent: str, reference_user: str) -> dict | None:
-    candidates = [r for r in rows if r["agent"] == agent]
-    preferred = [r for r in candidates if r["user"] == reference_user]
-    return (preferred or candidates or [None])[0]
+def _reference(rows: list[dict], agent: str, reference_user: str) -> dict | None:
+    """The reference entry of ``agent`` (the first, if the reference results hold several)."""
+    return next((r for r in rows if r["agent"] == agent and r["user"] == reference_user), None)
 
 
 def entry_key(row: dict) -> str:
@@ -48,11 +49,12 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
     """The board of ``task``/``split`` as plain data (what the page and the JSON API show)."""
     entries = {entry_key(r): _episodes(json.loads(r["metrics"])) for r in rows}
     by_key = {entry_key(r): r for r in rows}
-    control, calibrate = _pick(rows, "scratch", reference_user), _pick(rows, "blind", reference_user)
+    control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []
     if calibrate is None:
-        notes.append("No blind entry yet: RR_blind divides by blind's reward, so there is no calibration and no "
-                     "significance; entries are ranked by mean return until a blind entry arrives.")
+        notes.append("No reference blind entry yet: RR_blind divides by the benchmark's own blind agent's reward, so "
+                     "there is no calibration and no significance; entries are ranked by mean return until the "
+                     "reference results include blind.")
         ranked = sorted(entries, key=lambda k: -np.mean([np.mean([e["return"] for e in eps])
                                                          for eps in entries[k].values()]))
         table = [_row(by_key[k], None, entries[k]) for k in ranked]
@@ -61,8 +63,9 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
         comparison = compare.compare_task(entries, task, split, against, entry_key(calibrate), Q)
         table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None) for r in comparison.rows]
         if control is None:
-            notes.append("No scratch entry yet: RR_blind is computed, but the significance tests (each entry "
-                         "against scratch) wait for a scratch entry.")
+            notes.append("No reference scratch entry yet: RR_blind is computed, but the significance tests (each "
+                         "entry against the benchmark's own scratch agent) wait for the reference results to "
+                         "include scratch.")
         else:
             notes += comparison.warnings
     for rank, row in enumerate(table, 1):

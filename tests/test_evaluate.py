@@ -52,7 +52,11 @@ def test_example_agents_run_and_write_loadable_results(tmp_path):
                                        "val", "--seeds", "0,2", "--episodes", "2", "--out", str(out)])
     assert result.exit_code == 0, result.output
     results = load(out, allow_partial=True)
-    assert results.agent == "random_actions" and results.seeds == [0, 2] and len(results.episodes) == 12
+    assert results.agent == "uniform_random" and results.seeds == [0, 2]
+    from midbench.cli_leaderboard import reference_results
+    from midbench.compare import collect
+    board = collect([results, *(load(p) for p in reference_results().glob("MidNav_*_val.json"))])
+    assert {"uniform_random", "random_actions"} <= set(board[("MidNav", "val")])  # its own name: no clash and len(results.episodes) == 12
     assert all(e["success"] in (True, False) and e["coverage_m2"] is None for e in results.episodes)
     scripted = evaluate(EXAMPLES / "scripted_agent.py", "MidExplore", "val", episodes_per_building=1, progress=False)
     assert all(e["coverage_m2"] > 0 and e["success"] is None and e["length"] == 1000 for e in scripted.episodes)
@@ -132,8 +136,8 @@ def test_partial_evaluations_get_their_own_file_name(tmp_path, monkeypatch):
                                        "val", "--seeds", "0", "--episodes", "1"])
     assert result.exit_code == 0, result.output
     assert "partial: 3 of the 120 frozen episodes" in result.output
-    assert (tmp_path / "results" / "random_actions_MidPlan_val_partial.json").is_file()
-    assert not (tmp_path / "results" / "random_actions_MidPlan_val.json").exists()
+    assert (tmp_path / "results" / "uniform_random_MidPlan_val_partial.json").is_file()
+    assert not (tmp_path / "results" / "uniform_random_MidPlan_val.json").exists()
     result = CliRunner().invoke(main, ["evaluate", str(EXAMPLES / "random_agent.py"), "--task", "MidPlan", "--split",
                                        "val", "--episodes", "60"])
     assert result.exit_code == 1 and "episodes 60 is more than any chosen building" in result.output
@@ -142,7 +146,7 @@ def test_partial_evaluations_get_their_own_file_name(tmp_path, monkeypatch):
 
 def test_agent_file_attributes():
     agent_file = load_agent_file(EXAMPLES / "random_agent.py")
-    assert (agent_file.name, agent_file.seeds, agent_file.features) == ("random_actions", [0, 1, 2], [])
+    assert (agent_file.name, agent_file.seeds, agent_file.features) == ("uniform_random", [0, 1, 2], [])
     with pytest.raises(AgentError, match="seed 5 is not one of the file's SEEDS"):
         agent_file.make(5)
     with pytest.raises(ValueError, match=r"seeds \[9\] are not in the SEEDS of random_agent.py; allowed: \[0, 1, 2\]"):

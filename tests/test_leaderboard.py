@@ -66,9 +66,18 @@ def _body(task, agent, seeds=(0, 1, 2), mean=-5.0, split="val", rng_seed=0) -> b
     return json.dumps(results.to_document()).encode()
 
 
+def _reference_dir(directory: Path, agents=(("scratch", -6.5), ("blind", -7.5)), tasks=("MidNav", "MidPlan")) -> Path:
+    """Made-up reference results (what the reference study ships in baselines/reference)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    for task in tasks:
+        for agent, mean in agents:
+            save(made_up_results(task, agent, [0, 1, 2], mean, rng_seed=7), directory / f"{task}_{agent}_val.json")
+    return directory
+
+
 @pytest.fixture
 def store_and_token(tmp_path):
-    store = Store(str(tmp_path / "board.sqlite"))
+    store = Store(str(tmp_path / "board.sqlite"), _reference_dir(tmp_path / "reference"))
     return store, store.add_user("alice")
 
 
@@ -222,7 +231,7 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         driver.save_screenshot(str(tmp_path / "board.png"))
         print(f"screenshot: {tmp_path / 'board.png'}")
         rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
-        assert len(rows) == 5  # and the reference random_actions entry
+        assert len(rows) == 7  # and the reference scratch, blind and random_actions entries
         cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
         assert [c[1].text for c in cells][:1] == [HOSTILE_NAME[:80]]  # ranked by RR_blind, shown as text
         assert "sig" in rows[0].get_attribute("class")
@@ -251,25 +260,45 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         assert "{" not in driver.find_element(By.TAG_NAME, "table").text  # no raw Python dict
         driver.get(server.url + "/index.html")
         index = driver.find_element(By.TAG_NAME, "table").text
-        assert "MidNav" in index and "5 entries" in index and "test" in index and "no entries yet" in index
+        assert "MidNav" in index and "7 entries" in index and "test" in index and "no entries yet" in index
     finally:
         driver.quit()
 
 
-def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(server, store_and_token):
+def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(tmp_path):
+    db = tmp_path / "blind-only.sqlite"
+    store = Store(str(db), _reference_dir(tmp_path / "blind-only", agents=(("blind", -7.5),), tasks=("MidPlan",)))
+    token = store.add_user("alice")
+    server = Server(db)
+    try:
+        assert server.submit(_body("MidPlan", "feature:normal", mean=-5), token).status_code == 201
+        board = httpx.get(server.url + "/api/boards/MidPlan/val").json()
+        assert all(e["rr_blind"] is not None and e["q_value"] is None for e in board["entries"])
+        assert any("No reference scratch entry yet" in n for n in board["notes"])
+        page = httpx.get(server.url + "/boards/MidPlan-val.html").text
+        assert "No reference scratch entry yet" in page and "3 entries" in page and 'id="chart"' in page
+        assert server.submit(_body("MidExplore", "scratch", mean=5), token).status_code == 201
+        explore = httpx.get(server.url + "/api/boards/MidExplore/val").json()
+        assert all(e["coverage_m2"] is not None and e["rr_blind"] is None for e in explore["entries"])
+        assert any("No reference blind entry yet" in n for n in explore["notes"])
+        assert httpx.get(server.url + "/boards/MidExplore-val.png").status_code == 404
+    finally:
+        server.kill()
+
+
+def test_a_submitters_own_blind_and_scratch_never_set_the_board(server, store_and_token):
     _, token = store_and_token
-    for agent, mean in (("blind", -7), ("feature:normal", -5)):
-        assert server.submit(_body("MidPlan", agent, mean=mean), token).status_code == 201
-    board = httpx.get(server.url + "/api/boards/MidPlan/val").json()
-    assert all(e["rr_blind"] is not None and e["q_value"] is None for e in board["entries"])
-    assert any("No scratch entry yet" in n for n in board["notes"])
-    page = httpx.get(server.url + "/boards/MidPlan-val.html").text
-    assert "No scratch entry yet" in page and "3 entries" in page and 'id="chart"' in page
-    assert server.submit(_body("MidExplore", "scratch", mean=5), token).status_code == 201
-    explore = httpx.get(server.url + "/api/boards/MidExplore/val").json()
-    assert explore["entries"][0]["coverage_m2"] is not None and explore["entries"][0]["rr_blind"] is None
-    assert any("No blind entry yet" in n for n in explore["notes"])
-    assert httpx.get(server.url + "/boards/MidExplore-val.png").status_code == 404
+    assert server.submit(_body("MidNav", "feature:normal", mean=-5), token).status_code == 201
+    before = {e["key"]: e["rr_blind"] for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"]}
+    # a fake blind next to r_min (-10) would blow every RR_blind up if it were taken as the calibration
+    assert server.submit(_body("MidNav", "blind", mean=-9.999, rng_seed=3), token).status_code == 201
+    assert server.submit(_body("MidNav", "scratch", mean=-20, rng_seed=4), token).status_code == 201
+    board = httpx.get(server.url + "/api/boards/MidNav/val").json()
+    assert board["calibration"].startswith("blind (#") and board["control"].startswith("scratch (#")
+    reference = {e["key"] for e in board["entries"] if e["user"] == "midbench-baselines"}
+    assert board["calibration"] in reference and board["control"] in reference
+    after = {e["key"]: e["rr_blind"] for e in board["entries"]}
+    assert all(after[k] == pytest.approx(v) for k, v in before.items())
 
 
 def test_static_export_has_the_same_pages(server, store_and_token, tmp_path):
