@@ -267,9 +267,19 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds {seeds} name a seed twice; give each seed once")
     chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building)
-    by_building = sorted(chunks, key=lambda c: c.building)  # run order: a worker's envs serve a building's chunks
     bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{agent_file.name} on {task} {split}",
                unit="episode", disable=not progress)
+    try:  # the bar ends its line before an error is printed, and is not redrawn after it
+        done = _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar)
+    finally:
+        bar.close()
+    episodes = [record for chunk in chunks for record in done[chunk]]
+    return Results(task, split, agent_file.name, episodes, seeds)
+
+
+def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar) -> dict:
+    """Each chunk's episode records, in this process or in ``workers`` processes."""
+    by_building = sorted(chunks, key=lambda c: c.building)  # run order: a worker's envs serve a building's chunks
     done: dict[Chunk, list[dict]] = {}
     if workers <= 1:
         runner = ChunkRunner(agent_file, task, split, batch, step_limit, bank_dir)
@@ -279,23 +289,20 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
                 bar.update(len(chunk.indices))
         finally:
             runner.close()
-    else:
-        context = get_context("spawn")  # a fresh interpreter per worker: no forked torch or pybullet state
-        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context, initializer=_worker_init,
-                                 initargs=(str(agent_file.path), task, split, batch, step_limit, bank_dir)) as pool:
-            futures = {pool.submit(_worker_run, chunk): chunk for chunk in by_building}
-            try:
-                for future in as_completed(futures):
-                    done[futures[future]] = future.result()
-                    bar.update(len(futures[future].indices))
-            except BaseException:
-                for future in futures:
-                    future.cancel()
-                raise
-    bar.close()
-    episodes = [record for chunk in chunks for record in done[chunk]]
-    return Results(task, split, agent_file.name, episodes, seeds)
-
+        return done
+    context = get_context("spawn")  # a fresh interpreter per worker: no forked torch or pybullet state
+    with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context, initializer=_worker_init,
+                             initargs=(str(agent_file.path), task, split, batch, step_limit, bank_dir)) as pool:
+        futures = {pool.submit(_worker_run, chunk): chunk for chunk in by_building}
+        try:
+            for future in as_completed(futures):
+                done[futures[future]] = future.result()
+                bar.update(len(futures[future].indices))
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+    return done
 
 
 def episode_pictures(agent_path, task: str, split: str, episodes: int, seed: int | None = None,

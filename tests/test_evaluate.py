@@ -2,6 +2,8 @@
 an error that names the file, the line and the episode."""
 
 import re
+import shutil
+import subprocess
 import textwrap
 from pathlib import Path
 
@@ -187,3 +189,26 @@ def test_envs_made_once_per_building_give_the_same_episodes_as_fresh_ones(tmp_pa
         fresh.append(runner.run(chunk))
         runner.close()
     assert reused == fresh
+
+
+def test_an_error_is_printed_after_the_progress_bar_not_on_it(tmp_path):
+    agent = _write(tmp_path, "fails.py", """
+        NAME = "fails"
+        SEEDS = [0]
+
+        class Fails:
+            steps = 0
+
+            def act(self, observation):
+                self.steps += 1
+                return 0 if self.steps < 30 else 1 / 0
+
+        def make_agent(seed):
+            return Fails()
+    """)
+    done = subprocess.run([shutil.which("midbench"), "evaluate", str(agent), "--task", "MidPlan", "--split", "val"],
+                          capture_output=True, text=True)
+    assert done.returncode == 1
+    before, error, after = done.stderr.partition("Error:")
+    assert error and "ZeroDivisionError" in after and before.endswith("\n")  # the bar's line is ended first
+    assert "episode" not in after.split("\n", 1)[-1]  # and the bar is not drawn again after the message
