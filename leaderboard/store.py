@@ -13,6 +13,7 @@ mid-write loses nothing committed and leaves no half entry. A store made by a ne
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import secrets
@@ -35,6 +36,7 @@ from sqlalchemy import (
     select,
 )
 from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError
 
 from midbench.results import Results, ResultsError, parse
 
@@ -90,12 +92,20 @@ def _hash(token: str) -> str:
 def _sqlite_pragmas(engine: Engine) -> None:
     @event.listens_for(engine, "connect")
     def on_connect(connection, _record):
+        connection.isolation_level = None  # SQLAlchemy emits BEGIN (pysqlite's own would wait for the first write)
         cursor = connection.cursor()
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute("PRAGMA synchronous=FULL")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute("PRAGMA busy_timeout=30000")
         cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def on_begin(connection):
+        # a write transaction takes SQLite's write lock before its first read, so a check (the daily
+        # cap, a duplicate) and the insert it guards never interleave with another writer's
+        writing = connection.get_execution_options().get("writing", False)
+        connection.exec_driver_sql("BEGIN IMMEDIATE" if writing else "BEGIN")
 
 
 def database_url(db: str) -> str:
@@ -116,14 +126,23 @@ class Store:
 
     def _refresh_boards(self) -> None:
         """Recompute the boards a MidBench of another board format stored (the submissions are the truth)."""
-        with self.engine.begin() as connection:
+        with self._writing() as connection:
             stored = connection.execute(select(boards.c.task, boards.c.split, boards.c.data)).all()
             for task, split, data in stored:
                 if json.loads(data).get("format") != BOARD_FORMAT:
                     self._recompute(connection, task, split, _utc())
 
+    @contextlib.contextmanager
+    def _writing(self):
+        """A write transaction: SQLite's write lock from its first statement; elsewhere the rows a
+        check reads are locked by the check (``FOR UPDATE``)."""
+        with self.engine.connect() as connection:
+            connection.execution_options(writing=True)
+            with connection.begin():
+                yield connection
+
     def _migrate(self) -> None:
-        with self.engine.begin() as connection:
+        with self._writing() as connection:
             metadata.create_all(connection)
             version = connection.execute(select(meta.c.value).where(meta.c.key == "schema_version")).scalar()
             if version is None:
@@ -138,7 +157,7 @@ class Store:
         if not name or len(name) > MAX_USER_NAME or not name.replace("-", "").replace("_", "").isalnum():
             raise ValueError(f"user name {name!r} is not allowed: 1 to {MAX_USER_NAME} letters, digits, - or _")
         token = secrets.token_urlsafe(32)
-        with self.engine.begin() as connection:
+        with self._writing() as connection:
             if connection.execute(select(users.c.id).where(users.c.name == name)).first():
                 raise ValueError(f"user {name!r} exists already")
             connection.execute(users.insert().values(name=name, token_hash=_hash(token),
@@ -148,7 +167,8 @@ class Store:
     def _user(self, connection, token: str | None):
         if not token:
             raise SubmissionError("no token: send 'Authorization: Bearer <token>'", 401)
-        row = connection.execute(select(users).where(users.c.token_hash == _hash(token))).first()
+        # FOR UPDATE: one user's submissions queue on their row, so the daily cap holds under concurrency
+        row = connection.execute(select(users).where(users.c.token_hash == _hash(token)).with_for_update()).first()
         if row is None:
             raise SubmissionError("the token is not valid", 401)
         return row
@@ -160,7 +180,7 @@ class Store:
         if len(body) > MAX_SUBMISSION_BYTES:
             raise SubmissionError(f"the submission is {len(body)} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
         now = _utc(now)
-        with self.engine.begin() as connection:
+        with self._writing() as connection:
             user = self._user(connection, token)
             results = self._checked(body)
             self._check_cap(connection, user, results, daily_cap, now)
@@ -191,10 +211,14 @@ class Store:
             raise SubmissionError("this results file was submitted already", 409)
         metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
                             for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
-        submission_id = connection.execute(submissions.insert().values(
-            user_id=user_id, task=results.task, split=results.split, agent=results.agent,
-            seeds=json.dumps(results.seeds), benchmark_version=results.benchmark_version, checksum=checksum,
-            created=now, metrics=json.dumps(metrics), document=body.decode())).inserted_primary_key[0]
+        try:
+            with connection.begin_nested():  # a lost race on the unique checksum is a duplicate, not an error
+                submission_id = connection.execute(submissions.insert().values(
+                    user_id=user_id, task=results.task, split=results.split, agent=results.agent,
+                    seeds=json.dumps(results.seeds), benchmark_version=results.benchmark_version, checksum=checksum,
+                    created=now, metrics=json.dumps(metrics), document=body.decode())).inserted_primary_key[0]
+        except IntegrityError:
+            raise SubmissionError("this results file was submitted already", 409) from None
         self._recompute(connection, results.task, results.split, now)
         return int(submission_id)
 
@@ -248,7 +272,7 @@ class Store:
         """Store the reference baseline results of ``directory`` (``*.json``) once, as the
         :data:`REFERENCE_USER`; returns how many were new."""
         files = sorted(Path(directory).glob("*.json"))
-        with self.engine.begin() as connection:
+        with self._writing() as connection:
             user = connection.execute(select(users).where(users.c.name == REFERENCE_USER)).first()
             if user is None:
                 user_id = connection.execute(users.insert().values(

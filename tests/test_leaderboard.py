@@ -172,6 +172,18 @@ def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     assert len(store.board("MidPlan", "val")["entries"]) == reference + 50
 
 
+def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, store_and_token):
+    _, token = store_and_token  # the server's cap is 2 test submissions a day
+    bodies = [_body("MidPlan", f"rush-{k}", split="test", rng_seed=k) for k in range(12)]
+    with ThreadPoolExecutor(12) as pool:
+        codes = sorted(r.status_code for r in pool.map(lambda b: server.submit(b, token), bodies))
+    assert codes == [201] * 2 + [429] * 10
+    same = _body("MidNav", "twin", rng_seed=99)
+    with ThreadPoolExecutor(10) as pool:
+        codes = sorted(r.status_code for r in pool.map(lambda _: server.submit(same, token), range(10)))
+    assert codes == [201] + [409] * 9  # a lost race is a duplicate, never a 5xx
+
+
 def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_and_token):
     store, token = store_and_token
     server = Server(tmp_path / "board.sqlite")
