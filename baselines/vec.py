@@ -18,6 +18,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from midbench.envs.tasks import TASKS
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage
 
@@ -83,7 +84,7 @@ def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: in
                       channels_last_images: bool = False):
     def make(rank: int):
         def thunk():
-            env = Monitor(gym.make(f"{task}-v0", split=split))
+            env = Monitor(gym.make(TASKS[task].env_id, split=split))
             env.reset(seed=seed * 1000 + rank)
             return env
         return thunk

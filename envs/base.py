@@ -18,6 +18,7 @@ from . import splits
 from .episodes import SAMPLERS, Episode
 from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
 from .simulator import FORWARD_STEP, Pose, Simulator, check_resolution
+from .tasks import TaskSpec
 from .topdown import TopDownView
 
 ACTION_MEANINGS = ("move_forward", "turn_left", "turn_right")
@@ -27,15 +28,18 @@ class MidBenchEnv(gym.Env):
     """Base class; see :class:`~midbench.envs.nav.MidNavEnv` and its siblings for the tasks."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
-    task: str = ""
-    max_episode_steps: int = 0
-    living_penalty: float = 0.0
-    needs_goal = True  # MidNav's crate and MidPlan's goal; MidExplore has none
+    task_spec: TaskSpec  # each task's class names its row of the task table (midbench.envs.tasks)
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        spec = cls.task_spec
+        cls.task, cls.max_episode_steps, cls.living_penalty = spec.name, spec.max_episode_steps, spec.living_penalty
+        cls.needs_goal = spec.goal_reaching  # MidNav's crate and MidPlan's goal; MidExplore has none
 
     @classmethod
     def r_min(cls) -> float:
         """The calibration floor: the living penalty over a whole episode (MidNav -10, MidPlan -20)."""
-        return -cls.living_penalty * cls.max_episode_steps
+        return cls.task_spec.r_min
 
     def __init__(self, split: str = "train", building: str | Path | None = None, resolution: int = 64,
                  render_mode: str | None = None, renderer: str = "raster"):

@@ -31,6 +31,7 @@ from scipy import ndimage
 
 from .base import MidBenchEnv
 from .navgrid import CELL
+from .tasks import TASKS
 
 CELL_REWARD = 0.1
 MAP_CELL = 1.0  # m (paper)
@@ -39,10 +40,8 @@ MAP_PIXELS = 64
 
 
 class MidExploreEnv(MidBenchEnv):
-    task = "MidExplore"
-    max_episode_steps = 1000
+    task_spec = TASKS["MidExplore"]
     needs_depth = True
-    needs_goal = False
 
     def _side_spaces(self) -> dict:
         return {"map": spaces.Box(0, 255, (MAP_PIXELS, MAP_PIXELS, 1), np.uint8)}

@@ -28,15 +28,14 @@ import numpy as np
 
 from .base import MidBenchEnv
 from .episodes import SUCCESS_DISTANCE, crate_distance
+from .tasks import TASKS
 
-SUCCESS_REWARD = 10.0
-LIVING_PENALTY = 0.025
+SUCCESS_REWARD = TASKS["MidNav"].success_reward
+LIVING_PENALTY = TASKS["MidNav"].living_penalty
 
 
 class MidNavEnv(MidBenchEnv):
-    task = "MidNav"
-    max_episode_steps = 400
-    living_penalty = LIVING_PENALTY
+    task_spec = TASKS["MidNav"]
 
     def _setup_simulator(self) -> None:
         self.sim.add_crate()

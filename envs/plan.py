@@ -29,18 +29,17 @@ from gymnasium import spaces
 
 from .base import MidBenchEnv
 from .episodes import SUCCESS_DISTANCE
+from .tasks import TASKS
 
-SUCCESS_REWARD = 20.0
-LIVING_PENALTY = 0.05
+SUCCESS_REWARD = TASKS["MidPlan"].success_reward
+LIVING_PENALTY = TASKS["MidPlan"].living_penalty
 COLLISION_PENALTY = 0.25
 PROGRESS_REWARD_PER_METRE = 1.0
 MAX_TARGET_DISTANCE = 1000.0
 
 
 class MidPlanEnv(MidBenchEnv):
-    task = "MidPlan"
-    max_episode_steps = 400
-    living_penalty = LIVING_PENALTY
+    task_spec = TASKS["MidPlan"]
 
     def _side_spaces(self) -> dict:
         low = np.array([0.0, -1.0, -1.0], np.float32)

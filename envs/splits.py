@@ -18,9 +18,10 @@ from pathlib import Path
 from .buildings import RL_SPLITS, BuildingSpec, sha256_file
 from .episodes import Episode
 from .simulator import data_path
+from .tasks import TASKS as TASK_TABLE
 
 SPLITS = RL_SPLITS
-TASKS = ("MidNav", "MidExplore", "MidPlan")
+TASKS = tuple(TASK_TABLE)
 # The SHA-256 of envs/data/splits.json; `midbench make-splits` prints the new value.
 MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"
 

@@ -13,6 +13,7 @@ Q = 20 %. What cannot be computed yet is said in plain words in ``notes``.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -70,9 +71,20 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
             notes += comparison.warnings
     for rank, row in enumerate(table, 1):
         row["rank"] = rank
+        _finite_or_none(row)
     return {"format": FORMAT, "task": task, "split": split, "q": Q,
             "control": entry_key(control) if control else None,
             "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes}
+
+
+def _finite_or_none(row: dict) -> None:
+    """A derived number that is not finite (a blind mean at r_min divides by zero) is shown as not
+    computable, and the board stays valid JSON."""
+    blanked = [k for k, v in row.items() if isinstance(v, float) and not math.isfinite(v)]
+    for key in blanked:
+        row[key] = None
+    if blanked:
+        row["note"] = "; ".join(filter(None, [row["note"], f"not computable: {', '.join(blanked)}"]))
 
 
 def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:

@@ -10,6 +10,7 @@ import io
 
 from jinja2 import DictLoader, Environment, select_autoescape
 from midbench.envs import splits
+from midbench.envs.tasks import TASKS
 
 from midbench.results import EVALUATED_SPLITS
 
@@ -109,11 +110,10 @@ def has_chart(board: dict) -> bool:
 
 
 def board_page(board: dict, version: str) -> str:
-    from midbench.compare import R_MIN
-
+    spec = TASKS[board["task"]]
     return _templates["board"].render(title=f"{board['task']} ({board['split']})", style=STYLE, root="../",
-                                      board=board, version=version, explore=board["task"] == "MidExplore",
-                                      has_chart=has_chart(board), r_min=R_MIN[board["task"]])
+                                      board=board, version=version, explore=not spec.goal_reaching,
+                                      has_chart=has_chart(board), r_min=spec.r_min)
 
 
 def board_chart(board: dict) -> bytes:

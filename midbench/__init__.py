@@ -15,13 +15,10 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0"
 
-ENV_IDS = ("MidNav-v0", "MidExplore-v0", "MidPlan-v0")
-_ENTRY_POINTS = {
-    "MidNav-v0": ("midbench.envs.nav:MidNavEnv", 400),
-    "MidExplore-v0": ("midbench.envs.explore:MidExploreEnv", 1000),
-    "MidPlan-v0": ("midbench.envs.plan:MidPlanEnv", 400),
-}
+from midbench.envs.tasks import TASKS
 
-for _env_id, (_entry_point, _steps) in _ENTRY_POINTS.items():
-    if _env_id not in registry:
-        register(id=_env_id, entry_point=_entry_point, max_episode_steps=_steps)
+ENV_IDS = tuple(spec.env_id for spec in TASKS.values())
+
+for _spec in TASKS.values():
+    if _spec.env_id not in registry:
+        register(id=_spec.env_id, entry_point=_spec.entry_point, max_episode_steps=_spec.max_episode_steps)

@@ -10,6 +10,8 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+from midbench.envs.tasks import TASKS
+
 MODES = ("single", "sync", "async")  # one env in this process; make_vec with N envs, in process or in workers
 
 
@@ -108,6 +110,27 @@ def profile_step(env_ids, resolution: int, steps: int, seed: int = 0, renderer: 
     return report
 
 
+def synthetic_episode(task: str, target_return: float, rng: np.random.Generator) -> dict:
+    """The metric fields of a made-up episode whose return is ``target_return`` as far as the task
+    allows one (:data:`~midbench.envs.tasks.TASKS`: lengths, collisions and success consistent with
+    it, so the results loader accepts it). For timing the harness and testing it: it measures nothing."""
+    spec = TASKS[task]
+    low, high = spec.step_reward_range
+    if not spec.goal_reaching:
+        value = max(0.0, target_return)
+        return {"return": value, "success": None, "spl": None, "coverage_m2": 10.0 * value,
+                "length": spec.max_episode_steps, "collisions": int(rng.integers(0, 20))}
+    success = target_return >= 0.0  # MidNav: where failed (<= -0.025) and successful (>= 0) returns meet
+    if low == high:  # MidNav: the return fixes the length
+        length = int(np.clip(round((target_return - spec.success_reward * success) / low), 1, spec.max_episode_steps))
+    else:
+        length = int(rng.integers(80, spec.max_episode_steps)) if success else spec.max_episode_steps
+    bonus = spec.success_reward * success
+    value = float(np.clip(target_return, low * length + bonus, high * length + bonus))
+    return {"return": value, "success": bool(success), "spl": float(rng.uniform(0.2, 1.0)) if success else 0.0,
+            "coverage_m2": None, "length": length, "collisions": int(rng.integers(0, min(20, length) + 1))}
+
+
 def synthetic_results(agents: int, seeds: int, seed: int = 0):
     """Results of ``agents`` made-up agents on every frozen test episode of the three tasks, with
     returns drawn at random (for timing the harness only: they measure nothing)."""
@@ -119,14 +142,11 @@ def synthetic_results(agents: int, seeds: int, seed: int = 0):
     out = []
     for task in splits.TASKS:
         episodes = expected_episodes(task, "test")
-        goal = task != "MidExplore"
         for name in names:
             skill = rng.normal()
-            records = [{"seed": s, "building": b, "episode_id": e, "return": float(rng.normal(skill, 1)),
-                        "success": bool(rng.random() < 0.3) if goal else None,
-                        "spl": float(rng.random()) if goal else None,
-                        "coverage_m2": None if goal else float(rng.random() * 50), "length": int(rng.integers(1, 400)),
-                        "collisions": int(rng.integers(0, 20))} for s in range(seeds) for b, e in episodes]
+            records = [{"seed": s, "building": b, "episode_id": e,
+                        **synthetic_episode(task, float(rng.normal(skill, 1)), rng)}
+                       for s in range(seeds) for b, e in episodes]
             out.append(Results(task, "test", name, records, list(range(seeds))))
     return out
 

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import click
 
-from . import ENV_IDS
+from midbench.envs.tasks import TASKS
+
 from .cli_options import option_group
 
-TASK_CHOICE = click.Choice([env_id.removesuffix("-v0") for env_id in ENV_IDS])  # without importing the envs
+TASK_CHOICE = click.Choice(list(TASKS))
 
 
 def _seeds(text: str | None) -> list[int] | None:

@@ -16,15 +16,13 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from midbench.envs.explore import MidExploreEnv
-from midbench.envs.nav import MidNavEnv
-from midbench.envs.plan import MidPlanEnv
+from midbench.envs.tasks import TASKS
 
 from . import scoring
 from .results import Results, expected_episodes
 
 UNSTABLE = "unstable: blind is close to r_min"
-R_MIN = {env.task: env.r_min() for env in (MidNavEnv, MidExploreEnv, MidPlanEnv)}
+R_MIN = {name: spec.r_min for name, spec in TASKS.items()}
 
 
 class CompareError(ValueError):

@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from midbench.envs import splits
+from midbench.envs.tasks import TASKS
 
 from .agents import AgentError, AgentFile, load_agent_file
 from .results import EVALUATED_SPLITS, Results
@@ -115,7 +116,7 @@ class ChunkRunner:
         self._building, self._envs = None, []
 
     def _env(self, building: str):
-        return gym.make(f"{self.task}-v0", split=self.split, building=building,
+        return gym.make(TASKS[self.task].env_id, split=self.split, building=building,
                         render_mode="rgb_array" if self.render else None)
 
     def _seen(self, observations: dict) -> dict:
@@ -220,7 +221,7 @@ class ChunkRunner:
                              f"allowed: the integers 0 to {env.action_space.n - 1}")
 
     def _finish(self, record: dict, info: dict) -> dict:
-        goal_task = "success" in info
+        goal_task = TASKS[self.task].goal_reaching
         record.update({
             "success": bool(info["success"]) if goal_task else None,
             "spl": float(info["spl"]) if goal_task else None,

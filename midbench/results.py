@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from functools import lru_cache
@@ -35,6 +36,7 @@ import orjson
 
 import midbench
 from midbench.envs import splits
+from midbench.envs.tasks import TASKS, TaskSpec
 
 SCHEMA = "midbench.results/1"
 EPISODE_FIELDS = {"seed": int, "building": str, "episode_id": str, "return": float, "success": (bool, type(None)),
@@ -135,7 +137,9 @@ def parse(text: str | bytes, source: str = "results", allow_partial: bool = Fals
                 raise ResultsError(f"{source}: episode {k} is not an object")
             _check_fields(episode, EPISODE_FIELDS, f"{source}: episode {k}")
     _check_agent_name(document["agent"], source)
+    _check_short_strings(document, source)
     _check_coverage(document, source, allow_partial)
+    _check_physical(document, source)
     return Results(document["task"], document["split"], document["agent"], episodes, document["seeds"],
                    document["benchmark_version"], document["split_hash"], document["package_version"],
                    document["created"])
@@ -216,12 +220,22 @@ def _check_agent_name(name: str, source: str) -> None:
         raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters")
 
 
+MAX_SHORT_STRING = 64  # created, package_version, benchmark_version
+
+
+def _check_short_strings(document: dict, source: str) -> None:
+    for name in ("created", "package_version", "benchmark_version"):
+        if len(document[name]) > MAX_SHORT_STRING:
+            raise ResultsError(f"{source}: {name} is {len(document[name])} characters; at most {MAX_SHORT_STRING}")
+
+
 def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:
     seeds = document["seeds"]
-    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
-        raise ResultsError(f"{source}: seeds must be a non-empty list of integers")
-    if len(set(seeds)) != len(seeds):
-        raise ResultsError(f"{source}: duplicate seeds {sorted(s for s in set(seeds) if seeds.count(s) > 1)}")
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise ResultsError(f"{source}: seeds must be a non-empty list of integers of at least 0")
+    repeated = sorted(seed for seed, count in Counter(seeds).items() if count > 1)
+    if repeated:
+        raise ResultsError(f"{source}: duplicate seeds {repeated}")
     expected = expected_episodes(document["task"], document["split"])
     known = _known_episodes(document["task"], document["split"])
     seen: dict[int, set] = {seed: set() for seed in seeds}
@@ -242,6 +256,42 @@ def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:
                                    f"{len(expected)} frozen {document['split']} episodes (first missing: "
                                    f"{missing[1]}); to look at partial results anyway, pass --allow-partial "
                                    "to compare or plot bars (rows marked partial; not for claims)")
+
+
+def _check_physical(document: dict, source: str) -> None:
+    """Every episode's numbers are ones the task can produce (:mod:`midbench.envs.tasks`): length,
+    collisions, which metrics the task has, SPL in [0, 1], and a return the steps and the success
+    bonus allow."""
+    spec = TASKS[document["task"]]
+    for episode in document["episodes"]:
+        problem = _physical_problem(spec, episode)
+        if problem:
+            raise ResultsError(f"{source}: episode {episode['episode_id']} of seed {episode['seed']}: {problem}")
+
+
+def _physical_problem(spec: TaskSpec, e: dict) -> str | None:
+    length, collisions = e["length"], e["collisions"]
+    if not 1 <= length <= spec.max_episode_steps:
+        return f"length {length} is outside 1 to {spec.max_episode_steps} ({spec.name}'s step limit)"
+    if not 0 <= collisions <= length:
+        return f"collisions {collisions} is outside 0 to the episode's length {length}"
+    given = {m for m in ("success", "spl", "coverage_m2") if e[m] is not None}
+    if given != set(spec.metrics):
+        return (f"it gives {sorted(given) or 'no metrics'}; {spec.name} episodes give exactly "
+                f"{', '.join(spec.metrics)} (the others null)")
+    if spec.goal_reaching and not 0.0 <= e["spl"] <= 1.0:
+        return f"spl {e['spl']} is outside [0, 1]"
+    if spec.goal_reaching and e["spl"] > 0 and not e["success"]:
+        return f"spl {e['spl']} without success (SPL is 0 for a failed episode)"
+    if not spec.goal_reaching and e["coverage_m2"] < 0:
+        return f"coverage_m2 {e['coverage_m2']} is negative"
+    low, high = spec.step_reward_range
+    bonus = spec.success_reward if e["success"] else 0.0
+    slack = 1e-6 * (1 + length)
+    if not low * length + bonus - slack <= e["return"] <= high * length + bonus + slack:
+        return (f"return {e['return']} is outside what {length} steps{' and success' if e['success'] else ''} "
+                f"allow on {spec.name}: [{low * length + bonus:g}, {high * length + bonus:g}]")
+    return None
 
 
 @lru_cache(maxsize=16)

@@ -27,8 +27,9 @@ TESTS = ("seeds", "datta-satten", "pooled")
 # --- calibration ----------------------------------------------------------------------------------
 def relative_reward(r: np.ndarray | float, r_blind: np.ndarray | float, r_min: float):
     """RR_blind = (r - r_min) / (r_blind - r_min) (paper, Sec. "Reward relative to blind"): blind
-    scores 1, above 1 beats blind. Unstable when r_blind is close to r_min."""
-    return (np.asarray(r, float) - r_min) / (np.asarray(r_blind, float) - r_min)
+    scores 1, above 1 beats blind. Unstable when r_blind is close to r_min; not finite at r_min."""
+    with np.errstate(divide="ignore", invalid="ignore"):  # callers flag it (compare: "unstable")
+        return (np.asarray(r, float) - r_min) / (np.asarray(r_blind, float) - r_min)
 
 
 @dataclass

@@ -2,21 +2,17 @@
 
 import numpy as np
 
+from midbench.bench import synthetic_episode
 from midbench.results import Results, expected_episodes
 
 
 def made_up_results(task: str, agent: str, seeds, mean: float, seed_sd: float = 0.3, episode_sd: float = 1.0,
                     split: str = "val", rng_seed: int = 0) -> Results:
     rng = np.random.default_rng([rng_seed, len(agent), sum(map(ord, agent)), len(task)])
-    goal = task != "MidExplore"
     episodes = []
     for s in seeds:
         effect = mean + rng.normal(0, seed_sd)
         for building, episode_id in expected_episodes(task, split):
             episodes.append({"seed": s, "building": building, "episode_id": episode_id,
-                             "return": float(effect + rng.normal(0, episode_sd)),
-                             "success": bool(rng.random() < 0.5) if goal else None,
-                             "spl": float(rng.random()) if goal else None,
-                             "coverage_m2": None if goal else float(rng.random() * 40),
-                             "length": int(rng.integers(1, 400)), "collisions": int(rng.integers(0, 9))})
+                             **synthetic_episode(task, float(effect + rng.normal(0, episode_sd)), rng)})
     return Results(task, split, agent, episodes, list(seeds))

@@ -91,18 +91,19 @@ def server(tmp_path, store_and_token):
 def test_api_against_a_real_sqlite_file(server, store_and_token):
     _, token = store_and_token
     for agent, mean in (("scratch", -6), ("blind", -7), ("feature:normal", -2)):
-        response = server.submit(_body("MidNav", agent, mean=mean), token)
+        seeds = (0, 1, 2, 3, 4) if agent == "feature:normal" else (0, 1, 2)  # 5 vs 3 seeds: p can reach 1/56
+        response = server.submit(_body("MidNav", agent, seeds=seeds, mean=mean), token)
         assert response.status_code == 201, response.text
     board = httpx.get(server.url + "/api/boards/MidNav/val").json()
     ours = [e for e in board["entries"] if e["user"] == "alice"]  # the server also loaded the reference results
     assert [e["agent"] for e in ours] == ["feature:normal", "scratch", "blind"]
     best = ours[0]
-    assert best["significant"] and best["rr_blind"] > 1 and best["user"] == "alice" and best["seeds"] == [0, 1, 2]
+    assert best["significant"] and best["rr_blind"] > 1 and best["user"] == "alice" and best["seeds"] == [0, 1, 2, 3, 4]
     page = httpx.get(server.url + "/boards/MidNav-val.html").text
     assert "feature:normal" in page and "RR_blind" in page
     submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
     assert submission["agent"] == "feature:normal"
-    assert submission["episodes"] == 3 * len(expected_episodes("MidNav", "val"))
+    assert submission["episodes"] == 5 * len(expected_episodes("MidNav", "val"))
     assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
     assert httpx.get(server.url + "/submissions/999.html").status_code == 404
 
@@ -296,6 +297,18 @@ def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(tmp
         assert httpx.get(server.url + "/boards/MidExplore-val.png").status_code == 404
     finally:
         server.kill()
+
+
+def test_a_calibration_at_r_min_leaves_the_board_valid_json(tmp_path):
+    reference = tmp_path / "floor"
+    reference.mkdir()
+    save(made_up_results("MidNav", "blind", [0, 1, 2], -10.0, seed_sd=0, episode_sd=0), reference / "b.json")
+    store = Store(str(tmp_path / "floor.sqlite"), reference)
+    store.submit(store.add_user("alice"), _body("MidNav", "feature:normal", mean=-5))
+    board = store.board("MidNav", "val")
+    json.dumps(board, allow_nan=False)  # what the API and the export write
+    ours = next(e for e in board["entries"] if e["agent"] == "feature:normal")
+    assert ours["rr_blind"] is None and "not computable: rr_blind" in ours["note"]
 
 
 def test_a_submitters_own_blind_and_scratch_never_set_the_board(server, store_and_token):

@@ -63,6 +63,50 @@ def test_inconsistent_files_are_refused_with_the_reason(saved, change, message):
         load(_rewrite(saved, change))
 
 
+def _first(document, **changes):
+    document["episodes"][0].update(changes)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: _first(d, length=0), r"length 0 is outside 1 to 400 \(MidPlan's step limit\)"),
+    (lambda d: _first(d, length=401), r"length 401 is outside 1 to 400"),
+    (lambda d: _first(d, collisions=-1), r"collisions -1 is outside 0 to the episode's length"),
+    (lambda d: _first(d, spl=1.5, success=True), r"spl 1.5 is outside \[0, 1\]"),
+    (lambda d: _first(d, success=None), r"gives \['spl'\]; MidPlan episodes give exactly success, spl"),
+    (lambda d: _first(d, coverage_m2=3.0), r"MidPlan episodes give exactly success, spl \(the others null\)"),
+    (lambda d: _first(d, success=False, spl=0.5), r"spl 0.5 without success"),
+    (lambda d: _first(d, **{"return": 1e308}), r"return 1e\+308 is outside what .* steps .*allow on MidPlan"),
+    (lambda d: _first(d, **{"return": 25.0, "success": False, "spl": 0.0, "length": 10, "collisions": 0}),
+     r"return 25.0 is outside what 10 steps allow on MidPlan: \[-3, 0.5\]"),
+    (lambda d: d.update(seeds=[-1, 0, 1]), r"seeds must be a non-empty list of integers of at least 0"),
+    (lambda d: d.update(created="x" * 100_000), r"created is 100000 characters; at most 64"),
+])
+def test_numbers_the_task_cannot_produce_are_refused(saved, change, message):
+    with pytest.raises(ResultsError, match=message):
+        load(_rewrite(saved, change))
+
+
+def test_explore_episodes_give_coverage_only(tmp_path):
+    results = made_up_results("MidExplore", "agent_a", [0], mean=3.0)
+    assert load(save(results, tmp_path / "e.json")).episodes[0]["coverage_m2"] >= 0
+    with pytest.raises(ResultsError, match=r"MidExplore episodes give exactly coverage_m2"):
+        load(_rewrite(save(results, tmp_path / "s.json"), lambda d: _first(d, success=True)))
+    with pytest.raises(ResultsError, match=r"coverage_m2 -1.0 is negative"):
+        load(_rewrite(save(results, tmp_path / "c.json"), lambda d: _first(d, coverage_m2=-1.0)))
+
+
+def test_the_seed_checks_are_linear_in_the_number_of_seeds(saved):
+    import time
+
+    document = json.loads(saved.read_text())
+    document["seeds"] = list(range(40_000)) + [7]
+    document["checksum"] = checksum(document)
+    start = time.perf_counter()
+    with pytest.raises(ResultsError, match=r"duplicate seeds \[7\]"):
+        parse(orjson.dumps(document))
+    assert time.perf_counter() - start < 5  # the quadratic check took 24 s on the server
+
+
 def test_nan_and_infinities_are_refused(saved):
     text = saved.read_text()
     first_return = json.loads(text)["episodes"][0]["return"]

@@ -151,3 +151,23 @@ def test_midexplore_runs_1000_steps(make_env):
         steps += 1
         assert not terminated and steps <= 1000
     assert steps == 1000
+
+
+@pytest.mark.parametrize("task", ["MidNav", "MidExplore", "MidPlan"])
+def test_every_step_reward_lies_in_the_task_tables_range(task, make_env):
+    """The results loader bounds returns with TASKS' step_reward_range and success_reward."""
+    from midbench.envs.tasks import TASKS
+
+    spec = TASKS[task]
+    env = make_env(f"{task}-v0", resolution=16)
+    rng = np.random.default_rng(0)
+    low, high = spec.step_reward_range
+    for episode in range(3):
+        env.reset(seed=episode)
+        for _ in range(200):
+            _, reward, terminated, truncated, info = env.step(int(rng.choice(3, p=[0.6, 0.2, 0.2])))
+            bonus = spec.success_reward if info.get("success") else 0.0
+            assert low - 1e-9 <= reward - bonus <= high + 1e-9
+            if terminated or truncated:
+                break
+    assert env.unwrapped.max_episode_steps == spec.max_episode_steps and env.unwrapped.r_min() == spec.r_min
