@@ -20,6 +20,7 @@ import numpy as np
 from midbench import compare
 
 Q = 0.2
+REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
 FORMAT = 2  # of the board data; a store recomputes boards of another format when it opens
 METRICS = ("success", "spl", "coverage_m2")
 
@@ -71,6 +72,7 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
             notes += comparison.warnings
     for rank, row in enumerate(table, 1):
         row["rank"] = rank
+        row["reference"] = row["user"] == reference_user  # the benchmark's own entry; the others are self-reported
         _finite_or_none(row)
     return {"format": FORMAT, "task": task, "split": split, "q": Q,
             "control": entry_key(control) if control else None,

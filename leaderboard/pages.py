@@ -14,6 +14,8 @@ from midbench.envs.tasks import TASKS
 
 from midbench.results import EVALUATED_SPLITS
 
+from .board import REFERENCE_USER
+
 STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:80em;line-height:1.4}
 table{border-collapse:collapse}
 td,th{padding:.25em .45em;border-bottom:1px solid #ddd;text-align:right;white-space:nowrap}
@@ -60,7 +62,8 @@ alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
 <th class="l">submitted (UTC)</th><th class="l">note</th></tr></thead><tbody>
 {% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
-<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td><td class="l">{{ e.user }}</td>
+<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td>
+<td class="l">{{ e.user }} <small>({{ "reference" if e.reference else "self-reported" }})</small></td>
 {{ cell(e.rr_blind) }}<td data-value="{{ num(e.rr_low) }}">{% if e.rr_low is not none %}[{{ fmt(e.rr_low) }},
 {{ fmt(e.rr_high) }}]{% else %}-{% endif %}</td>
 {% if explore %}{{ cell(e.coverage_m2) }}{% else %}{{ cell(e.success) }}{{ cell(e.spl) }}{% endif %}
@@ -78,13 +81,18 @@ close to r_min, so the ratio magnifies small differences.</p>
 rank test on the seed means (the seed is the unit, because episodes of one policy are not
 independent). <b>q</b> is the Benjamini-Hochberg adjusted p across the board; "significant" means q &le; {{ board.q }}:
 among the entries marked, at most {{ (board.q * 100) | round | int }} % are expected to be false discoveries.
-Click a column's header to sort by it.</p></div>
+Click a column's header to sort by it.</p>
+<p>Entries are <b>self-reported</b>: a results file's checksum catches edits after it was written, not
+a forger; the benchmark's own entries (from <code>baselines/reference</code>) are marked <b>reference</b>,
+and only they set the calibration (blind) and the control (scratch).</p></div>
 <p>JSON: <code>/api/boards/{{ board.task }}/{{ board.split }}</code></p>""" + SORT_SCRIPT + """
 {% endblock %}"""
 
 SUBMISSION = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
-</tbody></table><h2>Mean return per seed</h2><table><thead><tr><th>seed</th><th>mean return</th></tr></thead>
+</tbody></table><p>{% if reference %}A reference entry of the benchmark (baselines/reference).{% else %}
+Self-reported: the file's checksum catches edits, not forgers.{% endif %}</p>
+<h2>Mean return per seed</h2><table><thead><tr><th>seed</th><th>mean return</th></tr></thead>
 <tbody>{% for seed, value in per_seed %}<tr><td>{{ seed }}</td><td>{{ fmt(value) }}</td></tr>{% endfor %}
 </tbody></table>{% endblock %}"""
 
@@ -138,4 +146,5 @@ def submission_page(submission: dict) -> str:
     fields.insert(5, ("seeds", ", ".join(map(str, submission["seeds"]))))
     per_seed = sorted((int(s), v) for s, v in submission["mean_return_per_seed"].items())
     return _templates["submission"].render(title=f"Submission {submission['id']}: {submission['agent']}",
-                                           style=STYLE, root="../", fields=fields, per_seed=per_seed)
+                                           style=STYLE, root="../", fields=fields, per_seed=per_seed,
+                                           reference=submission["user"] == REFERENCE_USER)

@@ -41,10 +41,10 @@ from sqlalchemy.exc import IntegrityError
 from midbench.results import Results, ResultsError, parse
 
 from .board import FORMAT as BOARD_FORMAT
-from .board import compute_board
+from .board import REFERENCE_USER, compute_board
 
 SCHEMA_VERSION = 1
-REFERENCE_USER = "midbench-baselines"
+MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
 MAX_USER_NAME = 40
@@ -157,11 +157,13 @@ class Store:
         if not name or len(name) > MAX_USER_NAME or not name.replace("-", "").replace("_", "").isalnum():
             raise ValueError(f"user name {name!r} is not allowed: 1 to {MAX_USER_NAME} letters, digits, - or _")
         token = secrets.token_urlsafe(32)
-        with self._writing() as connection:
-            if connection.execute(select(users.c.id).where(users.c.name == name)).first():
-                raise ValueError(f"user {name!r} exists already")
-            connection.execute(users.insert().values(name=name, token_hash=_hash(token),
-                                                     created=_utc()))
+        try:
+            with self._writing() as connection:
+                if connection.execute(select(users.c.id).where(users.c.name == name)).first():
+                    raise ValueError(f"user {name!r} exists already")
+                connection.execute(users.insert().values(name=name, token_hash=_hash(token), created=_utc()))
+        except IntegrityError:  # another process added the name between the check and the insert
+            raise ValueError(f"user {name!r} exists already") from None
         return token
 
     def _user(self, connection, token: str | None):
@@ -247,6 +249,8 @@ class Store:
         return [json.loads(r) for r in rows]
 
     def submission(self, submission_id: int) -> dict | None:
+        if not 1 <= submission_id <= MAX_ID:
+            return None
         with self.engine.connect() as connection:
             row = connection.execute(
                 select(submissions.c.id, submissions.c.task, submissions.c.split, submissions.c.agent,

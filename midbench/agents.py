@@ -68,6 +68,9 @@ class AgentFile:
         """Run ``function``; an exception becomes an AgentError naming the agent file's line."""
         try:
             return function()
+        except SystemExit as error:  # sys.exit() in agent code ends the evaluation with a reason, not silently
+            raise AgentError(f"{self.where(error)}: {what} called sys.exit({error.code!r}); an agent may not exit "
+                             "the evaluation") from error
         except Exception as error:
             raise AgentError(f"{self.where(error)}: {what} raised {type(error).__name__}: {error}") from error
 
@@ -91,7 +94,7 @@ def load_agent_file(path: str | Path) -> AgentFile:
         spec.loader.exec_module(module)
     except SyntaxError as error:
         raise AgentError(f"{path}:{error.lineno}: syntax error: {error.msg}") from None
-    except Exception as error:
+    except (Exception, SystemExit) as error:
         lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == path]
         where = f"{path}:{lines[-1]}" if lines else str(path)
         raise AgentError(f"{where}: importing the agent file raised {type(error).__name__}: {error}") from error

@@ -107,6 +107,9 @@ def test_feature_agents_get_features_instead_of_rgb(tmp_path):
     ("SEEDS = 'abc'\ndef make_agent(seed):\n    return None\n", "SEEDS must be a non-empty list"),
     ("FEATURES = ['depth']\nagent = None\n", "FEATURES: .*depth"),
     ("agent = object()\n", "has neither act"),
+    ("import sys\nsys.exit(0)\n", r"bad\.py:2: importing the agent file raised SystemExit"),
+    ("import sys\nclass A:\n    def act(self, o):\n        sys.exit(3)\nagent = A()\n",
+     r"bad\.py:4: act\(observation\) in episode .* called sys.exit\(3\); an agent may not exit"),
 ])
 def test_broken_agent_files_name_the_file_and_line(tmp_path, source, message):
     path = _write(tmp_path, "bad.py", source)

@@ -106,6 +106,9 @@ def test_api_against_a_real_sqlite_file(server, store_and_token):
     assert submission["episodes"] == 5 * len(expected_episodes("MidNav", "val"))
     assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
     assert httpx.get(server.url + "/submissions/999.html").status_code == 404
+    for huge in ("99999999999999999999999", str(2**63)):
+        assert httpx.get(server.url + f"/api/submissions/{huge}").status_code == 404
+        assert httpx.get(server.url + f"/submissions/{huge}.html").status_code == 404
 
 
 def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
@@ -253,6 +256,8 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         assert all(c[headers.index("success")].text not in ("", "-") for c in cells)  # episode-level metrics
         assert driver.execute_script("return document.getElementById('chart').naturalWidth") > 300
         assert "How to read this" in driver.page_source
+        submitters = [c[2].text for c in cells]
+        assert "midbench-baselines (reference)" in submitters and "alice (self-reported)" in submitters
         # sorting: a click on "mean return" orders the rows by it, a second click reverses them
         column = headers.index("mean return")
         header = driver.find_elements(By.CSS_SELECTOR, "#board th")[column]
@@ -269,7 +274,7 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         hostile[0].find_element(By.TAG_NAME, "a").click()
         assert driver.title.endswith(HOSTILE_NAME[:80])  # the name as text; run as script it would be "pwned"
         assert not driver.find_elements(By.TAG_NAME, "img")
-        assert "Mean return per seed" in driver.page_source
+        assert "Mean return per seed" in driver.page_source and "Self-reported" in driver.page_source
         assert "{" not in driver.find_element(By.TAG_NAME, "table").text  # no raw Python dict
         driver.get(server.url + "/index.html")
         index = driver.find_element(By.TAG_NAME, "table").text
@@ -393,3 +398,18 @@ def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):
     finally:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
+
+
+def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(tmp_path):
+    db = str(tmp_path / "users.sqlite")
+    Store(db)
+
+    def add(_):
+        try:
+            return Store(db).add_user("bob")
+        except ValueError as error:
+            return str(error)
+
+    with ThreadPoolExecutor(8) as pool:
+        outcomes = list(pool.map(add, range(8)))
+    assert sum("exists already" in o for o in outcomes) == 7 and len(set(outcomes)) == 2
