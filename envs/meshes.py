@@ -205,6 +205,9 @@ def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
         raise ValueError(f"mesh file {str(path)!r} could not be read: {error}") from error
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"mesh file {str(path)!r} holds no triangles")
+    if len(mesh.faces) > MAX_MESH_TRIANGLES:
+        raise ValueError(f"mesh file {str(path)!r} has {len(mesh.faces):,} triangles; allowed: at most "
+                         f"{MAX_MESH_TRIANGLES:,} (simplify it first, e.g. with trimesh's simplify_quadric_decimation)")
     if up_axis == "y":
         mesh.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
     _check_extent(mesh, path)
@@ -223,6 +226,7 @@ def scene_from_mesh(path: str | Path, up_axis: str | None = None) -> Scene:
     return Scene(path.stem, [part], floor_z, [], images)
 
 
+MAX_MESH_TRIANGLES = 500_000  # pybullet's createVisualShape fails past about a million, after minutes and GBs
 MAX_MESH_EXTENT = 500.0  # m: a building, and a navigation grid of at most 5,000 x 5,000 cells
 MAX_MESH_COORDINATE = 10_000.0  # m: beyond this, float32 rendering loses centimetres
 

@@ -18,7 +18,7 @@ from midbench.envs import splits
 from starlette.concurrency import run_in_threadpool
 
 from .pages import board_chart, board_page, has_chart, index_page, submission_page
-from .store import DEFAULT_DAILY_CAP, MAX_SUBMISSION_BYTES, Store, SubmissionError
+from .store import MAX_SUBMISSION_BYTES, Store, SubmissionError
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -37,7 +37,7 @@ async def _read_capped(request: Request) -> bytes:
     return bytes(body)
 
 
-def create_app(store: Store, daily_cap: int = DEFAULT_DAILY_CAP) -> FastAPI:
+def create_app(store: Store) -> FastAPI:
     app = FastAPI(title="MidBench leaderboard", docs_url=None, redoc_url=None)
 
     @app.exception_handler(Exception)
@@ -91,7 +91,7 @@ def create_app(store: Store, daily_cap: int = DEFAULT_DAILY_CAP) -> FastAPI:
         token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
         try:
             body = await _read_capped(request)
-            submission_id = await run_in_threadpool(store.submit, token, body, daily_cap)
+            submission_id = await run_in_threadpool(store.submit, token, body)
         except SubmissionError as error:
             return _error(error.status, str(error))
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import re
 import secrets
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
@@ -48,6 +49,7 @@ MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one name
 DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
 MAX_USER_NAME = 40
+USER_NAME = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_USER_NAME}}}")
 
 metadata = MetaData()
 meta = Table("meta", metadata, Column("key", String(40), primary_key=True), Column("value", String(200)))
@@ -154,8 +156,9 @@ class Store:
     # --- users ------------------------------------------------------------------------------------
     def add_user(self, name: str) -> str:
         """Create a user; returns their token (shown once, stored only as its hash)."""
-        if not name or len(name) > MAX_USER_NAME or not name.replace("-", "").replace("_", "").isalnum():
-            raise ValueError(f"user name {name!r} is not allowed: 1 to {MAX_USER_NAME} letters, digits, - or _")
+        if not USER_NAME.fullmatch(name or ""):
+            raise ValueError(f"user name {name!r} is not allowed: 1 to {MAX_USER_NAME} ASCII letters, digits, - or _ "
+                             "(no look-alike letters from other scripts)")
         token = secrets.token_urlsafe(32)
         try:
             with self._writing() as connection:
@@ -166,6 +169,24 @@ class Store:
             raise ValueError(f"user {name!r} exists already") from None
         return token
 
+    def rotate_token(self, name: str) -> str:
+        """A new token for user ``name`` (the old one stops working); returns it."""
+        token = secrets.token_urlsafe(32)
+        self._set_token_hash(name, _hash(token))
+        return token
+
+    def revoke_user(self, name: str) -> None:
+        """User ``name``'s token stops working; their entries stay on the boards."""
+        self._set_token_hash(name, "revoked:" + secrets.token_hex(16))  # no token hashes to this
+
+    def _set_token_hash(self, name: str, token_hash: str) -> None:
+        if name == REFERENCE_USER:
+            raise ValueError(f"{REFERENCE_USER!r} is the store's own user for the reference results; it has no token")
+        with self._writing() as connection:
+            changed = connection.execute(users.update().where(users.c.name == name).values(token_hash=token_hash))
+            if changed.rowcount != 1:
+                raise ValueError(f"there is no user {name!r}")
+
     def _user(self, connection, token: str | None):
         if not token:
             raise SubmissionError("no token: send 'Authorization: Bearer <token>'", 401)
@@ -175,9 +196,23 @@ class Store:
             raise SubmissionError("the token is not valid", 401)
         return row
 
+    # --- settings ---------------------------------------------------------------------------------
+    @property
+    def daily_cap(self) -> int:
+        """Test submissions a user may send per UTC day (val is free); kept in the store, so every
+        process that opens it (the server, `midbench submit --db`) applies the same cap."""
+        with self.engine.connect() as connection:
+            return self._cap(connection)
+
+    def set_daily_cap(self, cap: int) -> None:
+        if not isinstance(cap, int) or isinstance(cap, bool) or cap < 0:
+            raise ValueError(f"daily cap {cap!r} is not allowed; allowed: an integer of at least 0")
+        with self._writing() as connection:
+            connection.execute(meta.delete().where(meta.c.key == "daily_cap"))
+            connection.execute(meta.insert().values(key="daily_cap", value=str(cap)))
+
     # --- submissions ------------------------------------------------------------------------------
-    def submit(self, token: str | None, body: bytes, daily_cap: int = DEFAULT_DAILY_CAP,
-               now: datetime | None = None) -> int:
+    def submit(self, token: str | None, body: bytes, now: datetime | None = None) -> int:
         """Check and store a results file; returns its id. SubmissionError says why it is refused."""
         if len(body) > MAX_SUBMISSION_BYTES:
             raise SubmissionError(f"the submission is {len(body)} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
@@ -185,8 +220,13 @@ class Store:
         with self._writing() as connection:
             user = self._user(connection, token)
             results = self._checked(body)
-            self._check_cap(connection, user, results, daily_cap, now)
+            self._check_cap(connection, user, results, self._cap(connection), now)
             return self._insert(connection, user.id, results, body, now)
+
+    @staticmethod
+    def _cap(connection) -> int:
+        value = connection.execute(select(meta.c.value).where(meta.c.key == "daily_cap")).scalar()
+        return DEFAULT_DAILY_CAP if value is None else int(value)
 
     @staticmethod
     def _checked(body: bytes) -> Results:

@@ -34,15 +34,20 @@ def leaderboard():
 @click.option("--db", default=DEFAULT_DB, show_default=True, help="A SQLite file or any SQLAlchemy URL.")
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", type=click.IntRange(1, 65535), default=8000, show_default=True)
-@click.option("--daily-cap", type=click.IntRange(0), default=5, show_default=True,
-              help="Test submissions per user per UTC day (val is free).")
+@click.option("--daily-cap", type=click.IntRange(0),
+              help="Set the store's cap of test submissions per user per UTC day (val is free; default: keep "
+                   "the store's, 5 in a new store). The cap is kept in the store: `submit --db` applies it too.")
 def serve(db, host, port, daily_cap):
     """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
     from .leaderboard.server import create_app
 
-    app = create_app(_store(db), daily_cap)
+    store = _store(db)
+    if daily_cap is not None:
+        store.set_daily_cap(daily_cap)
+    daily_cap = store.daily_cap
+    app = create_app(store)
     click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {daily_cap} test submissions a user a "
                "day); Ctrl+C stops it")
     sys.stdout.flush()  # before uvicorn's own lines, also when stdout is a file
@@ -59,6 +64,30 @@ def add_user(name, db):
     except ValueError as error:
         raise click.ClickException(str(error)) from None
     click.echo(f"user {name}: token {token}")
+
+
+@leaderboard.command("rotate-token")
+@click.argument("name")
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+def rotate_token(name, db):
+    """Give a submitter a new token (printed now; the old one stops working)."""
+    try:
+        token = _store(db).rotate_token(name)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"user {name}: new token {token}")
+
+
+@leaderboard.command("revoke-user")
+@click.argument("name")
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+def revoke_user(name, db):
+    """Stop a submitter's token from working (their entries stay on the boards)."""
+    try:
+        _store(db).revoke_user(name)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"user {name}: token revoked")
 
 
 @leaderboard.command()

@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import unicodedata
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -211,13 +212,21 @@ def _check_benchmark(document: dict, source: str) -> None:
 
 
 def valid_agent_name(name) -> bool:
-    """1 to MAX_AGENT_NAME printable characters: what results files, agent files and the board take."""
-    return isinstance(name, str) and 0 < len(name) <= MAX_AGENT_NAME and name.isprintable()
+    """1 to MAX_AGENT_NAME printable characters, NFKC-normal, with letters of one script (no Latin
+    word with a Cyrillic or Greek look-alike in it): what results files, agent files and the board take."""
+    return (isinstance(name, str) and 0 < len(name) <= MAX_AGENT_NAME and name.isprintable()
+            and unicodedata.normalize("NFKC", name) == name and len(_letter_scripts(name)) <= 1)
+
+
+def _letter_scripts(name: str) -> set[str]:
+    """The scripts of the letters of ``name`` (from their Unicode names: LATIN, CYRILLIC, GREEK, ...)."""
+    return {unicodedata.name(c, "?").split()[0] for c in name if c.isalpha()}
 
 
 def _check_agent_name(name: str, source: str) -> None:
     if not valid_agent_name(name):
-        raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters")
+        raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters in NFKC "
+                           "form, its letters from one script (no look-alike letters of another script)")
 
 
 MAX_SHORT_STRING = 64  # created, package_version, benchmark_version

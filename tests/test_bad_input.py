@@ -42,6 +42,17 @@ def test_mesh_of_huge_coordinates(extent, offset, tmp_path):
         gym.make("MidExplore-v0", building=str(path))
 
 
+def test_mesh_over_the_triangle_budget(tmp_path, monkeypatch):
+    from midbench.envs import meshes
+
+    monkeypatch.setattr(meshes, "MAX_MESH_TRIANGLES", 100)  # the same check as at 500,000, on a small file
+    floor = trimesh.creation.box(extents=[4, 4, 0.1]).subdivide().subdivide()
+    path = tmp_path / "dense.obj"
+    floor.export(path)
+    with pytest.raises(ValueError, match=r"has 192 triangles; allowed: at most 100"):
+        gym.make("MidExplore-v0", building=str(path))
+
+
 def test_mesh_of_an_unknown_format(tmp_path):
     path = tmp_path / "home.xyz"
     path.write_text("1 2 3\n")

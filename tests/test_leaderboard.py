@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from midbench.leaderboard.export import export_site
-from midbench.leaderboard.store import Store
+from midbench.leaderboard.store import Store, SubmissionError
 from scoring_helpers import made_up_results
 
 from midbench.cli import main
@@ -123,6 +123,10 @@ def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
     assert [server.submit(b, token).status_code for b in tests] == [201, 201, 429]
     assert "daily cap" in server.submit(tests[2], token).json()["error"]
     assert server.submit(_body("MidPlan", "blind", mean=-9), token).status_code == 201  # val is free
+    # the cap (2, set by the server's --daily-cap) is the store's: a local submit honours it too
+    assert store.daily_cap == 2
+    with pytest.raises(SubmissionError, match="daily cap"):
+        store.submit(token, _body("MidNav", "agent_9", seeds=(0,), split="test", rng_seed=9))
     with sqlite3.connect(server.db) as connection:
         hashes = [row[0] for row in connection.execute("SELECT token_hash FROM users")]
     assert token not in hashes and len(hashes[0]) == 64
@@ -413,3 +417,25 @@ def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(tmp_pat
     with ThreadPoolExecutor(8) as pool:
         outcomes = list(pool.map(add, range(8)))
     assert sum("exists already" in o for o in outcomes) == 7 and len(set(outcomes)) == 2
+
+
+def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(tmp_path):
+    db = str(tmp_path / "tokens.sqlite")
+    runner = CliRunner()
+    old = runner.invoke(main, ["leaderboard", "add-user", "carol", "--db", db]).output.split("token ")[1].strip()
+    body = _body("MidPlan", "agent_c")
+    rotated = runner.invoke(main, ["leaderboard", "rotate-token", "carol", "--db", db])
+    assert rotated.exit_code == 0, rotated.output
+    new = rotated.output.split("new token ")[1].strip()
+    store = Store(db)
+    with pytest.raises(SubmissionError, match="not valid"):
+        store.submit(old, body)
+    assert store.submit(new, body) > 0
+    assert runner.invoke(main, ["leaderboard", "revoke-user", "carol", "--db", db]).exit_code == 0
+    with pytest.raises(SubmissionError, match="not valid"):
+        store.submit(new, _body("MidPlan", "agent_d"))
+    assert [e["agent"] for e in store.board("MidPlan", "val")["entries"] if e["user"] == "carol"] == ["agent_c"]
+    missing = runner.invoke(main, ["leaderboard", "revoke-user", "nobody", "--db", db])
+    assert missing.exit_code == 1 and "there is no user 'nobody'" in missing.output
+    with pytest.raises(ValueError, match="ASCII letters"):
+        store.add_user("\u0455cratch")

@@ -57,6 +57,8 @@ def test_tampered_file_fails_its_checksum(saved):
     (lambda d: d["episodes"][0].update(extra=1), "fields this schema does not know"),
     (lambda d: d["episodes"][0].pop("length"), "lacks the fields"),
     (lambda d: d.update(agent="x" * 200), "agent name must be 1 to 80"),
+    (lambda d: d.update(agent="\u0455cratch"), "letters from one script"),  # a Cyrillic s in "scratch"
+    (lambda d: d.update(agent="\uff53cratch"), "in NFKC form"),  # a fullwidth s
 ])
 def test_inconsistent_files_are_refused_with_the_reason(saved, change, message):
     with pytest.raises(ResultsError, match=message):
