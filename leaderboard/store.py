@@ -253,6 +253,12 @@ class Store:
             raise SubmissionError("this results file was submitted already", 409)
         metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
                             for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
+        same = connection.execute(select(submissions.c.id).where(
+            submissions.c.task == results.task, submissions.c.split == results.split,
+            submissions.c.metrics == json.dumps(metrics))).first()
+        if same:  # the episodes decide, not the name, the time or the package version around them
+            raise SubmissionError(f"these episodes were submitted already (submission {same.id}), whatever the "
+                                  "agent name or creation time says", 409)
         try:
             with connection.begin_nested():  # a lost race on the unique checksum is a duplicate, not an error
                 submission_id = connection.execute(submissions.insert().values(

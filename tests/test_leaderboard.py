@@ -22,7 +22,7 @@ from scoring_helpers import made_up_results
 
 from midbench.cli import main
 from midbench.cli_leaderboard import reference_results
-from midbench.results import expected_episodes, parse, save
+from midbench.results import checksum, expected_episodes, parse, save
 
 HOSTILE_NAME = '<img src=x onerror="document.title=\'pwned\'"><script>document.title="pwned"</script>'
 
@@ -190,6 +190,17 @@ def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, 
     with ThreadPoolExecutor(10) as pool:
         codes = sorted(r.status_code for r in pool.map(lambda _: server.submit(same, token), range(10)))
     assert codes == [201] + [409] * 9  # a lost race is a duplicate, never a 5xx
+
+
+def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, store_and_token):
+    _, token = store_and_token
+    document = json.loads(_body("MidNav", "original", rng_seed=5))
+    assert server.submit(json.dumps(document).encode(), token).status_code == 201
+    for change in ({"agent": "renamed"}, {"created": "2030-01-01T00:00:00+00:00"}, {"package_version": "9.9"}):
+        copy = {**document, **change}
+        copy["checksum"] = checksum(copy)
+        response = server.submit(json.dumps(copy).encode(), token)
+        assert response.status_code == 409 and "these episodes were submitted already" in response.json()["error"]
 
 
 def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_and_token):
