@@ -13,7 +13,10 @@ an exception, or an action outside the action space stops the evaluation with an
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
+import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -238,9 +241,39 @@ def _episode(record: dict) -> str:
 _worker_runner: ChunkRunner | None = None
 
 
-def _worker_init(path, task, split, batch, step_limit, bank_dir):
+def _die_with_parent(parent: int) -> None:
+    """A worker ends when the evaluation that started it (process ``parent``) ends, even by
+    SIGKILL: the kernel's parent-death signal on Linux, elsewhere a thread that watches the parent's pid."""
+    if os.getppid() != parent:  # it died while this worker was still importing
+        os._exit(1)
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # it died before the signal was armed
+            os._exit(1)
+        return
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the workers that run chunks (the executor alone would
+    wait for them: a minute and more on MidExplore)."""
+    processes = list(getattr(pool, "_processes", {}).values())  # no public handle on the workers
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+
+
+def _worker_init(parent, path, task, split, batch, step_limit, bank_dir):
     import torch
 
+    _die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the workers
     torch.set_num_threads(1)
     global _worker_runner
     _worker_runner = ChunkRunner(load_agent_file(path), task, split, batch, step_limit, bank_dir)
@@ -293,15 +326,15 @@ def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, ban
         return done
     context = get_context("spawn")  # a fresh interpreter per worker: no forked torch or pybullet state
     with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context, initializer=_worker_init,
-                             initargs=(str(agent_file.path), task, split, batch, step_limit, bank_dir)) as pool:
+                             initargs=(os.getpid(), str(agent_file.path), task, split, batch, step_limit,
+                                       bank_dir)) as pool:
         futures = {pool.submit(_worker_run, chunk): chunk for chunk in by_building}
         try:
             for future in as_completed(futures):
                 done[futures[future]] = future.result()
                 bar.update(len(futures[future].indices))
-        except BaseException:
-            for future in futures:
-                future.cancel()
+        except BaseException:  # an agent error or Ctrl-C: stop now, not after the running chunks
+            _stop_workers(pool)
             raise
     return done
 

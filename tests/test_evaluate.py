@@ -215,3 +215,47 @@ def test_an_error_is_printed_after_the_progress_bar_not_on_it(tmp_path):
     before, error, after = done.stderr.partition("Error:")
     assert error and "ZeroDivisionError" in after and before.endswith("\n")  # the bar's line is ended first
     assert "episode" not in after.split("\n", 1)[-1]  # and the bar is not drawn again after the message
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
+def test_workers_end_with_the_evaluation(how, tmp_path):
+    import os
+    import signal
+    import time
+
+    command = [shutil.which("midbench"), "evaluate", str(EXAMPLES / "scripted_agent.py"), "--task", "MidExplore",
+               "--split", "val", "--workers", "2", "--out", str(tmp_path / "r.json")]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(_children(process.pid)) < 2:
+            time.sleep(0.2)
+        time.sleep(3)  # the workers are inside their first chunks
+        workers = _children(process.pid)
+        assert len(workers) >= 2
+        start = time.time()
+        if how == "SIGKILL":
+            process.kill()
+        else:
+            os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the whole group
+        process.wait(timeout=30)
+        while time.time() - start < 20 and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), f"workers still running {time.time() - start:.0f} s after {how}"
+        assert time.time() - start < 20
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
