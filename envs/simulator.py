@@ -140,21 +140,25 @@ class Simulator:
                     raise ValueError(f"texture {name!r} is not in the texture bank ({path.parent})")
                 image = np.asarray(Image.open(path).convert("RGB"))
             # TinyRenderer samples rows bottom-up: flip so both renderers show the same orientation.
-            self._textures[name] = (self._call(pybullet.loadTexture, str(path)), self.raster.texture(name, image[::-1]))
+            tiny = self._call(pybullet.loadTexture, str(path)) if self.renderer == "tiny" else -1
+            self._textures[name] = (tiny, self.raster.texture(name, image[::-1]))
         return self._textures[name]
 
     def _load_body(self, mesh, uvs, texture, color, class_id, vertex_light=None) -> int:
         vertices = mesh.vertices.tolist()
         indices = mesh.faces.ravel().tolist()
-        visual = self._call(pybullet.createVisualShape, pybullet.GEOM_MESH, vertices=vertices, indices=indices,
-                            uvs=uvs.tolist(), normals=mesh.vertex_normals.tolist(), rgbaColor=list(color))
+        visual = -1  # pybullet's visual shapes serve TinyRenderer only (and leak memory in pybullet 3.2.7)
+        if self.renderer == "tiny":
+            visual = self._call(pybullet.createVisualShape, pybullet.GEOM_MESH, vertices=vertices, indices=indices,
+                                uvs=uvs.tolist(), normals=mesh.vertex_normals.tolist(), rgbaColor=list(color))
         collision = self._call(pybullet.createCollisionShape, pybullet.GEOM_MESH, vertices=vertices,
                                indices=indices, flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH)
         body = self._call(pybullet.createMultiBody, 0, collision, visual)
         raster_texture = -1
         if texture is not None:
             tiny_texture, raster_texture = self._texture(texture)
-            self._call(pybullet.changeVisualShape, body, -1, textureUniqueId=tiny_texture, rgbaColor=[1, 1, 1, 1])
+            if self.renderer == "tiny":
+                self._call(pybullet.changeVisualShape, body, -1, textureUniqueId=tiny_texture, rgbaColor=[1, 1, 1, 1])
         self.raster.add_mesh(body, mesh, uvs, raster_texture, color if texture is None else (1, 1, 1, 1), vertex_light)
         self.body_class[body] = class_id
         return body
