@@ -15,7 +15,8 @@ import numpy as np
 from gymnasium import spaces
 
 from . import splits
-from .episodes import SAMPLERS, Episode
+from .episode import Episode
+from .episodes import SAMPLERS
 from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
 from .simulator import FORWARD_STEP, Pose, Simulator, check_resolution
 from .tasks import TaskSpec

@@ -22,7 +22,13 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
+from importlib import resources
 from pathlib import Path
+
+
+def data_path(*parts: str) -> Path:
+    """A file of the frozen data shipped in the package (``envs/data/``)."""
+    return Path(str(resources.files("midbench.envs"))) / "data" / Path(*parts)
 
 SPEC_FORMAT = 2  # 2: rooms have a light level
 RL_SPLITS = ("train", "val", "test")  # the splits tasks have episodes in

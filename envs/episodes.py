@@ -3,68 +3,26 @@
 Train episodes are drawn from the environment's seeded generator at every reset; val and test
 episodes are frozen lists, drawn once by the same samplers (``midbench make-splits``) and shipped
 under ``envs/data/episodes/<task>/<building>.json``, so every agent is scored on the same ones.
-Field names follow habitat's convention where one exists.
+The record itself is :class:`~.episode.Episode`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .episode import Episode
 from .navgrid import CELL
-from .simulator import CRATE_SIZE, Pose, Simulator
+from .pose import Pose
+from .simulator import Simulator
+from .tasks import CRATE_SIZE
 
 SUCCESS_DISTANCE = 0.5  # m (paper)
 NAV_DISTANCE = {"train": (1.0, 3.0), "val": (1.5, 3.5), "test": (1.5, 3.5)}  # agent-crate, m (released code)
 PLAN_GOAL_MEAN, PLAN_GOAL_STD = 5.0, math.sqrt(2.0)  # paper: N(mu = 5 m, sigma^2 = 2 m^2)
 PLAN_MIN_DISTANCE = 1.0
 CRATE_CLEARANCE = CRATE_SIZE / math.sqrt(2) + 0.05  # the crate's half diagonal plus a margin
-
-
-@dataclass
-class Episode:
-    episode_id: str
-    start: list[float]  # x, y, yaw
-    goal: list[float] = field(default_factory=list)  # x, y of the crate (MidNav) or goal (MidPlan)
-    goal_yaw: float = 0.0  # the crate's yaw (MidNav)
-    geodesic_distance: float = float("nan")
-
-    @property
-    def start_pose(self) -> Pose:
-        return Pose(*self.start)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Episode:
-        allowed = set(cls.__dataclass_fields__)
-        if not isinstance(data, Mapping):
-            raise ValueError(f"an episode is a dict with 'start' and optionally {sorted(allowed - {'start'})}, "
-                             f"not {type(data).__name__} {data!r}")
-        unknown = set(data) - allowed
-        if unknown or "start" not in data:
-            raise ValueError(f"an episode needs 'start' and takes only {sorted(allowed)}; got {sorted(data)}")
-        data = {"episode_id": "custom", **data}
-        start = _finite_numbers(data["start"], 3, "episode start must be [x, y, yaw] of finite numbers")
-        goal = _finite_numbers(data.get("goal", []), (0, 2), "episode goal must be [x, y] of finite numbers")
-        goal_yaw = _finite_numbers([data.get("goal_yaw", 0.0)], 1, "episode goal_yaw must be a finite number")[0]
-        return cls(**{**data, "start": start, "goal": goal, "goal_yaw": goal_yaw})
-
-
-def _finite_numbers(values, lengths, message: str) -> list[float]:
-    """``values`` as floats when it is a sequence of one of ``lengths`` finite real numbers
-    (booleans and strings are not numbers), else a ValueError with ``message``."""
-    lengths = (lengths,) if isinstance(lengths, int) else lengths
-    ok = (isinstance(values, (list, tuple, np.ndarray)) and len(values) in lengths
-          and all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-                  and math.isfinite(v) for v in values))
-    if not ok:
-        raise ValueError(f"{message}, got {values!r}")
-    return [float(v) for v in values]
 
 
 def crate_distance(xy, crate_xy, crate_yaw) -> np.ndarray:

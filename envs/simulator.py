@@ -16,18 +16,18 @@ import math
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import trimesh
 from PIL import Image
 
-from .buildings import ROOM_TYPES, SEMANTIC_CLASSES
+from .buildings import ROOM_TYPES, SEMANTIC_CLASSES, data_path
 from .meshes import Part, Scene, box_arrays
 from .navgrid import NavGrid, build_navgrid
+from .pose import Pose
 from .raster import RasterScene
+from .tasks import CRATE_SIZE
 
 
 def _import_pybullet_quietly():
@@ -55,7 +55,6 @@ AGENT_LIFT = 0.08  # the collision cylinder floats this far above the floor: bum
 CAMERA_HEIGHT = 0.8
 VERTICAL_FOV = 75.0  # degrees; square images, so the horizontal FOV is the same
 NEAR, FAR = 0.05, 30.0
-CRATE_SIZE = 0.5
 SCAN_RANGE = 1.5  # m (paper)
 SCAN_SAMPLES = 16  # the scanner reads a 16 x 16 grid of depth pixels from its strip of the image
 RAY_BATCH = 16_000  # pybullet takes at most 16 x 1024 rays a batch
@@ -63,26 +62,6 @@ MIN_RESOLUTION, MAX_RESOLUTION = 16, 512
 # "raster": MidBench's rasteriser (the benchmark's pixels); "tiny": pybullet's TinyRenderer.
 RENDERERS = ("raster", "tiny")
 TEXTURE_FILTER = "mipmap"  # the raster's texture filter (raster.FILTERS; benchmark 1.0 sampled the nearest texel)
-
-
-def data_path(*parts: str) -> Path:
-    return Path(str(resources.files("midbench.envs"))) / "data" / Path(*parts)
-
-
-@dataclass
-class Pose:
-    x: float
-    y: float
-    yaw: float
-
-    def forward(self, distance: float) -> Pose:
-        return Pose(self.x + distance * math.cos(self.yaw), self.y + distance * math.sin(self.yaw), self.yaw)
-
-    def turned(self, angle: float) -> Pose:
-        return Pose(self.x, self.y, math.remainder(self.yaw + angle, 2 * math.pi))
-
-    def as_array(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.yaw], np.float64)
 
 
 def check_renderer(renderer) -> str:

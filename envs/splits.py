@@ -15,9 +15,8 @@ import json
 from functools import lru_cache
 from pathlib import Path
 
-from .buildings import RL_SPLITS, BuildingSpec, sha256_file
-from .episodes import Episode
-from .simulator import data_path
+from .buildings import RL_SPLITS, BuildingSpec, data_path, sha256_file
+from .episode import Episode
 from .tasks import TASKS as TASK_TABLE
 
 SPLITS = RL_SPLITS

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+CRATE_SIZE = 0.5  # m: the side of MidNav's target, a wooden crate identical in every building
+
 
 @dataclass(frozen=True)
 class TaskSpec:

@@ -15,7 +15,8 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from .navgrid import CELL
-from .simulator import AGENT_RADIUS, CRATE_SIZE
+from .simulator import AGENT_RADIUS
+from .tasks import CRATE_SIZE
 
 HEIGHT = 256  # pixels of the whole frame
 AGENT, PATH, CRATE, GOAL, REVEALED = (220, 40, 40, 255), (40, 90, 230, 255), (150, 95, 40, 255), (20, 160, 60, 255), \

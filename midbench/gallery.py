@@ -22,16 +22,24 @@ from tqdm import tqdm
 from midbench.envs import splits
 from midbench.envs.episodes import sample_start
 from midbench.envs.meshes import scene_from_spec
-from midbench.envs.simulator import TEXTURE_FILTER, Pose, Simulator
+from midbench.envs.pose import Pose
+from midbench.envs.simulator import TEXTURE_FILTER, Simulator
 
 SIDEWAYS = 0.01  # m between the two renders of the shimmer measure
 
 
-def view_simulators(split: str, count: int, resolution: int, texture_filter: str = TEXTURE_FILTER):
+def view_simulators(split: str, count: int, resolution: int, texture_filter: str = TEXTURE_FILTER,
+                    buildings: list[str] | None = None):
     """(building, simulator, views) for each building of a split, ``count`` views spread evenly over
-    them (``splits.view_buildings``); each simulator has the MidNav crate added and is closed when
-    the caller moves on. Shared by the contact sheets and the feature bank's frames."""
+    them (``splits.view_buildings``, or the subset ``buildings`` of those); each simulator has the
+    MidNav crate added and is closed when the caller moves on. Shared by the contact sheets and the
+    feature bank's frames."""
     names = splits.view_buildings(split)
+    if buildings is not None:
+        outside = sorted(set(buildings) - set(names))
+        if outside:
+            raise ValueError(f"{', '.join(outside)} are not buildings of the {split} split")
+        names = [n for n in names if n in set(buildings)]
     per_building = np.diff(np.linspace(0, count, len(names) + 1).astype(int))
     for name, n in zip(names, per_building, strict=True):
         if n == 0:

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 from midbench.envs import splits
-from midbench.envs.buildings import BuildingSpec, sha256_file
+from midbench.envs.buildings import BuildingSpec, data_path, sha256_file
 from midbench.envs.episodes import NAV_DISTANCE, SUCCESS_DISTANCE, crate_distance
 from midbench.envs.meshes import scene_from_spec
-from midbench.envs.simulator import Simulator, data_path
+from midbench.envs.simulator import Simulator
 
 # Pinned here as well as in the package: changing the frozen data takes two deliberate edits.
 FROZEN_MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import SUCCESS_DISTANCE
-from midbench.envs.simulator import CRATE_SIZE, FORWARD_STEP, TURN_STEP
+from midbench.envs.simulator import FORWARD_STEP, TURN_STEP
+from midbench.envs.tasks import CRATE_SIZE
 
 
 def _free_line(env, length, clearance=0.45, seed=0):
