@@ -10,6 +10,11 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
+from .cli_options import option_group
+from .features.recipe import Recipe
+from .precision import PRECISIONS
+
+_RECIPE = Recipe()  # the defaults of `midbench features train`
 
 
 @click.group()
@@ -64,9 +69,8 @@ def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path, ren
 @click.option("--check", is_flag=True, help="Compare the result with the shipped data; exit 1 on any difference.")
 def make_splits(out: Path | None, check: bool):
     """Regenerate the frozen benchmark data (textures, buildings, episodes, manifest)."""
-    from .envs.buildings import sha256_file
+    from .envs.buildings import data_path, sha256_file
     from .envs.freeze import freeze
-    from .envs.simulator import data_path
 
     with tempfile.TemporaryDirectory() as scratch:
         target = out or Path(scratch) / "data"
@@ -110,47 +114,83 @@ def splits():
 
 @main.group()
 def features():
-    """The feature bank: train the encoders."""
+    """The feature bank: train the encoders, print their cards, measure their transfer matrix and
+    their readouts on unseen buildings, time them."""
 
 
 @features.command("train")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("bank"), show_default=True,
               help="Weights, cards, checkpoints and the frame cache go here.")
 @click.option("--features", "names", default="all", show_default=True, help="Comma-separated features, or all.")
-@click.option("--steps", type=click.IntRange(1), default=1500, show_default=True)
-@click.option("--train-frames", type=click.IntRange(1), default=6000, show_default=True)
-@click.option("--select-frames", type=click.IntRange(1), default=500, show_default=True,
-              help="Val-building frames (another seed) that choose the training step kept.")
-@click.option("--val-frames", type=click.IntRange(1), default=1000, show_default=True)
+@click.option("--steps", type=click.IntRange(1), default=_RECIPE.steps, show_default=True)
+@click.option("--learn-frames", type=click.IntRange(1), default=_RECIPE.learn_frames, show_default=True,
+              help="Frames of the vision split's learning buildings the encoders train on.")
+@click.option("--select-frames", type=click.IntRange(1), default=_RECIPE.select_frames, show_default=True,
+              help="Frames of the vision split's held-out buildings that choose the training step kept.")
+@click.option("--val-frames", type=click.IntRange(1), default=_RECIPE.val_frames, show_default=True,
+              help="Val-building frames the cards' scores come from.")
+@click.option("--controls", type=click.IntRange(1), default=_RECIPE.controls, show_default=True,
+              help="Random-projection seeds each feature is compared with.")
+@click.option("--precision", type=click.Choice(PRECISIONS), default=_RECIPE.precision, show_default=True,
+              help="Autocast of encoders and heads while training (weights stay float32).")
 @click.option("--seed", type=int, default=0, show_default=True)
-def features_train(out, names, steps, train_frames, select_frames, val_frames, seed):
-    """Train the bank's encoders on train-split renders (seeded, resumable: finished features are skipped)."""
+def features_train(out, names, steps, learn_frames, select_frames, val_frames, controls, precision, seed):
+    """Train the bank's encoders on vision-split renders (seeded, resumable: finished features are skipped)."""
     import torch
 
     from .features import FEATURES, check_feature
-    from .features.train import Recipe, train_bank
+    from .features.train import train_bank
 
     try:
         chosen = list(FEATURES) if names == "all" else [check_feature(n.strip()) for n in names.split(",")]
     except ValueError as error:
         raise click.BadParameter(str(error), param_hint="--features") from None
     torch.set_num_threads(max(1, torch.get_num_threads()))
-    recipe = Recipe(steps=steps, train_frames=train_frames, select_frames=select_frames, val_frames=val_frames,
-                    seed=seed)
+    recipe = Recipe(steps=steps, learn_frames=learn_frames, select_frames=select_frames, val_frames=val_frames,
+                    controls=controls, precision=precision, seed=seed)
     for card in train_bank(chosen, recipe, out):
         verdict = "beats" if card["beats_random_projection"] else "does NOT beat"
+        low, high = card["random_projection_val_range"]
         click.echo(f"{card['feature']:18s} val {card['score']} {card['val_error']:.4f}  random projection "
-                   f"{card['random_projection_val_error']:.4f}  {verdict} random projection")
+                   f"{low:.4f}-{high:.4f} ({controls} seeds)  {verdict} them")
+
+
+def _bank_and_controls(bank_dir, seed: int, controls: int):
+    """The bank of ``bank_dir`` (all features) and its random-projection control encoders."""
+    from .features import FEATURES
+    from .features.bank import FeatureBank
+    from .features.networks import random_projection
+    from .features.train import control_seeds
+
+    try:
+        bank = FeatureBank(list(FEATURES), bank_dir)
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
+    encoders = dict(zip(FEATURES, bank.encoders, strict=True))
+    return encoders, [random_projection(s) for s in control_seeds(Recipe(seed=seed, controls=controls))]
+
+
+_readout_options = option_group(
+    click.option("--frames", "frames_dir", type=click.Path(file_okay=False, path_type=Path),
+                 default=Path("bank") / "frames", show_default=True, help="Where rendered frames are cached."),
+    click.option("--readout-frames", type=click.IntRange(1), default=3000, show_default=True,
+                 help="Vision-split frames (learning buildings, another seed) the linear readouts train on."),
+    click.option("--controls", type=click.IntRange(1), default=_RECIPE.controls, show_default=True,
+                 help="Random-projection seeds (the bank's controls) the readouts are compared with."),
+    click.option("--readout-steps", type=click.IntRange(1), default=300, show_default=True,
+                 help="Adam steps of each linear readout (batches of 128)."),
+    click.option("--seed", type=int, default=0, show_default=True),
+)  # shared by `features transfer` and `features readouts`
 
 
 @features.command("transfer")
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("bank"),
-              show_default=True, help="The trained bank (weights and the frame cache of `features train`).")
+              show_default=True, help="The trained bank.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The TSV to write.")
-@click.option("--train-frames", type=click.IntRange(1), default=3000, show_default=True)
-@click.option("--val-frames", type=click.IntRange(1), default=1000, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
-def features_transfer(bank_dir, out, train_frames, val_frames, seed):
+@click.option("--val-frames", type=click.IntRange(1), default=2000, show_default=True,
+              help="Val-building frames the readouts are scored on.")
+@_readout_options
+def features_transfer(bank_dir, out, val_frames, frames_dir, readout_frames, controls, readout_steps, seed):
     """Measure the bank's transfer matrix: a linear readout from every frozen encoder to every
     feature's target, scored on val-building frames and normalised by random projection."""
     import sys
@@ -158,54 +198,112 @@ def features_transfer(bank_dir, out, train_frames, val_frames, seed):
     import numpy as np
 
     from .features import FEATURES
-    from .features.bank import FeatureBank
-    from .features.networks import random_projection
     from .features.train import load_or_render
     from .features.transfer import transfer_matrix, write_matrix
 
-    try:
-        bank = FeatureBank(list(FEATURES), bank_dir)
-    except ValueError as error:
-        raise click.UsageError(str(error)) from None
-    train = load_or_render("train", train_frames, seed, bank_dir / "frames")
-    val = load_or_render("val", val_frames, seed, bank_dir / "frames")
-    errors, random_errors = transfer_matrix(dict(zip(FEATURES, bank.encoders, strict=True)),
-                                            random_projection(seed + 7), train, val, seed)
+    encoders, control_encoders = _bank_and_controls(bank_dir, seed, controls)
+    train = load_or_render("learn", readout_frames, seed + 1, frames_dir)
+    val = load_or_render("val", val_frames, seed, frames_dir)
+    errors, control_errors = transfer_matrix(encoders, control_encoders, train, val, seed, readout_steps)
+    random_errors = control_errors.mean(0)
     write_matrix(out, list(FEATURES), errors, random_errors, "midbench " + " ".join(sys.argv[1:]))
-    diagonal = np.diag(random_errors[None, :] / errors)
+    quality = random_errors[None, :] / errors
+    diagonal = np.diag(quality)
+    own_best = sum(int(np.argmax(quality[:, j]) == j) for j in range(len(FEATURES)))
     click.echo(f"wrote {out}; own-target quality (random projection = 1): median {np.median(diagonal):.3f}, "
-               f"min {diagonal.min():.3f} ({FEATURES[int(np.argmin(diagonal))]})")
+               f"min {diagonal.min():.3f} ({FEATURES[int(np.argmin(diagonal))]}); "
+               f"{own_best} of {len(FEATURES)} encoders are the best linear source for their own target")
+
+
+@features.command("readouts")
+@click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="A bank directory (default: the bank shipped in the package).")
+@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True,
+              help="The buildings the readouts are scored on (never seen by the bank).")
+@click.option("--score-frames", type=click.IntRange(1), default=2000, show_default=True)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write the figures here.")
+@_readout_options
+def features_readouts(bank_dir, split, score_frames, json_path, frames_dir, readout_frames, controls, readout_steps,
+                      seed):
+    """Each feature's own target decoded by a linear readout from its frozen encoder on frames of
+    unseen buildings, next to the same readout from each random-projection control."""
+    from .features import FEATURES
+    from .features.bank import shipped_bank
+    from .features.labels import LABELS
+    from .features.train import SCORE_NAMES, beats_controls, load_or_render
+    from .features.transfer import own_target_readouts
+
+    encoders, control_encoders = _bank_and_controls(bank_dir or shipped_bank(), seed, controls)
+    train = load_or_render("learn", readout_frames, seed + 1, frames_dir)
+    scored = load_or_render(split, score_frames, seed, frames_dir)
+    readouts = own_target_readouts(encoders, control_encoders, train, scored, seed, readout_steps)
+    click.echo(f"linear readouts on {score_frames} frames of the {split} buildings "
+               f"(trained on {readout_frames} vision frames); random projection: {controls} seeds")
+    click.echo("| feature | score | error | random projection (range) | ratio | beats it |")
+    click.echo("|---|---|---|---|---|---|")
+    for name in FEATURES:
+        r = readouts[name]
+        r["ratio"] = sum(r["controls"]) / len(r["controls"]) / r["error"]
+        r["beats_random_projection"] = beats_controls(r["error"], r["controls"])
+        click.echo(f"| {name} | {SCORE_NAMES[LABELS[name].kind]} | {r['error']:.4f} | {min(r['controls']):.4f}-"
+                   f"{max(r['controls']):.4f} | {r['ratio']:.2f} | {'yes' if r['beats_random_projection'] else 'NO'} |")
+    beaten = sum(r["beats_random_projection"] for r in readouts.values())
+    click.echo(f"{beaten} of {len(FEATURES)} features beat every control by more than the controls' range; "
+               "ratio (controls' mean error / error): "
+               + ", ".join(f"{n} {readouts[n]['ratio']:.2f}" for n in ("depth_zbuffer", "depth_euclidean", "normal")))
+    if json_path:
+        json_path.write_text(json.dumps({"split": split, "score_frames": score_frames, "readout_frames": readout_frames,
+                                         "seed": seed, "features": readouts}, indent=1) + "\n")
 
 
 @features.command("cards")
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
               help="A bank directory (default: the bank shipped in the package).")
 def features_cards(bank_dir):
-    """The bank's cards as a Markdown table: each feature's val error next to random projection's."""
+    """The bank's cards as a Markdown table: each feature's val error next to its random-projection
+    controls', after the data and the architecture they record."""
     from .features import FEATURES
     from .features.bank import shipped_bank
 
     directory = bank_dir or shipped_bank()
-    click.echo("| feature | score | train error | val error | random projection (val) | kept step | beats it |")
+    cards = {n: json.loads((directory / f"{n}.json").read_text()) for n in FEATURES
+             if (directory / f"{n}.json").is_file()}
+    if cards:
+        first = next(iter(cards.values()))
+        for part, data in first.get("data", {}).items():
+            if isinstance(data, dict):
+                click.echo(f"{part}: {data['frames']:,} frames of {data['buildings']} {data['split']}-split buildings")
+        if "architecture" in first:
+            arch = first["architecture"]
+            click.echo(f"encoder: {arch['parameters']:,} parameters, receptive field {arch['receptive_field_px']} "
+                       f"pixels, {arch['input']} -> {arch['output']}")
+    click.echo("| feature | score | train error | val error | random projection (val: mean, range) | kept step "
+               "| beats it |")
     click.echo("|---|---|---|---|---|---|---|")
     for name in FEATURES:
-        path = directory / f"{name}.json"
-        if not path.is_file():
+        if name not in cards:
             click.echo(f"| {name} | (not trained) | | | | | |")
             continue
-        card = json.loads(path.read_text())
+        card = cards[name]
         verdict = "yes" if card["beats_random_projection"] else "NO"
         train = f"{card['train_error']:.4f}" if "train_error" in card else "-"
-        click.echo(f"| {name} | {card['score']} | {train} | {card['val_error']:.4f} | "
-                   f"{card['random_projection_val_error']:.4f} | {card.get('kept_step', '-')} | {verdict} |")
+        control = f"{card['random_projection_val_error']:.4f}"
+        if "random_projection_val_range" in card:
+            low, high = card["random_projection_val_range"]
+            control += f" ({low:.4f}-{high:.4f}, {len(card['random_projection'])} seeds)"
+        click.echo(f"| {name} | {card['score']} | {train} | {card['val_error']:.4f} | {control} | "
+                   f"{card.get('kept_step', '-')} | {verdict} |")
 
 
 @features.command("bench")
 @click.option("--batch", type=click.IntRange(1), default=512, show_default=True)
 @click.option("--repeats", type=click.IntRange(1), default=10, show_default=True)
-def features_bench(batch, repeats):
-    """Feature extraction speed: frames per second for one feature, batched (the encoder's cost does
-    not depend on its weights, so a freshly initialised one is timed)."""
+@click.option("--precisions", default="fp32,bf16", show_default=True,
+              help="Comma-separated precisions to time (bf16 where the CPU has bf16 matrix units).")
+def features_bench(batch, repeats, precisions):
+    """Feature extraction speed: frames per second for one feature, batched, in each precision (the
+    encoder's cost does not depend on its weights, so a freshly initialised one is timed)."""
     import statistics
     import time
 
@@ -213,20 +311,30 @@ def features_bench(batch, repeats):
     import torch
 
     from .features.bank import FeatureBank
-    from .features.networks import Encoder
+    from .features.networks import Encoder, parameter_count, receptive_field
+    from .precision import PRECISIONS
 
-    with tempfile.TemporaryDirectory() as scratch:
-        torch.save(Encoder().state_dict(), Path(scratch) / "normal.pt")
-        bank = FeatureBank(["normal"], scratch)
+    allowed = [p for p in PRECISIONS if p != "auto"]
+    chosen = [p.strip() for p in precisions.split(",") if p.strip()]
+    bad = [p for p in chosen if p not in allowed]
+    if bad or not chosen:
+        raise click.BadParameter(f"{bad or precisions!r} not allowed; allowed: {', '.join(allowed)}",
+                                 param_hint="--precisions")
+    encoder = Encoder()
+    click.echo(f"encoder: {parameter_count(encoder):,} parameters, receptive field {receptive_field(encoder)} "
+               f"pixels; batches of {batch} frames of 64 x 64 on {torch.get_num_threads()} threads")
     frames = np.random.default_rng(0).integers(0, 256, (batch, 64, 64, 3), dtype=np.uint8)
-    bank.encode(frames)
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+    for precision in chosen:
+        with tempfile.TemporaryDirectory() as scratch:
+            torch.save(encoder.state_dict(), Path(scratch) / "normal.pt")
+            bank = FeatureBank(["normal"], scratch, precision=precision)
         bank.encode(frames)
-        rates.append(batch / (time.perf_counter() - start))
-    click.echo(f"one feature, batches of {batch} frames of 64 x 64 on {torch.get_num_threads()} threads: "
-               f"median {statistics.median(rates):,.0f} frames/s over {repeats} repeats")
+        rates = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            bank.encode(frames)
+            rates.append(batch / (time.perf_counter() - start))
+        click.echo(f"{precision}: one feature, median {statistics.median(rates):,.0f} frames/s over {repeats} repeats")
 
 
 @main.command("select-features")

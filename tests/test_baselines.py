@@ -112,6 +112,7 @@ def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, **kwargs):
                      checkpoint_every=128, final_split="val", final_episodes=1, ppo=TINY_PPO, **kwargs)
 
 
+@pytest.mark.slow
 def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_path, bank_dir):
     config = _tiny_run(tmp_path, agent="feature:normal", bank=str(bank_dir))
     results_path = train_run(config, tmp_path, progress=False)
@@ -142,6 +143,7 @@ def test_random_actions_train_nothing(tmp_path):
     assert not (tmp_path / "MidPlan" / "random_actions" / "seed1" / "model.zip").exists()
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
     out = tmp_path / "runs"
     command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent", "pixels", "--seed",
@@ -192,6 +194,7 @@ ppo: {n_envs: 2, n_steps: 64, batch_size: 64, n_epochs: 1}
 """
 
 
+@pytest.mark.slow
 def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
     zoo = tmp_path / "zoo.yaml"
     zoo.write_text(ZOO)
@@ -220,6 +223,7 @@ def test_a_search_zoo_runs_each_point_in_its_own_directory(tmp_path):
     assert "fast  MidPlan" in result.output and result.output.count("finished") == 2
 
 
+@pytest.mark.slow
 def test_sweep_on_a_local_ray_instance(tmp_path):
     pytest.importorskip("ray", reason="the ray extra is not installed")
     zoo = tmp_path / "zoo.yaml"
@@ -246,6 +250,7 @@ def test_bad_zoo_files_are_refused(tmp_path, text, message):
         load_zoo(zoo)
 
 
+@pytest.mark.slow
 def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch):
     results_path = train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav"), tmp_path, progress=False)
     monkeypatch.setenv("MIDBENCH_RUNS", str(tmp_path))

@@ -3,7 +3,9 @@
 import json
 import shutil
 import subprocess
+import sys
 
+import pytest
 from click.testing import CliRunner
 from PIL import Image
 
@@ -52,14 +54,63 @@ def test_console_script_is_installed():
 
 def test_features_cards_table(tmp_path):
     card = {"feature": "normal", "target": "dense", "score": "L1", "val_error": 0.2, "random_projection_val_error": 0.3,
-            "beats_random_projection": True, "train_error": 0.1, "kept_step": 900}
+            "random_projection_val_range": [0.29, 0.31], "random_projection": [{}, {}, {}],
+            "beats_random_projection": True, "train_error": 0.1, "kept_step": 900,
+            "data": {"learn": {"split": "vision", "frames": 40000, "buildings": 112}},
+            "architecture": {"parameters": 64760, "receptive_field_px": 122, "input": "RGB 64 x 64",
+                             "output": "8 x 16 x 16"}}
     (tmp_path / "normal.json").write_text(json.dumps(card))
     result = CliRunner().invoke(main, ["features", "cards", "--bank", str(tmp_path)])
     assert result.exit_code == 0
-    assert "| normal | L1 | 0.1000 | 0.2000 | 0.3000 | 900 | yes |" in result.output
+    assert "learn: 40,000 frames of 112 vision-split buildings" in result.output
+    assert "encoder: 64,760 parameters, receptive field 122 pixels" in result.output
+    assert "| normal | L1 | 0.1000 | 0.2000 | 0.3000 (0.2900-0.3100, 3 seeds) | 900 | yes |" in result.output
     assert "| depth_zbuffer | (not trained) |" in result.output
 
 
 def test_features_train_refuses_unknown_features(tmp_path):
     result = CliRunner().invoke(main, ["features", "train", "--out", str(tmp_path), "--features", "normal,xray"])
     assert result.exit_code == 2 and "feature 'xray' is not in the bank" in result.output
+
+
+def test_commands_do_not_print_pybullet_banner(tmp_path):
+    exe = shutil.which("midbench")
+    done = subprocess.run([exe, "leaderboard", "add-user", "--db", str(tmp_path / "b.sqlite"), "bob"],
+                          capture_output=True, text=True, check=True)
+    assert "user bob: token" in done.stdout
+    assert "pybullet build time" not in done.stdout + done.stderr
+
+
+def test_submit_names_a_missing_scheme(tmp_path):
+    results = tmp_path / "r.json"
+    results.write_text("{}")
+    result = CliRunner().invoke(main, ["submit", str(results), "--server", "127.0.0.1:8000", "--token", "t"])
+    assert result.exit_code == 2 and "has no scheme" in result.output and "http://127.0.0.1:8000" in result.output
+
+
+def test_the_results_layer_and_the_leaderboard_import_without_the_simulator():
+    code = ("import sys, midbench.results, midbench.compare, midbench.leaderboard.server; "
+            "print(sorted(m for m in ('pybullet', 'trimesh', 'numba', 'torch') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+@pytest.mark.slow
+def test_features_readouts_on_test_buildings_end_to_end(tmp_path):
+    import torch
+
+    from midbench.features import FEATURES
+    from midbench.features.networks import Encoder
+
+    for k, name in enumerate(FEATURES):
+        torch.manual_seed(k)
+        torch.save(Encoder().state_dict(), tmp_path / f"{name}.pt")
+    out = tmp_path / "readouts.json"
+    result = CliRunner().invoke(main, ["features", "readouts", "--bank", str(tmp_path), "--frames", str(tmp_path / "f"),
+                                       "--readout-frames", "12", "--score-frames", "6", "--controls", "2",
+                                       "--readout-steps", "2", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "linear readouts on 6 frames of the test buildings" in result.output and "| normal | L1 |" in result.output
+    figures = json.loads(out.read_text())["features"]
+    assert set(figures) == set(FEATURES) and all(len(f["controls"]) == 2 for f in figures.values())
+    assert (tmp_path / "f" / "frames_test_6_0.npz").is_file() and (tmp_path / "f" / "frames_learn_12_1.npz").is_file()

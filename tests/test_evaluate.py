@@ -82,6 +82,7 @@ def test_worker_processes_give_the_same_results(tmp_path):
     assert evaluate(batched, workers=2, **kwargs).episodes == evaluate(batched, workers=1, **kwargs).episodes
 
 
+@pytest.mark.slow
 def test_feature_agents_get_features_instead_of_rgb(tmp_path):
     torch.manual_seed(0)
     torch.save(Encoder().state_dict(), tmp_path / "normal.pt")

@@ -80,10 +80,16 @@ def test_encoder_shape_and_random_projection_is_frozen_and_seeded():
 
 def test_tiny_training_run_writes_a_card_and_resumes(frames, tmp_path):
     data = BankFrames(frames.subset(np.arange(16)), frames.subset(np.arange(16, 20)), frames.subset(np.arange(20, 24)))
-    recipe = Recipe(steps=6, batch=4, eval_every=2, checkpoint_every=3, train_frames=16, val_frames=4)
+    recipe = Recipe(steps=6, batch=4, eval_every=2, checkpoint_every=3, learn_frames=16, val_frames=4, controls=2)
     card = train_feature("normal", data, recipe, tmp_path)
     assert card["feature"] == "normal" and card["loss"] == "L1"
     assert np.isfinite(card["val_error"]) and np.isfinite(card["random_projection_val_error"])
+    assert [c["seed"] for c in card["random_projection"]] == [500, 501]
+    low, high = card["random_projection_val_range"]
+    assert low <= card["random_projection_val_error"] <= high
+    assert card["beats_random_projection"] == (card["val_error"] < low - (high - low))
+    assert card["architecture"]["parameters"] == sum(p.numel() for p in Encoder().parameters())
+    assert card["data"]["learn"]["frames"] == 16 and card["recipe"]["precision"] in ("fp32", "bf16")
     assert card["kept_step"] in (2, 4, 6) and np.isfinite(card["train_error"])
     assert (tmp_path / "normal.pt").is_file() and not (tmp_path / "normal.ckpt").exists()
     weights = torch.load(tmp_path / "normal.pt")
@@ -95,7 +101,7 @@ def test_tiny_training_run_writes_a_card_and_resumes(frames, tmp_path):
 
 def test_training_is_seeded(frames, tmp_path):
     data = BankFrames(frames.subset(np.arange(16)), frames.subset(np.arange(16, 20)), frames.subset(np.arange(20, 24)))
-    recipe = Recipe(steps=4, batch=4, eval_every=2, train_frames=16, val_frames=4)
+    recipe = Recipe(steps=4, batch=4, eval_every=2, learn_frames=16, val_frames=4, controls=1)
     a = train_feature("vanishing_point", data, recipe, tmp_path / "a")
     b = train_feature("vanishing_point", data, recipe, tmp_path / "b")
     assert a["val_error"] == b["val_error"] and a["random_projection_val_error"] == b["random_projection_val_error"]
@@ -103,6 +109,7 @@ def test_training_is_seeded(frames, tmp_path):
     assert head(torch.zeros(1, *FEATURE_SHAPE)).shape == (1, 2)
 
 
+@pytest.mark.slow
 def test_transfer_matrix_on_a_tiny_bank(frames, tmp_path):
     from midbench.features.affinity import from_file
     from midbench.features.transfer import transfer_matrix, write_matrix
@@ -110,14 +117,64 @@ def test_transfer_matrix_on_a_tiny_bank(frames, tmp_path):
     torch.manual_seed(0)
     encoders = {name: random_projection(k) for k, name in enumerate(FEATURES)}
     train, val = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
-    errors, random_errors = transfer_matrix(encoders, random_projection(99), train, val, steps=2, progress=False)
-    assert errors.shape == (20, 20) and random_errors.shape == (20,)
+    errors, control_errors = transfer_matrix(encoders, [random_projection(98), random_projection(99)], train, val,
+                                             steps=2, progress=False)
+    assert errors.shape == (20, 20) and control_errors.shape == (2, 20)
+    random_errors = control_errors.mean(0)
     assert np.isfinite(errors).all() and (errors >= 0).all()
     path = tmp_path / "transfer.tsv"
     write_matrix(path, list(FEATURES), errors, random_errors, "test")
     affinity = from_file(path)
     assert affinity.sources == list(FEATURES) and affinity.values.shape == (20, 20)
     assert np.allclose(affinity.values, random_errors[None, :] / np.maximum(errors, 1e-12), rtol=1e-5)
+
+
+def test_own_target_readouts_match_the_transfer_matrix(frames):
+    from midbench.features.transfer import own_target_readouts, transfer_matrix
+
+    names = ["depth_zbuffer", "jigsaw"]
+    encoders = {name: random_projection(k) for k, name in enumerate(names)}
+    controls = [random_projection(98), random_projection(99)]
+    train, scored = frames.subset(np.arange(16)), frames.subset(np.arange(16, 24))
+    readouts = own_target_readouts(encoders, controls, train, scored, steps=3, progress=False)
+    errors, control_errors = transfer_matrix(encoders, controls, train, scored, steps=3, progress=False)
+    for i, name in enumerate(names):  # the same readout, whichever pairs are asked for
+        j = FEATURES.index(name)
+        assert readouts[name]["error"] == pytest.approx(errors[i, j], rel=1e-5)
+        assert readouts[name]["controls"] == pytest.approx(list(control_errors[:, j]), rel=1e-5)
+
+
+def test_beating_the_controls_means_outside_their_spread():
+    from midbench.features.train import beats_controls
+
+    assert beats_controls(0.5, [1.0, 1.1, 1.2])
+    assert not beats_controls(0.85, [1.0, 1.1, 1.2])  # below all, but by less than their range
+    assert not beats_controls(1.05, [1.0, 1.1, 1.2])
+
+
+def test_the_bank_learns_from_vision_buildings_and_selects_on_others():
+    from midbench.envs import splits
+
+    from midbench.features.train import BANK_DATA, SELECTION_BUILDINGS_PER_FAMILY, vision_buildings
+
+    learn, select = vision_buildings("learn"), vision_buildings("select")
+    assert not set(learn) & set(select) and sorted(learn + select) == sorted(splits.vision_buildings())
+    assert len(select) == 2 * SELECTION_BUILDINGS_PER_FAMILY
+    assert {BANK_DATA[part][0] for part in ("learn", "select")} == {"vision"}
+    assert BANK_DATA["val"][0] == "val" and BANK_DATA["test"][0] == "test"
+
+
+def test_the_encoder_sees_the_whole_frame():
+    from midbench.features.networks import receptive_field
+
+    encoder = Encoder()
+    assert receptive_field(encoder) >= 64
+    # measured: the gradient of one output unit reaches every input pixel it claims to
+    x = torch.zeros(1, 3, 64, 64, requires_grad=True)
+    torch.manual_seed(0)
+    encoder.net[-2](encoder.net[:-2](x / 127.5 - 1.0))[0, 0, 0, 0].backward()
+    reached = (x.grad[0].abs().sum(0) > 0).nonzero()
+    assert reached.max().item() >= 60  # a corner unit sees across the frame
 
 
 def test_balanced_errors_do_not_reward_guessing_the_common_class():

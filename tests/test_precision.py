@@ -19,18 +19,16 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
 from midbench import precision as numerics
-from midbench.features.bank import FeatureBank, encode_frames
-from midbench.features.networks import Encoder
+from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
 
 SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
 
 
 @pytest.fixture(scope="module")
-def bank_dir(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("bank")
-    torch.manual_seed(0)
-    torch.save(Encoder().state_dict(), directory / "depth_zbuffer.pt")
-    return directory
+def bank_dir():
+    """The shipped bank: bf16 is judged on the trained encoders runs use (a randomly initialised
+    residual encoder's features are less regular, and round differently)."""
+    return shipped_bank()
 
 
 def _model(task: str, agent: str, precision: str, bank_dir, seed: int = 0):

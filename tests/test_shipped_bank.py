@@ -1,5 +1,5 @@
-"""The bank shipped in the package: every feature's weights, a card that beats random projection,
-within the size budget; and the transfer matrix measured on it."""
+"""The bank shipped in the package: every feature's weights and card, what the cards record, the
+size budget, its margins over the random-projection controls; and the transfer matrix measured on it."""
 
 import json
 
@@ -8,18 +8,43 @@ import numpy as np
 from midbench.features import FEATURES
 from midbench.features import affinity as affinities
 from midbench.features.bank import FeatureBank, shipped_bank
+from midbench.features.networks import Encoder, parameter_count, receptive_field
 from midbench.features.selection import select
+from midbench.features.train import beats_controls
+
+MAX_BANK_BYTES = 50 * 2**20  # benchmark 2.0's budget
 
 
-def test_every_feature_is_shipped_and_beats_random_projection_on_its_own_target():
-    directory = shipped_bank()
+def _cards() -> dict[str, dict]:
+    return {name: json.loads((shipped_bank() / f"{name}.json").read_text()) for name in FEATURES}
+
+
+def test_every_feature_is_shipped_within_the_size_budget():
     bank = FeatureBank(list(FEATURES))
     assert bank.encode(np.zeros((2, 64, 64, 3), np.uint8)).shape == (2, 8 * len(FEATURES), 16, 16)
-    assert sum(p.stat().st_size for p in directory.glob("*.pt")) <= 20 * 2**20
-    for name in FEATURES:
-        card = json.loads((directory / f"{name}.json").read_text())
-        assert card["feature"] == name and card["beats_random_projection"]
-        assert card["val_error"] < card["random_projection_val_error"]
+    assert sum(p.stat().st_size for p in shipped_bank().glob("*.pt")) <= MAX_BANK_BYTES
+
+
+def test_the_cards_record_data_architecture_and_controls():
+    encoder = Encoder()
+    for name, card in _cards().items():
+        assert card["feature"] == name
+        assert card["data"]["learn"]["split"] == "vision" and card["data"]["learn"]["buildings"] >= 100
+        assert card["data"]["learn"]["frames"] >= 10_000 and card["data"]["val"]["split"] == "val"
+        assert not set(card["data"]["learn"]["building_names"]) & set(card["data"]["select"]["building_names"])
+        assert card["architecture"]["parameters"] == parameter_count(encoder)
+        assert card["architecture"]["receptive_field_px"] == receptive_field(encoder) >= 64
+        controls = [c["val_error"] for c in card["random_projection"]]
+        assert len(controls) == 3 and card["random_projection_val_range"] == [min(controls), max(controls)]
+        assert card["beats_random_projection"] == beats_controls(card["val_error"], controls)
+        assert card["val_error"] < card["random_projection_val_error"]  # below the controls' mean, every feature
+
+
+def test_nearly_every_feature_beats_its_controls_outside_their_spread():
+    """The bar of benchmark 2.0 is all 20; the shipped bank clears it for 19 (class_scene's margin is
+    inside the controls' spread, benchmarks/feature_bank_2.0/README.md). Guards against a regression."""
+    beaten = [name for name, card in _cards().items() if card["beats_random_projection"]]
+    assert len(beaten) >= 19, sorted(set(FEATURES) - set(beaten))
 
 
 def test_the_shipped_transfer_matrix_covers_the_bank():

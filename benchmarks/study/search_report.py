@@ -46,6 +46,10 @@ def run_summary(run_dir: Path) -> dict:
     return summary
 
 
+def _changes(point: dict) -> str:
+    return ", ".join(f"{k} {v:g}" for k, v in point.items()) or "none (the paper's values)"
+
+
 def _fmt(value, digits=3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
@@ -69,7 +73,7 @@ def main() -> None:
         for point in points:
             run_dir = args.runs / point / task / "scratch" / f"seed{zoo['seeds'][0]}"
             if not (run_dir / "results_val.json").is_file():
-                lines.append(f"| {point} | {zoo['search'][point] or 'paper'} | (not finished) | | | | | | |")
+                lines.append(f"| {point} | {_changes(zoo['search'][point])} | (not finished) | | | | | | |")
                 continue
             r = results[point] = run_summary(run_dir)
             spent += r["wall_seconds"]
@@ -78,14 +82,18 @@ def main() -> None:
             copy.mkdir(parents=True, exist_ok=True)
             for name in SMALL_OUTPUTS:
                 shutil.copy2(run_dir / name, copy / name)
-            lines.append(f"| {point} | {zoo['search'][point] or 'paper'} | {r['val_return']:.3f} "
+            lines.append(f"| {point} | {_changes(zoo['search'][point])} | {r['val_return']:.3f} "
                          f"({r['val_return_se']:.3f}) | {_fmt(r['success'])} | {_fmt(r['spl'])} | "
                          f"{_fmt(r['coverage_m2'], 1)} | {_fmt(r['train_return_last'])} | "
                          f"{r['test_return_last']:.3f} | {r['frames_per_second']:.0f} |")
         if results:
             best = max(results, key=lambda p: results[p]["val_return"])
-            chosen[task] = best
-            lines += ["", f"Chosen for {task}: **{best}** ({zoo['search'][best] or 'the paper values'}).", ""]
+            complete = len(results) == len(points)
+            if complete:
+                chosen[task] = best
+            verdict = ("Chosen" if complete else
+                       f"Best so far ({len(results)} of {len(points)} points finished; no choice yet)")
+            lines += ["", f"{verdict} for {task}: **{best}** ({_changes(zoo['search'][best])}).", ""]
             picture = learning_curves(run_dirs, args.out / f"search_{task}_curves.png",
                                       label=lambda config: config["variant"])
             lines += [f"![{task} curves]({picture.name})", ""]

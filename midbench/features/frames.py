@@ -3,8 +3,8 @@
 ``render_frames(split, count, seed)`` walks the split's buildings (``splits.view_buildings``:
 MidNav's and MidExplore's, which are disjoint from each other within a split, or the vision
 split's), draws poses uniform over the floor the agent fits on, and renders each at 64 x 64 with
-its label images. Train frames come only from train
-buildings and scores only from val buildings, so no encoder ever sees a test building.
+its label images. The bank learns from vision-split frames only (:mod:`.train`); val and test
+frames score it.
 """
 
 from __future__ import annotations
@@ -65,12 +65,14 @@ def _room_layout(sim: Simulator, pose) -> tuple[int, np.ndarray]:
     return ROOM_TYPES.index(sim.scene.rooms[room].type), layout.astype(np.float32)
 
 
-def render_frames(split: str, count: int, seed: int, progress: bool = True) -> Frames:
-    """``count`` labelled frames from the buildings of ``split``, spread evenly over them."""
+def render_frames(split: str, count: int, seed: int, progress: bool = True,
+                  buildings: list[str] | None = None) -> Frames:
+    """``count`` labelled frames from the buildings of ``split`` (or its subset ``buildings``),
+    spread evenly over them."""
     rng = np.random.default_rng([seed, len(split)])
     columns = {f: [] for f in Frames.__dataclass_fields__}
     bar = tqdm(total=count, desc=f"render {split} frames", disable=not progress, unit="frame")
-    for name, sim, n in view_simulators(split, count, FRAME_SIZE):
+    for name, sim, n in view_simulators(split, count, FRAME_SIZE, buildings=buildings):
         for _ in range(n):
             pose = sample_start(rng, sim)
             if rng.random() < CRATE_CHANCE:

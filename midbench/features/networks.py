@@ -14,13 +14,34 @@ FEATURE_SHAPE = (8, 16, 16)
 INPUT_SIZE = 64
 
 
+class Residual(nn.Module):
+    """x + conv(relu(conv(x))): two 3 x 3 convolutions with one dilation, no normalisation inside
+    (GroupNorm inside the blocks costs 6x the whole encoder's time in bf16 on the CPU)."""
+
+    def __init__(self, channels: int, dilation: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation), nn.ReLU(),
+            nn.Conv2d(channels, channels, 3, padding=dilation, dilation=dilation),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(x + self.body(x))
+
+
+DILATIONS = (1, 2, 4)  # the residual blocks at 16 x 16: receptive field 122 pixels, the whole frame
+
+
 class Encoder(nn.Module):
+    """Two strided convolutions to 32 x 16 x 16, three dilated residual blocks, a 1 x 1
+    convolution to the 8 feature maps and a parameter-free normalisation (65k parameters)."""
+
     def __init__(self):
         super().__init__()
         self.net = nn.Sequential(
             nn.Conv2d(3, 16, 4, stride=2, padding=1), nn.ReLU(),  # 32 x 32
             nn.Conv2d(16, 32, 4, stride=2, padding=1), nn.ReLU(),  # 16 x 16
-            nn.Conv2d(32, 32, 3, padding=1), nn.ReLU(),
+            *(Residual(32, d) for d in DILATIONS),
             nn.Conv2d(32, FEATURE_SHAPE[0], 1),
             nn.GroupNorm(1, FEATURE_SHAPE[0], affine=False),
         )
@@ -28,6 +49,21 @@ class Encoder(nn.Module):
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         """uint8 or [0, 255] float frames (n, 3, 64, 64) -> features (n, 8, 16, 16)."""
         return self.net(rgb.float() / 127.5 - 1.0)
+
+
+def parameter_count(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+def receptive_field(encoder: Encoder) -> int:
+    """The side in input pixels of what one output unit sees, from the convolutions' kernels,
+    strides and dilations (every layer of the encoder is one of those or pointwise)."""
+    size, jump = 1, 1
+    for layer in encoder.modules():
+        if isinstance(layer, nn.Conv2d):
+            size += (layer.kernel_size[0] - 1) * layer.dilation[0] * jump
+            jump *= layer.stride[0]
+    return size
 
 
 def readout(kind: str, channels: int) -> nn.Module:
