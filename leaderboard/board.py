@@ -21,7 +21,7 @@ from midbench import compare
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 2  # of the board data; a store recomputes boards of another format when it opens
+FORMAT = 3  # of the board data; a store recomputes boards of another format when it opens
 METRICS = ("success", "spl", "coverage_m2")
 
 
@@ -97,7 +97,7 @@ def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
            "mean_return": float(np.mean(returns)), "seed_mean_returns": list(seed_means.values()),
            **{m: _mean(episodes, m) for m in METRICS},
            "rr_blind": None, "rr_low": None, "rr_high": None, "p_value": None, "q_value": None,
-           "significant": False, "note": ""}
+           "significant": False, "note": "", "curves": bool(stored.get("has_curves"))}
     if compared is not None:
         row.update(rr_blind=compared.rr_blind, rr_low=compared.rr_low, rr_high=compared.rr_high, note=compared.note)
         if tested:

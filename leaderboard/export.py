@@ -7,6 +7,7 @@ from pathlib import Path
 
 from midbench.envs import splits
 
+from .curves import curves_png
 from .pages import board_chart, board_page, has_chart, index_page, submission_page
 from .store import Store
 
@@ -35,4 +36,7 @@ def export_site(store: Store, directory: str | Path) -> list[Path]:
         submission = store.submission(submission_id)
         write(f"submissions/{submission_id}.html", submission_page(submission))
         write(f"api/submissions/{submission_id}.json", json.dumps(submission, indent=1))
+        rows = store.curves(submission_id)
+        if rows is not None:
+            write(f"submissions/{submission_id}-curves.png", curves_png(rows, f"submission {submission_id}"))
     return written

@@ -59,7 +59,7 @@ alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
 <table id="board" class="sortable"><thead><tr><th>rank</th><th class="l">agent</th><th class="l">submitter</th>
 <th>RR_blind</th><th>95% interval</th>{% if explore %}<th>coverage m²</th>{% else %}<th>success</th><th>SPL</th>
 {% endif %}<th>mean return</th><th>p vs scratch</th><th>q</th><th>significant</th><th>seeds</th><th>episodes</th>
-<th class="l">submitted (UTC)</th><th class="l">note</th></tr></thead><tbody>
+<th class="l">submitted (UTC)</th><th class="l">curves</th><th class="l">note</th></tr></thead><tbody>
 {% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
 <td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td>
@@ -70,6 +70,7 @@ alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
 {{ cell(e.mean_return) }}{{ cell(e.p_value) }}{{ cell(e.q_value) }}
 <td>{{ "yes" if e.significant else ("control" if e.key == board.control else "") }}</td>
 <td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td><td class="l date">{{ e.created }}</td>
+<td class="l">{% if e.curves %}<a href="../submissions/{{ e.id }}.html#curves">curves</a>{% endif %}</td>
 <td class="l note">{{ e.note }}</td></tr>{% endfor %}
 </tbody></table>{% for n in board.notes %}<p class="note">{{ n }}</p>{% endfor %}
 <div class="how"><h2>How to read this</h2>
@@ -92,6 +93,8 @@ SUBMISSION = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
 </tbody></table><p>{% if reference %}A reference entry of the benchmark (baselines/reference).{% else %}
 Self-reported: the file's checksum catches edits, not forgers.{% endif %}</p>
+{% if curves %}<h2 id="curves">Learning curves (attached by the submitter)</h2>
+<p><img id="curves-chart" src="{{ id }}-curves.png" alt="train and test return against frames"></p>{% endif %}
 <h2>Mean return per seed</h2><table><thead><tr><th>seed</th><th>mean return</th></tr></thead>
 <tbody>{% for seed, value in per_seed %}<tr><td>{{ seed }}</td><td>{{ fmt(value) }}</td></tr>{% endfor %}
 </tbody></table>{% endblock %}"""
@@ -147,4 +150,5 @@ def submission_page(submission: dict) -> str:
     per_seed = sorted((int(s), v) for s, v in submission["mean_return_per_seed"].items())
     return _templates["submission"].render(title=f"Submission {submission['id']}: {submission['agent']}",
                                            style=STYLE, root="../", fields=fields, per_seed=per_seed,
-                                           reference=submission["user"] == REFERENCE_USER)
+                                           reference=submission["user"] == REFERENCE_USER,
+                                           curves=submission.get("has_curves", False), id=submission["id"])

@@ -1,7 +1,8 @@
 """The leaderboard web app (FastAPI): HTML pages and a JSON API over a :class:`~.store.Store`.
 
 - ``GET /``, ``/index.html``, ``/boards/<task>-<split>.html``, ``/submissions/<id>.html``: pages;
-  ``/boards/<task>-<split>.png``: the board's RR_blind chart.
+  ``/boards/<task>-<split>.png``: the board's RR_blind chart; ``/submissions/<id>-curves.png``: an
+  entry's attached learning curves.
 - ``GET /api/boards/<task>/<split>``, ``GET /api/submissions/<id>``: JSON.
 - ``POST /api/submissions`` with ``Authorization: Bearer <token>`` and a results file as the body:
   201 and the new id, or a 4xx with ``{"error": reason}`` (401 token, 409 duplicate, 413 too
@@ -17,6 +18,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Resp
 from midbench.envs import splits
 from starlette.concurrency import run_in_threadpool
 
+from .curves import curves_png
 from .pages import board_chart, board_page, has_chart, index_page, submission_page
 from .store import MAX_SUBMISSION_BYTES, Store, SubmissionError
 
@@ -74,6 +76,25 @@ def create_app(store: Store) -> FastAPI:
         if submission is None:
             return HTMLResponse("<!doctype html><title>not found</title><p>No such submission.</p>", status_code=404)
         return submission_page(submission)
+
+    @app.get("/submissions/{submission_id}-curves.png")
+    async def curves_png_route(submission_id: int):
+        rows = await run_in_threadpool(store.curves, submission_id)
+        if rows is None:
+            return _error(404, f"submission {submission_id} has no curves attached")
+        return Response(await run_in_threadpool(curves_png, rows, f"submission {submission_id}"),
+                        media_type="image/png")
+
+    @app.post("/api/submissions/{submission_id}/curves", status_code=201)
+    async def attach(submission_id: int, request: Request):
+        authorization = request.headers.get("authorization", "")
+        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
+        try:
+            body = await _read_capped(request)
+            await run_in_threadpool(store.attach_curves, token, submission_id, body)
+        except SubmissionError as error:
+            return _error(error.status, str(error))
+        return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
 
     @app.get("/api/boards/{task}/{split}")
     async def board_json(task: str, split: str):

@@ -43,8 +43,9 @@ from midbench.results import Results, ResultsError, parse
 
 from .board import FORMAT as BOARD_FORMAT
 from .board import REFERENCE_USER, compute_board
+from .curves import CurvesError, parse_curves
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the curves table (a version-1 store gains it when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
@@ -68,6 +69,9 @@ submissions = Table("submissions", metadata,
                     Column("created", DateTime, nullable=False),
                     Column("metrics", Text, nullable=False),  # {seed: {metric: [per-episode values]}}
                     Column("document", Text, nullable=False))
+curves = Table("curves", metadata,  # learning curves a submitter attached to their entry (self-reported)
+               Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
+               Column("data", Text, nullable=False))
 boards = Table("boards", metadata,
                Column("task", String(20), primary_key=True), Column("split", String(10), primary_key=True),
                Column("computed", DateTime, nullable=False), Column("data", Text, nullable=False))
@@ -147,7 +151,8 @@ class Store:
         with self._writing() as connection:
             metadata.create_all(connection)
             version = connection.execute(select(meta.c.value).where(meta.c.key == "schema_version")).scalar()
-            if version is None:
+            if version is None or int(version) < SCHEMA_VERSION:  # create_all added what was missing
+                connection.execute(meta.delete().where(meta.c.key == "schema_version"))
                 connection.execute(meta.insert().values(key="schema_version", value=str(SCHEMA_VERSION)))
             elif int(version) > SCHEMA_VERSION:
                 raise RuntimeError(f"this leaderboard store has schema version {version}; this MidBench reads up to "
@@ -186,6 +191,33 @@ class Store:
             changed = connection.execute(users.update().where(users.c.name == name).values(token_hash=token_hash))
             if changed.rowcount != 1:
                 raise ValueError(f"there is no user {name!r}")
+
+    def attach_curves(self, token: str | None, submission_id: int, text: bytes | str) -> None:
+        """Attach (or replace) the learning curves of one's own entry: a run directory's curves.csv."""
+        try:
+            rows = parse_curves(text)
+        except CurvesError as error:
+            raise SubmissionError(str(error), 422) from None
+        with self._writing() as connection:
+            user = self._user(connection, token)
+            owner = connection.execute(select(submissions.c.user_id, submissions.c.task, submissions.c.split)
+                                       .where(submissions.c.id == submission_id)).first() \
+                if 1 <= submission_id <= MAX_ID else None
+            if owner is None:
+                raise SubmissionError(f"there is no submission {submission_id}", 404)
+            if owner.user_id != user.id:
+                raise SubmissionError(f"submission {submission_id} is not yours: only its submitter attaches curves",
+                                      403)
+            connection.execute(curves.delete().where(curves.c.submission_id == submission_id))
+            connection.execute(curves.insert().values(submission_id=submission_id, data=json.dumps(rows)))
+            self._recompute(connection, owner.task, owner.split, _utc())
+
+    def curves(self, submission_id: int) -> list[dict] | None:
+        if not 1 <= submission_id <= MAX_ID:
+            return None
+        with self.engine.connect() as connection:
+            data = connection.execute(select(curves.c.data).where(curves.c.submission_id == submission_id)).scalar()
+        return json.loads(data) if data else None
 
     def _user(self, connection, token: str | None):
         if not token:
@@ -273,8 +305,10 @@ class Store:
     def _recompute(self, connection, task: str, split: str, now: datetime) -> None:
         rows = connection.execute(
             select(submissions.c.id, submissions.c.agent, submissions.c.seeds, submissions.c.created,
-                   submissions.c.metrics, users.c.name.label("user"))
+                   submissions.c.metrics, users.c.name.label("user"),
+                   (curves.c.submission_id.is_not(None)).label("has_curves"))
             .join(users, users.c.id == submissions.c.user_id)
+            .outerjoin(curves, curves.c.submission_id == submissions.c.id)
             .where(submissions.c.task == task, submissions.c.split == split,
                    submissions.c.benchmark_version == splits.benchmark_version())
             .order_by(submissions.c.id)).mappings().all()
@@ -312,6 +346,7 @@ class Store:
         record["episodes"] = sum(len(m["return"]) for m in metrics.values())
         record["mean_return_per_seed"] = {s: sum(m["return"]) / len(m["return"]) for s, m in metrics.items()}
         record["created"] = record["created"].isoformat(timespec="seconds")
+        record["has_curves"] = self.curves(submission_id) is not None
         return record
 
     def submission_ids(self) -> list[int]:

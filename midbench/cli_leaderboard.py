@@ -106,7 +106,9 @@ def export(directory, db):
 @click.option("--server", help="The leaderboard's URL, e.g. http://127.0.0.1:8000.")
 @click.option("--db", help="Submit to a local store instead (a SQLite file or SQLAlchemy URL).")
 @click.option("--token", required=True, help="Your token (`midbench leaderboard add-user`).")
-def submit(results, server, db, token):
+@click.option("--curves", "curves_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also attach these learning curves to the entry (a run directory's curves.csv).")
+def submit(results, server, db, token, curves_path):
     """Submit a results file to a leaderboard server (--server) or a local store (--db)."""
     from .results import ResultsError, load
 
@@ -120,14 +122,26 @@ def submit(results, server, db, token):
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
     body = results.read_bytes()
+    curves = None
+    if curves_path is not None:
+        from .leaderboard.curves import CurvesError, parse_curves
+
+        try:
+            curves = curves_path.read_bytes()
+            parse_curves(curves)  # checked before anything is sent
+        except (OSError, CurvesError) as error:
+            raise click.ClickException(f"{curves_path}: {error}") from None
     if db is not None:
         from .leaderboard.store import SubmissionError
 
         try:
-            submission_id = _store(db).submit(token, body)
+            store = _store(db)
+            submission_id = store.submit(token, body)
+            if curves is not None:
+                store.attach_curves(token, submission_id, curves)
         except SubmissionError as error:
             raise click.ClickException(str(error)) from None
-        click.echo(f"stored as submission {submission_id} in {db}")
+        click.echo(f"stored as submission {submission_id} in {db}{' with its curves' if curves else ''}")
         return
     import httpx
 
@@ -142,7 +156,15 @@ def submit(results, server, db, token):
         except ValueError:
             reason = response.text
         raise click.ClickException(f"refused ({response.status_code}): {reason}")
-    click.echo(f"stored as submission {response.json()['id']}: {server.rstrip('/')}{response.json()['url']}")
+    stored = response.json()
+    if curves is not None:
+        attached = httpx.post(f"{server.rstrip('/')}/api/submissions/{stored['id']}/curves", content=curves,
+                              timeout=120, headers={"Authorization": f"Bearer {token}", "Content-Type": "text/csv"})
+        if attached.status_code != 201:
+            raise click.ClickException(f"stored as submission {stored['id']}, but its curves were refused "
+                                       f"({attached.status_code}): {attached.json().get('error', attached.text)}")
+    click.echo(f"stored as submission {stored['id']}{' with its curves' if curves else ''}: "
+               f"{server.rstrip('/')}{stored['url']}")
 
 
 COMMANDS = (leaderboard, submit)

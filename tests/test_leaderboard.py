@@ -450,3 +450,36 @@ def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(tmp_path):
     assert missing.exit_code == 1 and "there is no user 'nobody'" in missing.output
     with pytest.raises(ValueError, match="ASCII letters"):
         store.add_user("\u0455cratch")
+
+
+CURVES = "frames,split,mean_return,episodes\n0,test,-9.5,8\n1024,train,-8.0,12\n1024,test,-7.5,8\n2048,train,-6.0,15\n"
+
+
+def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path):
+    store, token = store_and_token
+    curves = tmp_path / "curves.csv"
+    curves.write_text(CURVES)
+    path = save(made_up_results("MidNav", "with_curves", [0, 1, 2], -5, rng_seed=11), tmp_path / "r.json")
+    result = CliRunner().invoke(main, ["submit", str(path), "--server", server.url, "--token", token,
+                                       "--curves", str(curves)])
+    assert result.exit_code == 0 and "with its curves" in result.output, result.output
+    entry = next(e for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"]
+                 if e["agent"] == "with_curves")
+    assert entry["curves"]
+    png = httpx.get(server.url + f"/submissions/{entry['id']}-curves.png")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    page = httpx.get(server.url + f"/submissions/{entry['id']}.html").text
+    assert 'id="curves-chart"' in page and "attached by the submitter" in page
+    assert f'submissions/{entry["id"]}.html#curves' in httpx.get(server.url + "/boards/MidNav-val.html").text
+    attach = lambda body, who: httpx.post(server.url + f"/api/submissions/{entry['id']}/curves",  # noqa: E731
+                                          content=body, headers={"Authorization": f"Bearer {who}"})
+    bad = attach(b"frames,split\n1,train\n", token)
+    assert bad.status_code == 422 and "header" in bad.json()["error"]
+    back = attach(CURVES.replace("2048,train", "10,train").encode(), token)
+    assert back.status_code == 422 and "go back" in back.json()["error"]
+    other = store.add_user("mallory")
+    assert attach(CURVES.encode(), other).status_code == 403  # only the entry's submitter
+    assert httpx.post(server.url + "/api/submissions/999999/curves", content=CURVES,
+                      headers={"Authorization": f"Bearer {token}"}).status_code == 404
+    written = export_site(store, tmp_path / "site")
+    assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
