@@ -483,3 +483,16 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
                       headers={"Authorization": f"Bearer {token}"}).status_code == 404
     written = export_site(store, tmp_path / "site")
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
+
+
+def test_a_schema_1_store_gains_the_curves_table_when_opened(tmp_path):
+    db = tmp_path / "old.sqlite"
+    store = Store(str(db))
+    submission = store.submit(store.add_user("dave"), _body("MidPlan", "old_entry"))
+    with sqlite3.connect(db) as connection:  # what a MidBench of schema 1 left behind
+        connection.execute("DROP TABLE curves")
+        connection.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+    reopened = Store(str(db))
+    assert reopened.curves(submission) is None and reopened.submission(submission)["agent"] == "old_entry"
+    with sqlite3.connect(db) as connection:
+        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("2",)
