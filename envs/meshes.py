@@ -50,9 +50,6 @@ class Scene:
     rooms: list[Room] = field(default_factory=list)
     texture_images: dict[str, np.ndarray] = field(default_factory=dict)  # for textures not in the bank
 
-    def merged_mesh(self) -> trimesh.Trimesh:
-        return trimesh.util.concatenate([part.mesh for part in self.parts])
-
 
 # Box faces as (axis, sign); corners are listed counter-clockwise seen from outside.
 _FACE_CORNERS = {

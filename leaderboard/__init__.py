@@ -1,1 +1,3 @@
-"""Leaderboard (results store, server, static export). Not built yet: see the issue tracker."""
+"""The leaderboard: a results store (``store``), each board's ranking (``board``), its pages and
+charts (``pages``), attached learning curves (``curves``), the web app (``server``) and the static
+export (``export``)."""

@@ -7,9 +7,9 @@ An agent file defines, at module level:
 - ``SEEDS`` (optional): the seeds (checkpoints) ``make_agent`` has; ``--seeds`` picks among them.
   Default ``[0]``.
 - ``NAME`` (optional): the name on results and the leaderboard. Default: the file's stem.
-- ``FEATURES`` (optional): bank feature names; the harness then wraps each env with
-  :class:`~midbench.features.wrapper.FeatureObservation`, so observations carry ``features``
-  (8 channels per feature, 16 x 16) instead of ``rgb``.
+- ``FEATURES`` (optional): bank feature names; the harness then encodes every frame with the
+  frozen bank (batched, once per frame), so observations carry ``features`` (8 channels per
+  feature, 16 x 16) instead of ``rgb``.
 
 An agent object has:
 

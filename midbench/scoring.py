@@ -1,8 +1,7 @@
 """The statistics of the scoring harness: calibration, rank tests, FDR control, interval estimates.
 
-Each function states its source; the formulas are collected in ``shared/reference/statistics.md``
-of the project (paper; Benjamini & Hochberg 1995; Datta & Satten 2005; Agarwal et al. 2021,
-"Deep RL at the edge of the statistical precipice", rliable).
+Each function states its source: the paper; Benjamini & Hochberg 1995; Datta & Satten 2005;
+Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice" (rliable).
 
 Seeds are clusters: the episodes of one trained policy share that policy and are correlated, so
 the default test compares the per-seed means of the two agents with an exact permutation rank
