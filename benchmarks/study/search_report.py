@@ -64,9 +64,9 @@ def main() -> None:
     lines = [f"# Scratch hyperparameter search ({zoo['frames']:,} frames, seed {zoo['seeds'][0]}, scored on val)", "",
              "Made by `python3 benchmarks/study/search_report.py " + str(args.runs) + "` from the runs of "
              "`midbench sweep benchmarks/study/search.yaml`. One seed per point: the standard error is over val "
-             "episodes only, so differences within about two of them are not evidence. frames/s is training frames over "
-             "training seconds (compute.json) with whatever else shared the machine: a cost record, not a speed "
-             "benchmark.", ""]
+             "episodes only, so differences within about two of them are not evidence. frames/s is training "
+             "frames over training seconds (compute.json) with whatever else shared the machine: a cost record, "
+             "not a speed benchmark.", ""]
     chosen, spent = {}, 0.0
     for task in zoo["tasks"]:
         lines += [f"## {task}", "", "| point | PPO changes | val return (SE) | success | SPL | coverage m² | "
