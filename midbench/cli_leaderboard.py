@@ -54,16 +54,21 @@ def serve(db, host, port, daily_cap):
     uvicorn.run(app, host=host, port=port, log_level="info", access_log=True)
 
 
+def _user_command(name: str, db: str, action, done: str) -> None:
+    """Run a store action on user ``name`` and print ``done`` (with ``{token}`` when it returns one)."""
+    try:
+        token = action(_store(db), name)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"user {name}: " + done.format(token=token))
+
+
 @leaderboard.command("add-user")
 @click.argument("name")
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 def add_user(name, db):
     """Create a submitter and print their token (shown only now; stored hashed)."""
-    try:
-        token = _store(db).add_user(name)
-    except ValueError as error:
-        raise click.ClickException(str(error)) from None
-    click.echo(f"user {name}: token {token}")
+    _user_command(name, db, lambda store, n: store.add_user(n), "token {token}")
 
 
 @leaderboard.command("rotate-token")
@@ -71,11 +76,7 @@ def add_user(name, db):
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 def rotate_token(name, db):
     """Give a submitter a new token (printed now; the old one stops working)."""
-    try:
-        token = _store(db).rotate_token(name)
-    except ValueError as error:
-        raise click.ClickException(str(error)) from None
-    click.echo(f"user {name}: new token {token}")
+    _user_command(name, db, lambda store, n: store.rotate_token(n), "new token {token}")
 
 
 @leaderboard.command("revoke-user")
@@ -83,11 +84,7 @@ def rotate_token(name, db):
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 def revoke_user(name, db):
     """Stop a submitter's token from working (their entries stay on the boards)."""
-    try:
-        _store(db).revoke_user(name)
-    except ValueError as error:
-        raise click.ClickException(str(error)) from None
-    click.echo(f"user {name}: token revoked")
+    _user_command(name, db, lambda store, n: store.revoke_user(n), "token revoked")
 
 
 @leaderboard.command()

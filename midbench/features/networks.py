@@ -16,7 +16,7 @@ INPUT_SIZE = 64
 
 class Residual(nn.Module):
     """x + conv(relu(conv(x))): two 3 x 3 convolutions with one dilation, no normalisation inside
-    (GroupNorm inside the blocks costs 6x the whole encoder's time in bf16 on the CPU)."""
+    (GroupNorm inside the blocks is slow on the CPU in bf16)."""
 
     def __init__(self, channels: int, dilation: int):
         super().__init__()
