@@ -148,20 +148,24 @@ def submit(results, server, db, token, curves_path):
     except httpx.HTTPError as error:
         raise click.ClickException(f"cannot reach {server}: {error}") from None
     if response.status_code != 201:
-        try:
-            reason = response.json().get("error", response.text)
-        except ValueError:
-            reason = response.text
-        raise click.ClickException(f"refused ({response.status_code}): {reason}")
+        raise click.ClickException(f"refused ({response.status_code}): {_reason(response)}")
     stored = response.json()
     if curves is not None:
         attached = httpx.post(f"{server.rstrip('/')}/api/submissions/{stored['id']}/curves", content=curves,
                               timeout=120, headers={"Authorization": f"Bearer {token}", "Content-Type": "text/csv"})
         if attached.status_code != 201:
             raise click.ClickException(f"stored as submission {stored['id']}, but its curves were refused "
-                                       f"({attached.status_code}): {attached.json().get('error', attached.text)}")
+                                       f"({attached.status_code}): {_reason(attached)}")
     click.echo(f"stored as submission {stored['id']}{' with its curves' if curves else ''}: "
                f"{server.rstrip('/')}{stored['url']}")
+
+
+def _reason(response) -> str:
+    """The server's {"error": ...} of a refused request, or its raw text."""
+    try:
+        return response.json().get("error", response.text)
+    except ValueError:
+        return response.text
 
 
 COMMANDS = (leaderboard, submit)
