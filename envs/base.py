@@ -2,7 +2,8 @@
 
 A task subclasses :class:`MidBenchEnv` and fills in its episode sampler, its side observations,
 its reward and its ``info``. The simulator, the building and the frozen episodes are set up once
-per environment; ``reset`` only moves the agent (and the target), so resets are cheap.
+per environment (a split building's simulator is reused by the next environment of the same
+process: :mod:`.sim_pool`); ``reset`` only moves the agent (and the target), so resets are cheap.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import splits
+from . import sim_pool, splits
 from .episode import Episode
 from .episodes import SAMPLERS
 from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
@@ -49,11 +50,20 @@ class MidBenchEnv(gym.Env):
         self.split = splits.check_split(split)
         self.resolution = check_resolution(resolution)
         self.render_mode = render_mode
-        self.building, scene, self.episodes = self._load_building(building)
-        self.sim = Simulator(scene, self.resolution, renderer)
-        self._setup_simulator()
-        if self.episodes is None:
-            self._check_episodes_exist(building)
+        self.building, make_scene, self.episodes, pooled = self._load_building(building)
+        # Simulators of split buildings are reused within a process (envs/sim_pool.py says why).
+        self._pool_key = (self.task, self.building, self.resolution, renderer) if pooled else None
+        self.sim = sim_pool.take(self._pool_key) if self._pool_key else None
+        if self.sim is None:
+            self.sim = Simulator(make_scene(), self.resolution, renderer)
+        try:
+            self._setup_simulator()
+            if self.episodes is None:
+                self._check_episodes_exist(building)
+        except BaseException:
+            self.sim.close()
+            self.sim = None
+            raise
         self.action_space = spaces.Discrete(3)
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (self.resolution, self.resolution, 3), np.uint8),
@@ -66,17 +76,20 @@ class MidBenchEnv(gym.Env):
 
     # --- set-up --------------------------------------------------------------------------------
     def _load_building(self, building):
-        """(name, scene, frozen episodes or None) for a building name of the split or a mesh path."""
+        """(name, scene maker, frozen episodes or None, poolable) for a building of the split or a mesh path.
+
+        A split building's scene is made only when no pooled simulator has it; a mesh file is read
+        now (so that a bad one fails here) and its simulator is never pooled."""
         names = splits.buildings(self.task, self.split)
         if building is None:
             building = names[0]
         if isinstance(building, str) and building in names:
             episodes = None if self.split == "train" else splits.load_episodes(self.task, building)
-            return building, scene_from_spec(splits.load_spec(building)), episodes
+            return building, lambda: scene_from_spec(splits.load_spec(building)), episodes, True
         if isinstance(building, Path) or (isinstance(building, str) and (
                 Path(building).exists() or building.lower().endswith(MESH_SUFFIXES))):
             scene = scene_from_mesh(building)
-            return str(building), scene, None
+            return str(building), lambda: scene, None, False
         raise ValueError(
             f"building {building!r} is not in the {self.split} split of {self.task}; "
             f"allowed: {', '.join(names)}, or a path to a mesh file"
@@ -87,7 +100,6 @@ class MidBenchEnv(gym.Env):
         try:
             SAMPLERS[self.task](np.random.default_rng(0), self.sim, self.split, "check")
         except RuntimeError as error:
-            self.sim.close()
             raise ValueError(f"building {str(building)!r} has no room for {self.task} episodes "
                              f"({error}); it needs more floor the agent fits on") from None
 
@@ -193,7 +205,10 @@ class MidBenchEnv(gym.Env):
 
     def close(self):
         if getattr(self, "sim", None) is not None:
-            self.sim.close()
+            if self._pool_key:
+                sim_pool.give_back(self._pool_key, self.sim)
+            else:
+                self.sim.close()
             self.sim = None
 
     def render_labels(self) -> dict[str, np.ndarray]:

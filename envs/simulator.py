@@ -89,10 +89,19 @@ class Simulator:
         self._texture_dir = tempfile.TemporaryDirectory(prefix="midbench-textures-")
         self._textures: dict[str, int] = {}
         self.body_class: dict[int, int] = {}  # pybullet body id -> semantic class id
-        self.bodies = [self._load_part(part) for part in scene.parts]
         self.crate = None
         self.agent = -1  # created after the navigable floor is found, so floor rays cannot hit it
-        self.navgrid: NavGrid = build_navgrid(scene.parts, scene.floor_z, self.ray_hits, AGENT_RADIUS, AGENT_HEIGHT)
+        self._class_lut = None
+        try:
+            self._build_world()
+        except BaseException:
+            self.close()  # a failed construction must not keep its pybullet client
+            raise
+
+    def _build_world(self) -> None:
+        self.bodies = [self._load_part(part) for part in self.scene.parts]
+        self.navgrid: NavGrid = build_navgrid(self.scene.parts, self.scene.floor_z, self.ray_hits, AGENT_RADIUS,
+                                              AGENT_HEIGHT)
         self.agent = self._call(pybullet.createMultiBody, 0, self._call(
             pybullet.createCollisionShape, pybullet.GEOM_CYLINDER, radius=AGENT_RADIUS,
             height=AGENT_HEIGHT - AGENT_LIFT), -1)
@@ -100,7 +109,6 @@ class Simulator:
         self._call(pybullet.changeVisualShape, self.agent, -1, rgbaColor=[0, 0, 0, 0])
         self._projection = self._call(pybullet.computeProjectionMatrixFOV, VERTICAL_FOV, 1.0, NEAR, FAR)
         self._tan_half_fov = math.tan(math.radians(VERTICAL_FOV) / 2)
-        self._class_lut = None
 
     def _call(self, fn, *args, **kwargs):
         return fn(*args, physicsClientId=self.client, **kwargs)
@@ -146,13 +154,21 @@ class Simulator:
         return self._load_body(part.mesh, part.uvs, part.texture, part.color, part.class_id, part.vertex_light)
 
     def add_crate(self) -> None:
-        """The MidNav target: a wooden crate, identical in every building."""
+        """The MidNav target: a wooden crate, identical in every building (added once)."""
+        if self.crate is not None:
+            self.park_crate()
+            return
         v, f, n, uv = box_arrays(np.zeros(3), [CRATE_SIZE] * 3)
         mesh = trimesh.Trimesh(v, f, vertex_normals=n, process=False)
         crate_class = SEMANTIC_CLASSES.index("crate")
         self.crate = self._load_body(mesh, uv / CRATE_SIZE + 0.5, "crate", (1, 1, 1, 1), crate_class)
         self._class_lut = None
-        self.place_crate(-1000.0, -1000.0, 0.0)  # out of the way until an episode places it
+        self.park_crate()
+
+    def park_crate(self) -> None:
+        """Put the crate (if any) out of the way, where it waits until an episode places it."""
+        if self.crate is not None:
+            self.place_crate(-1000.0, -1000.0, 0.0)
 
     def place_crate(self, x: float, y: float, yaw: float) -> None:
         quaternion = pybullet.getQuaternionFromEuler([0, 0, yaw])

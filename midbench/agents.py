@@ -29,8 +29,11 @@ Examples: ``examples/random_agent.py``, ``examples/scripted_agent.py``, ``exampl
 from __future__ import annotations
 
 import importlib.util
+import signal
 import sys
+import threading
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -65,19 +68,48 @@ class AgentFile:
         return agent
 
     def call(self, function, what: str):
-        """Run ``function``; an exception becomes an AgentError naming the agent file's line."""
-        try:
-            return function()
-        except SystemExit as error:  # sys.exit() in agent code ends the evaluation with a reason, not silently
-            raise AgentError(f"{self.where(error)}: {what} called sys.exit({error.code!r}); an agent may not exit "
-                             "the evaluation") from error
-        except Exception as error:
-            raise AgentError(f"{self.where(error)}: {what} raised {type(error).__name__}: {error}") from error
+        """Run ``function``; an exception becomes an AgentError naming the agent file's line. So do
+        sys.exit() and a KeyboardInterrupt the agent raises itself; Ctrl-C still interrupts."""
+        with _noting_ctrl_c() as pressed:
+            try:
+                return function()
+            except SystemExit as error:  # sys.exit() in agent code ends the evaluation with a reason, not silently
+                raise AgentError(f"{self.where(error)}: {what} called sys.exit({error.code!r}); an agent may not "
+                                 "exit the evaluation") from error
+            except KeyboardInterrupt as error:
+                if pressed:
+                    raise
+                raise AgentError(f"{self.where(error)}: {what} raised KeyboardInterrupt (not a Ctrl-C); an agent "
+                                 "may not stop the evaluation") from error
+            except Exception as error:
+                raise AgentError(f"{self.where(error)}: {what} raised {type(error).__name__}: {error}") from error
 
     def where(self, error: BaseException) -> str:
         """``path:line`` of the deepest frame of ``error`` inside the agent file, or just the path."""
         lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == self.path]
         return f"{self.path}:{lines[-1]}" if lines else str(self.path)
+
+
+@contextmanager
+def _noting_ctrl_c():
+    """A list that gets an entry when SIGINT (Ctrl-C) arrives inside the block, which it still
+    interrupts: a KeyboardInterrupt with the list empty was raised by the code itself. Only the main
+    thread receives signals, and with SIGINT ignored (evaluate's workers) none arrives."""
+    pressed: list[int] = []
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if not callable(previous):
+        yield pressed
+        return
+
+    def note(signum, frame):
+        pressed.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, note)
+    try:
+        yield pressed
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def load_agent_file(path: str | Path) -> AgentFile:
@@ -91,10 +123,13 @@ def load_agent_file(path: str | Path) -> AgentFile:
     module = importlib.util.module_from_spec(spec)
     sys.path.insert(0, str(path.parent))  # the file may import its neighbours
     try:
-        spec.loader.exec_module(module)
+        with _noting_ctrl_c() as pressed:
+            spec.loader.exec_module(module)
     except SyntaxError as error:
         raise AgentError(f"{path}:{error.lineno}: syntax error: {error.msg}") from None
-    except (Exception, SystemExit) as error:
+    except (Exception, SystemExit, KeyboardInterrupt) as error:
+        if isinstance(error, KeyboardInterrupt) and pressed:
+            raise
         lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == path]
         where = f"{path}:{lines[-1]}" if lines else str(path)
         raise AgentError(f"{where}: importing the agent file raised {type(error).__name__}: {error}") from error

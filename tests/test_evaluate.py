@@ -111,6 +111,9 @@ def test_feature_agents_get_features_instead_of_rgb(tmp_path):
     ("import sys\nsys.exit(0)\n", r"bad\.py:2: importing the agent file raised SystemExit"),
     ("import sys\nclass A:\n    def act(self, o):\n        sys.exit(3)\nagent = A()\n",
      r"bad\.py:4: act\(observation\) in episode .* called sys.exit\(3\); an agent may not exit"),
+    ("raise KeyboardInterrupt\n", r"bad\.py:1: importing the agent file raised KeyboardInterrupt"),
+    ("class A:\n    def act(self, o):\n        raise KeyboardInterrupt\nagent = A()\n",
+     r"bad\.py:3: act\(observation\) in episode .* raised KeyboardInterrupt \(not a Ctrl-C\)"),
 ])
 def test_broken_agent_files_name_the_file_and_line(tmp_path, source, message):
     path = _write(tmp_path, "bad.py", source)
@@ -260,3 +263,38 @@ def test_workers_end_with_the_evaluation(how, tmp_path):
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
+
+
+def test_ctrl_c_inside_agent_code_still_interrupts(tmp_path):
+    """A KeyboardInterrupt the agent raises is its error; a real Ctrl-C while its act() runs is not."""
+    import signal
+    import time
+
+    path = _write(tmp_path, "slow.py", """\
+        import pathlib
+        import time
+
+        class Agent:
+            def act(self, observation):
+                pathlib.Path(__file__).with_suffix(".started").touch()
+                time.sleep(0.5)
+                return 0
+
+        agent = Agent()
+        """)
+    command = [shutil.which("midbench"), "evaluate", str(path), "--task", "MidNav", "--split", "val",
+               "--workers", "1", "--out", str(tmp_path / "r.json")]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not path.with_suffix(".started").exists():
+            time.sleep(0.1)
+        time.sleep(0.2)  # inside act's sleep
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode != 0
+    assert "Aborted" in output and "not a Ctrl-C" not in output, output
+    assert not (tmp_path / "r.json").exists()
