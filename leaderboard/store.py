@@ -115,14 +115,21 @@ def _sqlite_pragmas(engine: Engine) -> None:
 
 
 def database_url(db: str) -> str:
-    """A SQLAlchemy URL, or a file path taken as a SQLite file."""
+    """A SQLAlchemy URL, or a file path taken as a SQLite file. A bare ``postgresql://`` URL gets the
+    psycopg (3) driver, the one ``pip install "midbench[postgresql]"`` installs (and the tests use)."""
+    if db.startswith("postgresql://"):
+        return "postgresql+psycopg://" + db[len("postgresql://"):]
     return db if "://" in db else f"sqlite:///{Path(db).resolve()}"
 
 
 class Store:
     def __init__(self, db: str, reference_dir: str | Path | None = None):
         url = database_url(db)
-        self.engine = create_engine(url, connect_args={"timeout": 30} if url.startswith("sqlite") else {})
+        try:
+            self.engine = create_engine(url, connect_args={"timeout": 30} if url.startswith("sqlite") else {})
+        except ModuleNotFoundError as error:
+            raise ValueError(f"the database driver for {url.split('://')[0]} is not installed ({error.name}); "
+                             'for PostgreSQL: pip install "midbench[postgresql]"') from None
         if url.startswith("sqlite"):
             _sqlite_pragmas(self.engine)
         self._migrate()

@@ -1,5 +1,6 @@
-"""The leaderboard with real parts: a SQLite file, the server on loopback (uvicorn in its own
-process), Debian's chromium through selenium, concurrent and hostile submissions, a killed server."""
+"""The leaderboard with real parts: a SQLite file and a PostgreSQL server of its own (the tests of
+concurrency, caps, duplicates and a killed server run on both), the server on loopback (uvicorn in
+its own process), Debian's chromium through selenium, concurrent and hostile submissions."""
 
 import json
 import os
@@ -15,9 +16,11 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+import sqlalchemy
 from click.testing import CliRunner
 from midbench.leaderboard.export import export_site
-from midbench.leaderboard.store import Store, SubmissionError
+from midbench.leaderboard.store import Store, SubmissionError, database_url
+from postgres_cluster import Cluster, server_binaries
 from scoring_helpers import made_up_results
 
 from midbench.cli import main
@@ -34,7 +37,7 @@ def _free_port() -> int:
 
 
 class Server:
-    def __init__(self, db: Path, daily_cap: int = 5):
+    def __init__(self, db: str | Path, daily_cap: int = 5):
         self.db, self.port = db, _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
@@ -75,20 +78,52 @@ def _reference_dir(directory: Path, agents=(("scratch", -6.5), ("blind", -7.5)),
     return directory
 
 
+@pytest.fixture(scope="session")
+def postgresql():
+    binaries = server_binaries()
+    if binaries is None:
+        pytest.skip("PostgreSQL is not installed (Debian: apt-get install postgresql; .ci/run installs it)")
+    cluster = Cluster(binaries)
+    yield cluster
+    cluster.stop()
+
+
 @pytest.fixture
-def store_and_token(tmp_path):
-    store = Store(str(tmp_path / "board.sqlite"), _reference_dir(tmp_path / "reference"))
+def board_db(request, tmp_path) -> str:
+    """The board's database: a SQLite file, or (``BOTH_DATABASES``) a new PostgreSQL database."""
+    if getattr(request, "param", "sqlite") == "postgresql":
+        return request.getfixturevalue("postgresql").new_database()
+    return str(tmp_path / "board.sqlite")
+
+
+# The store's and the server's guarantees that hang on the database's locking run on both.
+BOTH_DATABASES = pytest.mark.parametrize("board_db", ["sqlite", "postgresql"], indirect=True)
+
+
+def _rows(db: str, sql: str) -> list[tuple]:
+    engine = sqlalchemy.create_engine(database_url(db))
+    try:
+        with engine.connect() as connection:
+            return [tuple(row) for row in connection.exec_driver_sql(sql)]
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture
+def store_and_token(board_db, tmp_path):
+    store = Store(board_db, _reference_dir(tmp_path / "reference"))
     return store, store.add_user("alice")
 
 
 @pytest.fixture
-def server(tmp_path, store_and_token):
-    running = Server(tmp_path / "board.sqlite", daily_cap=2)
+def server(board_db, store_and_token):
+    running = Server(board_db, daily_cap=2)
     yield running
     running.kill()
 
 
-def test_api_against_a_real_sqlite_file(server, store_and_token):
+@BOTH_DATABASES
+def test_api_against_a_real_database(server, store_and_token):
     _, token = store_and_token
     for agent, mean in (("scratch", -6), ("blind", -7), ("feature:normal", -2)):
         seeds = (0, 1, 2, 3, 4) if agent == "feature:normal" else (0, 1, 2)  # 5 vs 3 seeds: p can reach 1/56
@@ -111,6 +146,7 @@ def test_api_against_a_real_sqlite_file(server, store_and_token):
         assert httpx.get(server.url + f"/submissions/{huge}.html").status_code == 404
 
 
+@BOTH_DATABASES
 def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
     store, token = store_and_token
     body = _body("MidPlan", "scratch")
@@ -127,8 +163,7 @@ def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
     assert store.daily_cap == 2
     with pytest.raises(SubmissionError, match="daily cap"):
         store.submit(token, _body("MidNav", "agent_9", seeds=(0,), split="test", rng_seed=9))
-    with sqlite3.connect(server.db) as connection:
-        hashes = [row[0] for row in connection.execute("SELECT token_hash FROM users")]
+    hashes = [row[0] for row in _rows(server.db, "SELECT token_hash FROM users")]
     assert token not in hashes and len(hashes[0]) == 64
 
 
@@ -168,6 +203,7 @@ def test_hundreds_of_malformed_and_hostile_submissions_are_refused_cleanly(serve
     assert server.submit(valid, token).status_code == 201
 
 
+@BOTH_DATABASES
 def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     store, token = store_and_token
     bodies = [_body("MidPlan", f"agent_{k:02d}", seeds=(0, 1), mean=-5 + k / 10, rng_seed=k) for k in range(50)]
@@ -180,6 +216,7 @@ def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     assert len(store.board("MidPlan", "val")["entries"]) == reference + 50
 
 
+@BOTH_DATABASES
 def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, store_and_token):
     _, token = store_and_token  # the server's cap is 2 test submissions a day
     bodies = [_body("MidPlan", f"rush-{k}", split="test", rng_seed=k) for k in range(12)]
@@ -192,6 +229,7 @@ def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, 
     assert codes == [201] + [409] * 9  # a lost race is a duplicate, never a 5xx
 
 
+@BOTH_DATABASES
 def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, store_and_token):
     _, token = store_and_token
     document = json.loads(_body("MidNav", "original", rng_seed=5))
@@ -203,9 +241,10 @@ def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, st
         assert response.status_code == 409 and "these episodes were submitted already" in response.json()["error"]
 
 
-def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_and_token):
+@BOTH_DATABASES
+def test_a_server_killed_mid_submission_leaves_the_store_intact(board_db, store_and_token):
     store, token = store_and_token
-    server = Server(tmp_path / "board.sqlite")
+    server = Server(board_db)
     bodies = [_body("MidExplore", f"agent_{k:02d}", seeds=(0, 1), mean=5 + k, rng_seed=k) for k in range(60)]
     acknowledged = []
 
@@ -225,10 +264,10 @@ def test_a_server_killed_mid_submission_leaves_the_store_intact(tmp_path, store_
         for f in futures:
             f.result()
     assert 3 <= len(acknowledged) < len(bodies)  # the kill came while submissions were still arriving
-    with sqlite3.connect(tmp_path / "board.sqlite") as connection:
-        assert connection.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        documents = [row[0] for row in connection.execute("SELECT document FROM submissions")]
-    reopened = Store(str(tmp_path / "board.sqlite"))
+    if "://" not in board_db:
+        assert _rows(board_db, "PRAGMA integrity_check") == [("ok",)]
+    documents = [row[0] for row in _rows(board_db, "SELECT document FROM submissions")]
+    reopened = Store(board_db)
     ids = reopened.submission_ids()
     assert set(acknowledged) <= set(ids)  # nothing acknowledged was lost
     explore = [i for i in ids if reopened.submission(i)["task"] == "MidExplore"]
@@ -415,8 +454,9 @@ def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):
         process.wait()
 
 
-def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(tmp_path):
-    db = str(tmp_path / "users.sqlite")
+@BOTH_DATABASES
+def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(board_db):
+    db = board_db
     Store(db)
 
     def add(_):
@@ -430,8 +470,9 @@ def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(tmp_pat
     assert sum("exists already" in o for o in outcomes) == 7 and len(set(outcomes)) == 2
 
 
-def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(tmp_path):
-    db = str(tmp_path / "tokens.sqlite")
+@BOTH_DATABASES
+def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(board_db):
+    db = board_db
     runner = CliRunner()
     old = runner.invoke(main, ["leaderboard", "add-user", "carol", "--db", db]).output.split("token ")[1].strip()
     body = _body("MidPlan", "agent_c")
