@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from midbench.envs import splits
 from tqdm import tqdm
 
 import midbench
 from midbench import precision as numerics
+from midbench.envs import splits
 from midbench.evaluate import ChunkRunner, plan_chunks
 from midbench.results import Results, save
 

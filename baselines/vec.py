@@ -18,9 +18,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from midbench.envs.tasks import TASKS
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage
+
+from midbench.envs.tasks import TASKS
 
 from .agents import AgentSpec
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import io
 
 from jinja2 import DictLoader, Environment, select_autoescape
+
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
-
 from midbench.results import EVALUATED_SPLITS
 
 from .board import REFERENCE_USER

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
-from midbench.envs import splits
 from starlette.concurrency import run_in_threadpool
+
+from midbench.envs import splits
 
 from .curves import curves_png
 from .pages import board_chart, board_page, has_chart, index_page, submission_page

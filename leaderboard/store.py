@@ -21,7 +21,6 @@ import secrets
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
-from midbench.envs import splits
 from sqlalchemy import (
     Column,
     DateTime,
@@ -39,6 +38,7 @@ from sqlalchemy import (
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 
+from midbench.envs import splits
 from midbench.results import Results, ResultsError, parse
 
 from .board import FORMAT as BOARD_FORMAT

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-from midbench.features import check_feature
-from midbench.results import MAX_AGENT_NAME, valid_agent_name
+from .features import check_feature
+from .results import MAX_AGENT_NAME, valid_agent_name
 
 
 class AgentError(RuntimeError):

@@ -134,7 +134,8 @@ def synthetic_episode(task: str, target_return: float, rng: np.random.Generator)
 def synthetic_results(agents: int, seeds: int, seed: int = 0):
     """Results of ``agents`` made-up agents on every frozen test episode of the three tasks, with
     returns drawn at random (for timing the harness only: they measure nothing)."""
-    from .envs import splits
+    from midbench.envs import splits
+
     from .results import Results, expected_episodes
 
     rng = np.random.default_rng(seed)
@@ -177,8 +178,9 @@ def bench_compare(agents: int, seeds: int, repeats: int) -> dict:
 
 def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None, workers: int = 1) -> dict:
     """Median seconds of evaluating the agent's first seed on the first test building."""
+    from midbench.envs import splits
+
     from .agents import load_agent_file
-    from .envs import splits
     from .evaluate import evaluate
 
     building = splits.buildings(task, "test")[0]

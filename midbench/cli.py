@@ -69,8 +69,8 @@ def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path, ren
 @click.option("--check", is_flag=True, help="Compare the result with the shipped data; exit 1 on any difference.")
 def make_splits(out: Path | None, check: bool):
     """Regenerate the frozen benchmark data (textures, buildings, episodes, manifest)."""
-    from .envs.buildings import data_path, sha256_file
-    from .envs.freeze import freeze
+    from midbench.envs.buildings import data_path, sha256_file
+    from midbench.envs.freeze import freeze
 
     with tempfile.TemporaryDirectory() as scratch:
         target = out or Path(scratch) / "data"
@@ -96,7 +96,7 @@ def _tree_differences(a: Path, b: Path) -> list[str]:
 @main.command()
 def splits():
     """The frozen splits: buildings per task and split, their areas and the split hashes."""
-    from .envs import splits as frozen
+    from midbench.envs import splits as frozen
 
     manifest = frozen.manifest()
     click.echo(f"benchmark version {manifest['benchmark_version']}")

@@ -34,7 +34,7 @@ from .precision import DEFAULT_DEVICE, DEFAULT_PRECISION, DEVICES, PRECISIONS
 def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank, n_envs,
           epochs, precision, device):
     """Train one zoo agent with PPO; write its run directory (resumes a stopped run)."""
-    from .baselines.train import PPOConfig, RunConfig, train_run
+    from midbench.baselines.train import PPOConfig, RunConfig, train_run
 
     config = RunConfig(task=task, agent=agent, seed=seed, frames=frames, eval_every=eval_every,
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
@@ -56,7 +56,7 @@ def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split
 @click.option("--dry-run", is_flag=True, help="List the runs and whether they are finished; train nothing.")
 def sweep(zoo, out, backend, workers, address, dry_run):
     """Run every task x agent x seed of a zoo file; finished runs are skipped."""
-    from .baselines.sweep import is_finished, load_zoo, run_local, run_ray
+    from midbench.baselines.sweep import is_finished, load_zoo, run_local, run_ray
 
     try:
         runs = load_zoo(zoo)
@@ -88,7 +88,7 @@ def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads
     against the same work done standalone."""
     import torch
 
-    from .baselines.bench import training_throughput
+    from midbench.baselines.bench import training_throughput
 
     torch.set_num_threads(threads)
     names = [p.strip() for p in precisions.split(",")]

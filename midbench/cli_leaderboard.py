@@ -17,7 +17,7 @@ def reference_results() -> Path:
 
 
 def _store(db: str):
-    from .leaderboard.store import Store
+    from midbench.leaderboard.store import Store
 
     try:
         return Store(db, reference_results())
@@ -41,7 +41,7 @@ def serve(db, host, port, daily_cap):
     """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
-    from .leaderboard.server import create_app
+    from midbench.leaderboard.server import create_app
 
     store = _store(db)
     if daily_cap is not None:
@@ -92,7 +92,7 @@ def revoke_user(name, db):
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 def export(directory, db):
     """Write the board as a static site (the same pages and JSON as the server)."""
-    from .leaderboard.export import export_site
+    from midbench.leaderboard.export import export_site
 
     written = export_site(_store(db), directory)
     click.echo(f"wrote {len(written)} files under {directory} (open {directory / 'index.html'})")
@@ -121,7 +121,7 @@ def submit(results, server, db, token, curves_path):
     body = results.read_bytes()
     curves = None
     if curves_path is not None:
-        from .leaderboard.curves import CurvesError, parse_curves
+        from midbench.leaderboard.curves import CurvesError, parse_curves
 
         try:
             curves = curves_path.read_bytes()
@@ -129,7 +129,7 @@ def submit(results, server, db, token, curves_path):
         except (OSError, CurvesError) as error:
             raise click.ClickException(f"{curves_path}: {error}") from None
     if db is not None:
-        from .leaderboard.store import SubmissionError
+        from midbench.leaderboard.store import SubmissionError
 
         try:
             store = _store(db)

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import click
 
+from midbench.envs.buildings import DATA_SPLITS, RL_SPLITS
+
 from . import ENV_IDS
-from .envs.buildings import DATA_SPLITS, RL_SPLITS
 
 SPLIT_CHOICE = click.Choice(RL_SPLITS)
 VIEW_SPLIT_CHOICE = click.Choice(DATA_SPLITS)
@@ -18,7 +19,7 @@ FILTER_OPTION = click.option("--texture-filter", type=click.Choice(["benchmark",
 
 
 def _texture_filter(choice: str) -> str:
-    from .envs.simulator import TEXTURE_FILTER
+    from midbench.envs.simulator import TEXTURE_FILTER
 
     return TEXTURE_FILTER if choice == "benchmark" else choice
 

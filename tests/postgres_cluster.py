@@ -61,6 +61,7 @@ class Cluster:
     def new_database(self) -> str:
         """The URL of a new, empty database of this cluster."""
         import sqlalchemy
+
         from midbench.leaderboard.store import database_url
 
         self._databases += 1

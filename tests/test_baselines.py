@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
 from midbench.baselines.agents import FrameEncoder, parse_agent, pixels
 from midbench.baselines.networks import MidBenchExtractor
 from midbench.baselines.sweep import load_zoo, run_local
 from midbench.baselines.train import PPOConfig, RunConfig, train_run
 from midbench.baselines.vec import STACK_ORDER, FrameStacker, make_training_env
-from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
-
 from midbench.cli import main
 from midbench.features.networks import Encoder
 from midbench.results import load

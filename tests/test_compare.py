@@ -5,11 +5,12 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from scoring_helpers import made_up_results
 
 from midbench import compare as cmp
 from midbench.cli import main
 from midbench.results import load, save
+
+from scoring_helpers import made_up_results
 
 SEEDS = range(5)
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
-from midbench.envs import splits
 
 from midbench.agents import AgentError, load_agent_file
 from midbench.cli import main
+from midbench.envs import splits
 from midbench.evaluate import evaluate
 from midbench.features.networks import Encoder
 from midbench.results import load

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 import torch
-from midbench.envs.buildings import SEMANTIC_CLASSES
 
+from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.features import FEATURES
 from midbench.features.frames import Frames, render_frames
 from midbench.features.labels import LABELS, _reshading, inputs_and_targets
@@ -154,7 +154,6 @@ def test_beating_the_controls_means_outside_their_spread():
 
 def test_the_bank_learns_from_vision_buildings_and_selects_on_others():
     from midbench.envs import splits
-
     from midbench.features.train import BANK_DATA, SELECTION_BUILDINGS_PER_FAMILY, vision_buildings
 
     learn, select = vision_buildings("learn"), vision_buildings("select")

@@ -18,14 +18,15 @@ import numpy as np
 import pytest
 import sqlalchemy
 from click.testing import CliRunner
-from midbench.leaderboard.export import export_site
-from midbench.leaderboard.store import Store, SubmissionError, database_url
-from postgres_cluster import Cluster, server_binaries
-from scoring_helpers import made_up_results
 
 from midbench.cli import main
 from midbench.cli_leaderboard import reference_results
+from midbench.leaderboard.export import export_site
+from midbench.leaderboard.store import Store, SubmissionError, database_url
 from midbench.results import checksum, expected_episodes, parse, save
+
+from postgres_cluster import Cluster, server_binaries
+from scoring_helpers import made_up_results
 
 HOSTILE_NAME = '<img src=x onerror="document.title=\'pwned\'"><script>document.title="pwned"</script>'
 

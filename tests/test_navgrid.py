@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from midbench.envs.navgrid import CELL, _fill_closed_sections, _rasterize_segments
 
 

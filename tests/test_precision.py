@@ -9,16 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+from midbench import precision as numerics
 from midbench.baselines.agents import FrameEncoder, parse_agent
 from midbench.baselines.networks import Float32Head, MidBenchPolicy
 from midbench.baselines.ppo import MidBenchPPO
 from midbench.baselines.train import PPOConfig, RunConfig, _new_model, train_run
 from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import load_run
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.policies import MultiInputActorCriticPolicy
-
-from midbench import precision as numerics
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
 
 SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from midbench.envs import splits
 from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import sample_start
@@ -123,6 +124,7 @@ def test_mipmapped_textures_shimmer_less_and_change_only_texture_colours():
 def _wall_view(distance: float, texture_filter: str) -> np.ndarray:
     """A 64 x 64 view of a large wall ``distance`` metres ahead, textured with one-texel checkers."""
     import trimesh
+
     from midbench.envs.raster import RasterScene
 
     scene = RasterScene(texture_filter)

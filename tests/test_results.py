@@ -4,9 +4,10 @@ import json
 
 import orjson
 import pytest
-from scoring_helpers import made_up_results
 
 from midbench.results import ResultsError, checksum, expected_episodes, load, parse, save
+
+from scoring_helpers import made_up_results
 
 
 @pytest.fixture

@@ -4,6 +4,7 @@ agent never inside geometry (checked against pybullet and the navigable floor at
 import numpy as np
 import pytest
 from conftest import ENV_IDS
+
 from midbench.envs.simulator import AGENT_RADIUS
 
 

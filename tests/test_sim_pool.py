@@ -5,6 +5,7 @@ failed or evicted, keeps a pybullet client."""
 import gymnasium as gym
 import numpy as np
 import pytest
+
 from midbench.envs import sim_pool, simulator
 from midbench.envs.simulator import pybullet
 

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from midbench.envs import splits
 from midbench.envs.buildings import BuildingSpec, data_path, sha256_file
 from midbench.envs.episodes import NAV_DISTANCE, SUCCESS_DISTANCE, crate_distance
@@ -76,6 +77,7 @@ def test_the_vision_split_has_many_buildings_of_both_families_and_no_episodes():
 @pytest.mark.parametrize("task", splits.TASKS)
 def test_a_complete_test_evaluation_of_one_seed_fits_the_step_budget_and_val_costs_less(task):
     import gymnasium as gym
+
     from midbench.envs.freeze import TEST_STEP_BUDGET
 
     limit = gym.spec(f"{task}-v0").max_episode_steps

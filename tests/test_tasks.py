@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from midbench.envs.buildings import SEMANTIC_CLASSES
 from midbench.envs.episodes import SUCCESS_DISTANCE
 from midbench.envs.simulator import FORWARD_STEP, TURN_STEP

@@ -16,8 +16,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
-from midbench import precision as numerics
-
+from .. import precision as numerics
 from . import check_feature
 from .networks import FEATURE_SHAPE, INPUT_SIZE, Encoder
 

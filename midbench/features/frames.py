@@ -18,7 +18,8 @@ from tqdm import tqdm
 from midbench.envs.buildings import FURNITURE_CATEGORIES, ROOM_TYPES, SEMANTIC_CLASSES
 from midbench.envs.episodes import sample_start
 from midbench.envs.simulator import Simulator
-from midbench.gallery import view_simulators
+
+from ..gallery import view_simulators
 
 FRAME_SIZE = 64
 OBJECT_CLASSES = ("crate",) + FURNITURE_CATEGORIES  # class_object's multi-label vector

@@ -32,9 +32,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from midbench import precision as numerics
 from midbench.envs import splits
 
+from .. import precision as numerics
 from .frames import Frames, render_frames
 from .labels import LABELS, inputs_and_targets
 from .networks import (
