@@ -18,6 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from midbench.envs.tasks import TASKS  # noqa: E402
+
 from .compare import TaskComparison  # noqa: E402
 
 SIGNIFICANT, OTHER, CONTROL = "#1b7837", "#8c8c8c", "#2166ac"
@@ -76,6 +78,8 @@ def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda c
             frames, mean = _mean_curve([r[split] for r in runs if split in r])
             if frames is not None:
                 ax.plot(frames, mean, style, color=colour, label=f"{agent} {split} ({len(runs)} seeds)")
+    if task in TASKS and TASKS[task].goal_reaching:  # where a policy that never reaches the goal ends
+        ax.axhline(TASKS[task].r_min, color="0.6", lw=0.8, ls=":", label=f"r_min ({TASKS[task].r_min:g})")
     ax.set_xlabel("environment frames")
     ax.set_ylabel("mean episode return")
     ax.set_title(f"{task or ''}: train (solid) vs test buildings (dashed)")

@@ -3,7 +3,7 @@
 # for every feature". Scratch only, one search seed (1000: not a study seed), short runs, scored on
 # every frozen val episode, never on test. Each point's runs go to <out>/<point>/.
 #   OMP_NUM_THREADS=1 midbench sweep benchmarks/study/search.yaml --out runs/search --workers 2
-#   python3 benchmarks/study/search_report.py runs/search      # -> benchmarks/study/search.md
+#   python3 benchmarks/study/report.py benchmarks/study/search.yaml runs/search   # -> search.md
 frames: 81920
 tasks: [MidNav, MidExplore, MidPlan]
 agents: [scratch]

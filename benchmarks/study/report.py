@@ -1,0 +1,142 @@
+"""A report of one zoo file's runs (the study's searches and pilots): a table and the curves.
+
+    python3 benchmarks/study/report.py benchmarks/study/search.yaml runs/search [--out benchmarks/study]
+    python3 benchmarks/study/report.py benchmarks/study/pilot_MidPlan.yaml runs/pilot
+
+For every search point (if the zoo file has a ``search:`` block), task and agent: the mean return
+over every frozen val episode (with its episode-level standard error: one seed, so the seed-to-seed
+spread is not in it), success and SPL or coverage, the first and last train points of the learning
+curve, the last main-test-building point, and the training speed from ``compute.json``. In a
+search, the point chosen per task is the one where scratch has the highest val mean return (the
+paper's rule: the search is optimised for scratch). Writes ``<zoo>.md``, ``<zoo>_<task>_curves.png``,
+``<zoo>_choice.json`` (searches only) and a copy of each finished run's small outputs (config,
+curves, results, compute) under ``<zoo>/``, where ``<zoo>`` is the zoo file's stem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from midbench.plots import learning_curves, read_curves
+from midbench.results import load
+
+HERE = Path(__file__).parent
+SMALL_OUTPUTS = ("config.json", "curves.csv", "results_val.json", "compute.json")
+COLUMNS = ("point", "agent", "PPO changes", "val return (SE)", "success", "SPL", "coverage m²", "first train return",
+           "last train return", "last test return", "frames/s")
+
+
+def run_summary(run_dir: Path) -> dict:
+    episodes = load(run_dir / "results_val.json").episodes
+    returns = np.array([e["return"] for e in episodes])
+    config, curves = read_curves(run_dir)
+    spent = json.loads((run_dir / "compute.json").read_text())["wall_seconds"]
+    learning = spent["training"] - spent.get("test_curve_evaluation", 0.0)
+    train = curves.get("train")
+    summary = {"episodes": len(returns), "val_return": float(returns.mean()),
+               "val_return_se": float(returns.std(ddof=1) / np.sqrt(len(returns))),
+               "train_return_first": float(train[1][0]) if train is not None else None,
+               "train_return_last": float(train[1][-1]) if train is not None else None,
+               "test_return_last": float(curves["test"][1][-1]),
+               "frames": config["frames"], "frames_per_second": config["frames"] / learning,
+               "wall_seconds": float(sum(spent.values()))}
+    for metric in ("success", "spl", "coverage_m2"):
+        values = [e[metric] for e in episodes if e[metric] is not None]
+        summary[metric] = float(np.mean(values)) if values else None
+    return summary
+
+
+def _changes(point: dict) -> str:
+    return ", ".join(f"{k} {v:g}" for k, v in point.items()) or "none (the paper's values)"
+
+
+def _fmt(value, digits=3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _row(point: str, agent: str, changes: str, r: dict | None) -> str:
+    if r is None:
+        return f"| {point} | {agent} | {changes} | (not finished) |" + " |" * (len(COLUMNS) - 4)
+    return (f"| {point} | {agent} | {changes} | {r['val_return']:.3f} ({r['val_return_se']:.3f}) | "
+            f"{_fmt(r['success'])} | {_fmt(r['spl'])} | {_fmt(r['coverage_m2'], 1)} | "
+            f"{_fmt(r['train_return_first'])} | {_fmt(r['train_return_last'])} | {r['test_return_last']:.3f} | "
+            f"{r['frames_per_second']:.0f} |")
+
+
+def report(zoo_path: Path, runs: Path, out: Path) -> str:
+    zoo = yaml.safe_load(zoo_path.read_text())
+    stem = zoo_path.stem
+    search = zoo.get("search") or {"": {}}
+    base_ppo = zoo.get("ppo") or {}
+    kind = "search" if zoo.get("search") else "pilot"
+    lines = [f"# {stem}: {', '.join(zoo['agents'])} on {', '.join(zoo['tasks'])} ({zoo['frames']:,} frames, seeds "
+             f"{', '.join(map(str, zoo['seeds']))}, scored on val)", "",
+             f"Made by `python3 benchmarks/study/report.py {zoo_path} {runs}` from the runs of `midbench sweep "
+             f"{zoo_path}`. One seed per run: the standard error is over val episodes only, so differences within "
+             "about two of them are not evidence. The train return is the mean of the episodes that ended in the "
+             "last rollouts before each curve point; the test return is the main test building's first 8 "
+             "episodes. frames/s is training frames over training seconds (compute.json) with whatever else "
+             "shared the machine: a cost record, not a speed benchmark.", ""]
+    chosen, spent = {}, 0.0
+    for task in zoo["tasks"]:
+        lines += [f"## {task}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+        scratch_val, run_dirs, missing = {}, [], 0
+        for point, changes in search.items():
+            for agent in zoo["agents"]:
+                for seed in zoo["seeds"]:
+                    run_dir = runs / point / task / agent.replace(":", "-") / f"seed{seed}"
+                    finished = (run_dir / "results_val.json").is_file()
+                    r = run_summary(run_dir) if finished else None
+                    missing += not finished
+                    lines.append(_row(point or "-", agent, _changes({**base_ppo, **changes}), r))
+                    if not finished:
+                        continue
+                    spent += r["wall_seconds"]
+                    run_dirs.append(run_dir)
+                    if agent == "scratch":
+                        scratch_val[point] = r["val_return"]
+                    copy = out / stem / point / task / agent.replace(":", "-")
+                    copy.mkdir(parents=True, exist_ok=True)
+                    for name in SMALL_OUTPUTS:
+                        shutil.copy2(run_dir / name, copy / name)
+        lines.append("")
+        if kind == "search" and scratch_val:
+            best = max(scratch_val, key=scratch_val.get)
+            complete = len(scratch_val) == len(search)
+            if complete:
+                chosen[task] = best
+            verdict = ("Chosen" if complete else
+                       f"Best so far ({len(scratch_val)} of {len(search)} points; no choice yet)")
+            lines += [f"{verdict} for {task} (scratch's val return): **{best}** ({_changes(search[best])}).", ""]
+        if missing:
+            lines += [f"{missing} run(s) of {task} not finished.", ""]
+        if run_dirs:
+            picture = learning_curves(run_dirs, out / f"{stem}_{task}_curves.png",
+                                      label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
+            lines += [f"![{task} curves]({picture.name})", ""]
+    lines += [f"Compute: {spent / 3600:.2f} core-hours of wall time (one torch thread a run), training and "
+              "evaluations together.", ""]
+    (out / f"{stem}.md").write_text("\n".join(lines))
+    if kind == "search":
+        (out / f"{stem}_choice.json").write_text(json.dumps(
+            {task: {"point": p, "ppo": search[p]} for task, p in chosen.items()}, indent=1) + "\n")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("zoo", type=Path, help="the zoo file the runs were made from")
+    parser.add_argument("runs", type=Path, help="the sweep's --out directory")
+    parser.add_argument("--out", type=Path, default=HERE)
+    args = parser.parse_args()
+    print(report(args.zoo, args.runs, args.out))
+
+
+if __name__ == "__main__":
+    main()
