@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage
 
 from midbench.envs.tasks import TASKS
+from midbench.features.networks import FEATURE_SHAPE
+from midbench.features.observation import encode_observations, features_space
 
 from .agents import AgentSpec
 
@@ -29,22 +30,16 @@ FRAME_STACK = 4  # paper
 STACK_ORDER = {"features": "first", "rgb": "last", "map": "last", "target": "last"}
 
 
-def _replace_rgb(space: spaces.Dict, features: spaces.Box | None) -> spaces.Dict:
-    rest = {k: v for k, v in space.spaces.items() if k != "rgb"}
-    return spaces.Dict({**({"features": features} if features is not None else {"rgb": space["rgb"]}), **rest})
-
-
 class VecEncodeFrames(VecEnvWrapper):
     """``rgb`` -> ``features`` through a frozen encoder, batched over the envs."""
 
     def __init__(self, venv, encoder):
         self.encoder = encoder
-        box = spaces.Box(-np.inf, np.inf, (encoder.channels, 16, 16), np.float32)
-        super().__init__(venv, observation_space=_replace_rgb(venv.observation_space, box))
+        space = features_space(venv.observation_space, (encoder.channels, *FEATURE_SHAPE[1:]))
+        super().__init__(venv, observation_space=space)
 
     def _encode(self, observations: dict) -> dict:
-        rest = {k: v for k, v in observations.items() if k != "rgb"}
-        return {"features": self.encoder(observations["rgb"]), **rest}
+        return encode_observations(observations, self.encoder)
 
     def reset(self):
         return self._encode(self.venv.reset())
@@ -102,7 +97,9 @@ def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: in
 
 class FrameStacker:
     """The same stacking as ``VecFrameStack`` for a policy run outside its training env: per slot,
-    zeros at an episode's start, then the newest observation at the end of the stack."""
+    zeros at an episode's start, then the newest observation at the end of the stack. Not SB3's
+    ``StackedObservations``: that one is built for a fixed number of envs and a space known up front,
+    while the harness's batch of episodes changes size between calls (tested equal to VecFrameStack)."""
 
     def __init__(self, n_stack: int = FRAME_STACK):
         self.n_stack = n_stack

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from midbench import precision as numerics
+from midbench.features.observation import encode_observations
 
 from .agents import FrameEncoder, parse_agent
 from .vec import FrameStacker
@@ -42,11 +43,10 @@ class ZooAgent:
             self._reseed(observations)
         if self.spec.kind == "random_actions":
             return self.rng.integers(3, size=len(episode_starts))
-        observations = dict(observations)
         if self.spec.kind == "blind":
-            observations["rgb"] = np.zeros_like(observations["rgb"])
+            observations = {**observations, "rgb": np.zeros_like(observations["rgb"])}
         elif self.encoder is not None:
-            observations["features"] = self.encoder(observations.pop("rgb"))
+            observations = encode_observations(observations, self.encoder)
         stacked = self.stacker(observations, episode_starts)
         policy = self.model.policy
         with torch.no_grad():

@@ -31,6 +31,7 @@ from midbench.envs import splits
 from midbench.envs.tasks import TASKS
 
 from .agents import AgentError, AgentFile, load_agent_file
+from .features.observation import encode_observations
 from .results import EVALUATED_SPLITS, Results
 
 CHUNK = 25  # episodes of one seed and building per job
@@ -127,8 +128,7 @@ class ChunkRunner:
         the frames of all slots encoded in one batched call."""
         if self.bank is None:
             return observations
-        rest = {k: v for k, v in observations.items() if k != "rgb"}
-        return {"features": self.bank.encode(observations["rgb"]), **rest}
+        return encode_observations(observations, self.bank.encode)
 
     def _agent(self, seed: int):
         if seed not in self.agents:
