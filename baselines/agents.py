@@ -1,4 +1,5 @@
-"""The zoo's agent names and what each one sees (the leaderboard shows the same names).
+"""The zoo's agent names and what each one sees (the leaderboard shows the same names); torch-free,
+so the CLI and zoo files can check a name cheaply (the encoders are in :mod:`.frame_encoder`).
 
 - ``scratch``: AtariNet on the RGB frames, trained from scratch.
 - ``blind``: as scratch, but the frame is all zeros (side information, the map or target, kept).
@@ -19,11 +20,8 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-from torch.nn import functional
 
 from midbench.features import FEATURES, check_feature
-from midbench.features.bank import encode_frames, frozen_encoder
 
 FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 RANDOM_PROJECTION_SEED = 10_000
@@ -75,41 +73,3 @@ def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:
         affinity = "midbench" if affinities.midbench_available() else "taskonomy"
     table = affinities.load(affinity)
     return tuple(select(table.transfers(), table.sources, table.targets, k).features)
-
-
-def pixels(rgb: np.ndarray) -> np.ndarray:
-    """(n, H, W, 3) uint8 -> (n, 8, 16, 16) float32: area-downsampled RGB twice and grey twice."""
-    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-    small = functional.adaptive_avg_pool2d(x, 16)
-    grey = small.mean(1, keepdim=True)
-    return torch.cat([small, small, grey, grey], 1).numpy()
-
-
-class FrameEncoder:
-    """Frames -> the policy's ``features`` for the agents that encode: a bank of frozen features,
-    a random projection, or pixels. One batched call per step for all envs; the frozen encoders run
-    in the run's precision (:mod:`midbench.precision`) on its device."""
-
-    def __init__(self, spec: AgentSpec, seed: int, bank_dir=None, precision: str = "fp32", device: str = "cpu"):
-        self.spec, self.precision, self.device = spec, precision, device
-        self.random_projection_seed = None
-        if spec.kind == "features":
-            from midbench.features.bank import FeatureBank
-
-            bank = FeatureBank(list(spec.features), bank_dir, precision, device)
-            self.encoders, self.channels = bank.encoders, bank.channels
-        elif spec.kind == "random_projection":
-            from midbench.features.networks import FEATURE_SHAPE, random_projection
-
-            self.random_projection_seed = RANDOM_PROJECTION_SEED + seed
-            self.encoders = [frozen_encoder(random_projection(self.random_projection_seed), precision, device)]
-            self.channels = FEATURE_SHAPE[0]
-        elif spec.kind == "pixels":
-            self.channels = 8
-        else:
-            raise ValueError(f"agent {spec.name!r} does not encode frames")
-
-    def __call__(self, rgb: np.ndarray) -> np.ndarray:
-        if self.spec.kind == "pixels":
-            return pixels(rgb)
-        return encode_frames(self.encoders, rgb, self.precision, self.device)

@@ -18,8 +18,10 @@ import time
 import numpy as np
 import torch
 
-from .agents import FrameEncoder, parse_agent
-from .train import PPOConfig, RunConfig, _new_model
+from .agents import parse_agent
+from .config import PPOConfig, RunConfig
+from .frame_encoder import FrameEncoder
+from .train import _new_model
 from .vec import make_training_env
 
 

@@ -29,7 +29,8 @@ from pathlib import Path
 import yaml
 from tqdm import tqdm
 
-from .train import PPOConfig, RunBusy, RunConfig, run_directory, train_run
+from .config import PPOConfig, RunConfig, run_directory
+from .train import RunBusy, train_run
 
 ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
 

@@ -1,7 +1,7 @@
 """``midbench train``: one zoo agent, one task, one seed, trained with PPO (stable-baselines3).
 
-Every hyperparameter is in :class:`PPOConfig` (paper values where the paper gives them) and
-:class:`RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>/`` holds
+Every hyperparameter is in :class:`~.config.PPOConfig` (paper values where the paper gives them)
+and :class:`~.config.RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>/`` holds
 
 - ``config.json``: the run's configuration, versions, the features, the random-projection seed,
   and ``compute``: the precision and device the run resolved to and the hardware it saw;
@@ -31,7 +31,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -44,65 +44,11 @@ from midbench.envs import splits
 from midbench.evaluate import ChunkRunner, plan_chunks
 from midbench.results import Results, save
 
-from .agents import FrameEncoder, parse_agent
+from .agents import parse_agent
+from .config import RunConfig, run_directory
+from .frame_encoder import FrameEncoder
 from .ppo import MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
-
-TASKS = splits.TASKS
-
-
-@dataclass
-class PPOConfig:
-    learning_rate: float = 1e-4  # paper
-    clip_range: float = 0.1  # paper
-    gamma: float = 0.99  # paper
-    gae_lambda: float = 0.95  # paper
-    ent_coef: float = 1e-4  # paper
-    n_epochs: int = 8  # paper
-    n_envs: int = 8
-    n_steps: int = 128  # per env: 1,024 frames a rollout
-    batch_size: int = 256
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-
-
-@dataclass
-class RunConfig:
-    task: str
-    agent: str
-    seed: int = 0
-    frames: int = 100_000
-    eval_every: int = 10_240
-    eval_episodes: int = 8
-    checkpoint_every: int = 10_240
-    final_split: str = "test"
-    final_episodes: int | None = None  # per building; None: every frozen episode
-    bank: str | None = None  # feature bank directory; None: the shipped bank
-    affinity: str = "auto"  # for max_coverage agents
-    precision: str = numerics.DEFAULT_PRECISION  # auto, fp32 or bf16 (midbench.precision)
-    device: str = numerics.DEFAULT_DEVICE  # auto, cpu or cuda
-    protocol: str = ""  # the study protocol the run belongs to (benchmarks/study/PROTOCOL.md), recorded
-    variant: str = ""  # a hyperparameter-search point: its runs live under <out>/<variant>/
-    ppo: PPOConfig = field(default_factory=PPOConfig)
-
-    def compute(self) -> tuple[str, str]:
-        """The (precision, device) this run resolves to on this machine."""
-        device = numerics.resolve_device(self.device)
-        return numerics.resolve_precision(self.precision, device), device
-
-    def check(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f"task {self.task!r} is not allowed; allowed: {', '.join(TASKS)}")
-        if self.frames < 1:
-            raise ValueError(f"frames must be at least 1, not {self.frames}")
-        if self.final_split not in ("val", "test"):
-            raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: val, test")
-        parse_agent(self.agent, self.affinity)
-        self.compute()
-
-
-def run_directory(out: str | Path, task: str, agent: str, seed: int, variant: str = "") -> Path:
-    return Path(out) / variant / task / agent.replace(":", "-") / f"seed{seed}"
 
 
 def _config_document(config: RunConfig, spec, encoder) -> dict:

@@ -21,7 +21,8 @@ import torch
 from midbench import precision as numerics
 from midbench.features.observation import encode_observations
 
-from .agents import FrameEncoder, parse_agent
+from .agents import parse_agent
+from .frame_encoder import FrameEncoder
 from .vec import FrameStacker
 
 

@@ -11,7 +11,7 @@ of a step in one call.
 import os
 from pathlib import Path
 
-from midbench.baselines.train import run_directory
+from midbench.baselines.config import run_directory
 from midbench.baselines.zoo_agent import load_run
 
 RUNS = Path(os.environ.get("MIDBENCH_RUNS", "runs"))

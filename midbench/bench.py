@@ -1,4 +1,6 @@
-"""Environment speed: steps per second, and where a step's time goes (``midbench bench``)."""
+"""Timings behind the ``bench`` commands: environment steps per second and where a step's time goes
+(``midbench bench``), the frozen encoder's frames per second (``features bench``), the selector
+(``bench-selector``), the harness (``bench-scoring``, ``bench-evaluate``)."""
 
 from __future__ import annotations
 
@@ -195,3 +197,48 @@ def bench_evaluate(agent_file, task: str, repeats: int, bank_dir=None, workers: 
         steps = sum(e["length"] for e in results.episodes if e["seed"] == first)
         episodes = sum(1 for e in results.episodes if e["seed"] == first)
     return {"building": building, "episodes": episodes, "steps": steps, "seconds": statistics.median(times)}
+
+
+def median_seconds(call, repeats: int) -> float:
+    """The median wall time of ``call()`` over ``repeats`` calls, after one untimed warm-up call."""
+    call()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def encoder_frames_per_second(precision: str, batch: int, repeats: int) -> float:
+    """One bank feature's encoding speed (frames/s, median of repeats) on random 64 x 64 frames in
+    ``precision``; the encoder's cost does not depend on its weights, so a fresh one is timed."""
+    import tempfile
+    from pathlib import Path
+
+    import torch
+
+    from .features.bank import FeatureBank
+    from .features.networks import Encoder
+
+    frames = np.random.default_rng(0).integers(0, 256, (batch, 64, 64, 3), dtype=np.uint8)
+    with tempfile.TemporaryDirectory() as scratch:
+        torch.save(Encoder().state_dict(), Path(scratch) / "normal.pt")
+        bank = FeatureBank(["normal"], scratch, precision=precision)
+    return batch / median_seconds(lambda: bank.encode(frames), repeats)
+
+
+def selector_seconds(repeats: int) -> tuple[dict[int, tuple[str, ...]], float, object]:
+    """The max-coverage sets k = 1..4 on Taskonomy's affinities, the median seconds to solve all four,
+    and the affinity table."""
+    from .features import affinity as affinities
+    from .features.selection import select
+
+    affinity = affinities.taskonomy()
+    transfers = affinity.transfers()
+    sets = {}
+
+    def solve():
+        sets.update({k: select(transfers, affinity.sources, affinity.targets, k).features for k in range(1, 5)})
+
+    return sets, median_seconds(solve, repeats), affinity

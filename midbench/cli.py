@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
-from .cli_options import option_group
+from .cli_options import SPLIT_CHOICE, option_group
 from .features.recipe import Recipe
 from .precision import PRECISIONS
 
@@ -218,7 +218,7 @@ def features_transfer(bank_dir, out, val_frames, frames_dir, readout_frames, con
 @features.command("readouts")
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
               help="A bank directory (default: the bank shipped in the package).")
-@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True,
+@click.option("--split", type=SPLIT_CHOICE, default="test", show_default=True,
               help="The buildings the readouts are scored on (never seen by the bank).")
 @click.option("--score-frames", type=click.IntRange(1), default=2000, show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
@@ -304,13 +304,9 @@ def features_cards(bank_dir):
 def features_bench(batch, repeats, precisions):
     """Feature extraction speed: frames per second for one feature, batched, in each precision (the
     encoder's cost does not depend on its weights, so a freshly initialised one is timed)."""
-    import statistics
-    import time
-
-    import numpy as np
     import torch
 
-    from .features.bank import FeatureBank
+    from .bench import encoder_frames_per_second
     from .features.networks import Encoder, parameter_count, receptive_field
     from .precision import PRECISIONS
 
@@ -323,18 +319,9 @@ def features_bench(batch, repeats, precisions):
     encoder = Encoder()
     click.echo(f"encoder: {parameter_count(encoder):,} parameters, receptive field {receptive_field(encoder)} "
                f"pixels; batches of {batch} frames of 64 x 64 on {torch.get_num_threads()} threads")
-    frames = np.random.default_rng(0).integers(0, 256, (batch, 64, 64, 3), dtype=np.uint8)
     for precision in chosen:
-        with tempfile.TemporaryDirectory() as scratch:
-            torch.save(encoder.state_dict(), Path(scratch) / "normal.pt")
-            bank = FeatureBank(["normal"], scratch, precision=precision)
-        bank.encode(frames)
-        rates = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            bank.encode(frames)
-            rates.append(batch / (time.perf_counter() - start))
-        click.echo(f"{precision}: one feature, median {statistics.median(rates):,.0f} frames/s over {repeats} repeats")
+        rate = encoder_frames_per_second(precision, batch, repeats)
+        click.echo(f"{precision}: one feature, median {rate:,.0f} frames/s over {repeats} repeats")
 
 
 @main.command("select-features")
@@ -347,7 +334,7 @@ def features_bench(batch, repeats, precisions):
 def select_features(k, affinity_spec, multi_source, as_json):
     """The max-coverage feature set of size at most K: its features, its covering distance, and
     which feature covers which target."""
-    from .features import FEATURES
+    from .features import FEATURES, VISUALPRIORS_MAX_COVERAGE
     from .features import affinity as affinities
     from .features.selection import select
 
@@ -362,9 +349,12 @@ def select_features(k, affinity_spec, multi_source, as_json):
     except ValueError as error:
         raise click.UsageError(str(error)) from None
     cover = {t: {"sources": list(e.sources), "distance": round(e.distance, 6)} for t, e in sorted(chosen.cover.items())}
+    # what the paper's released package hard-codes for Taskonomy's affinities, beside our solver's set
+    visualpriors = VISUALPRIORS_MAX_COVERAGE.get(k) if affinity.name == "taskonomy" else None
     if as_json:
         click.echo(json.dumps({"k": k, "affinity": affinity.name, "features": list(chosen.features),
-                               "delta": chosen.delta, "cover": cover}, indent=1))
+                               "delta": chosen.delta, "cover": cover,
+                               **({"visualpriors": list(visualpriors)} if visualpriors else {})}, indent=1))
         return
     click.echo(f"max-coverage set (k = {k}, affinity {affinity.name}): {', '.join(chosen.features)}")
     click.echo(f"covering distance delta = {chosen.delta:.4f}")
@@ -376,29 +366,22 @@ def select_features(k, affinity_spec, multi_source, as_json):
     if outside or sources_only:
         click.echo(f"not in these affinities: {', '.join(outside) or '-'}; "
                    f"sources only: {', '.join(sources_only) or '-'}")
+    if visualpriors:
+        click.echo(f"visualpriors (the paper's package) hard-codes for k = {k}: {', '.join(visualpriors)} "
+                   "(its solver code does not run in any release)")
 
 
 @main.command("bench-selector")
 @click.option("--repeats", type=click.IntRange(1), default=5, show_default=True)
 def bench_selector(repeats):
     """Time the max-coverage selector on Taskonomy's affinities for k = 1..4 (median of repeats)."""
-    import statistics
-    import time
+    from .bench import selector_seconds
 
-    from .features import affinity as affinities
-    from .features.selection import select
-
-    aff = affinities.taskonomy()
-    transfers = aff.transfers()
-    runs = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        sets = {k: select(transfers, aff.sources, aff.targets, k).features for k in range(1, 5)}
-        runs.append(time.perf_counter() - start)
+    sets, seconds, table = selector_seconds(repeats)
     for k, features in sets.items():
         click.echo(f"k = {k}: {', '.join(features)}")
-    click.echo(f"k = 1..4 in all: median {statistics.median(runs):.3f} s over {repeats} repeats "
-               f"({len(aff.sources)} sources, {len(aff.targets)} targets, {len(transfers)} transfers)")
+    click.echo(f"k = 1..4 in all: median {seconds:.3f} s over {repeats} repeats "
+               f"({len(table.sources)} sources, {len(table.targets)} targets, {len(table.transfers())} transfers)")
 
 
 def _add_commands():

@@ -6,40 +6,54 @@ from pathlib import Path
 
 import click
 
-from .cli_scoring import TASK_CHOICE
-from .precision import DEFAULT_DEVICE, DEFAULT_PRECISION, DEVICES, PRECISIONS
+from midbench.baselines.agents import ALLOWED
+from midbench.baselines.config import PPOConfig, RunConfig
+
+from .cli_options import SPLIT_CHOICE, TASK_CHOICE
+from .precision import DEVICES, PRECISIONS
+
+RUN = RunConfig(task="", agent="")  # the defaults every option below shows
+PPO = PPOConfig()
 
 
 @click.command()
 @click.option("--task", type=TASK_CHOICE, required=True)
-@click.option("--agent", required=True, help="scratch, blind, random_projection, pixels, random_actions, "
-                                             "feature:<name>, max_coverage:k<k>, random_set:k<k>:s<seed>.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--frames", type=int, default=100_000, show_default=True, help="Environment frames to train for.")
+@click.option("--agent", required=True, help=f"{ALLOWED}.")
+@click.option("--seed", type=int, default=RUN.seed, show_default=True)
+@click.option("--frames", type=click.IntRange(1), default=RUN.frames, show_default=True,
+              help="Environment frames to train for.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)
-@click.option("--eval-every", type=click.IntRange(1), default=10_240, show_default=True,
-              help="Frames between test-curve points.")
-@click.option("--eval-episodes", type=click.IntRange(1), default=8, show_default=True,
+@click.option("--eval-every", type=click.IntRange(1), default=RUN.eval_every, show_default=True,
+              help="Frames between test-curve points (and checkpoints).")
+@click.option("--eval-episodes", type=click.IntRange(1), default=RUN.eval_episodes, show_default=True,
               help="Frozen episodes of the main test building per test-curve point.")
-@click.option("--final-split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--final-split", type=SPLIT_CHOICE, default=RUN.final_split, show_default=True)
 @click.option("--final-episodes", type=click.IntRange(1),
               help="Final evaluation on the first N episodes of each building (default: all).")
 @click.option("--bank", type=click.Path(file_okay=False), help="Feature bank directory (default: the shipped bank).")
-@click.option("--n-envs", type=click.IntRange(1), default=8, show_default=True)
-@click.option("--epochs", type=click.IntRange(1), default=8, show_default=True, help="PPO epochs per rollout.")
-@click.option("--precision", type=click.Choice(PRECISIONS), default=DEFAULT_PRECISION, show_default=True,
+@click.option("--learning-rate", type=click.FloatRange(0, min_open=True), default=PPO.learning_rate, show_default=True)
+@click.option("--ent-coef", type=click.FloatRange(0), default=PPO.ent_coef, show_default=True,
+              help="PPO's entropy bonus.")
+@click.option("--n-envs", type=click.IntRange(1), default=PPO.n_envs, show_default=True)
+@click.option("--n-steps", type=click.IntRange(1), default=PPO.n_steps, show_default=True,
+              help="Steps per env in a rollout.")
+@click.option("--epochs", type=click.IntRange(1), default=PPO.n_epochs, show_default=True,
+              help="PPO epochs per rollout.")
+@click.option("--precision", type=click.Choice(PRECISIONS), default=RUN.precision, show_default=True,
               help="bf16: towers and frozen encoders under bf16 autocast (fp32 weights and heads); auto: bf16 on "
                    "CUDA or a CPU with bf16 matrix units, else fp32.")
-@click.option("--device", type=click.Choice(DEVICES), default=DEFAULT_DEVICE, show_default=True)
-def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank, n_envs,
-          epochs, precision, device):
-    """Train one zoo agent with PPO; write its run directory (resumes a stopped run)."""
-    from midbench.baselines.train import PPOConfig, RunConfig, train_run
+@click.option("--device", type=click.Choice(DEVICES), default=RUN.device, show_default=True)
+def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank,
+          learning_rate, ent_coef, n_envs, n_steps, epochs, precision, device):
+    """Train one zoo agent with PPO; write its run directory (resumes a stopped run). Every other
+    hyperparameter is PPOConfig's (baselines/config.py); a zoo file (`midbench sweep`) sets any of them."""
+    from midbench.baselines.train import train_run
 
     config = RunConfig(task=task, agent=agent, seed=seed, frames=frames, eval_every=eval_every,
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
                        final_episodes=final_episodes, bank=bank, precision=precision, device=device,
-                       ppo=PPOConfig(n_envs=n_envs, n_epochs=epochs))
+                       ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, n_envs=n_envs, n_steps=n_steps,
+                                     n_epochs=epochs))
     try:
         results = train_run(config, out)
     except ValueError as error:

@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+import click
+
+from midbench.envs.tasks import TASKS
+
+from .results import EVALUATED_SPLITS
+
+TASK_CHOICE = click.Choice(list(TASKS))
+SPLIT_CHOICE = click.Choice(list(EVALUATED_SPLITS))  # the splits with frozen episodes
+
 
 def option_group(*options):
     """One decorator that applies ``options`` (click.option decorators) in the order given."""

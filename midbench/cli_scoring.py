@@ -6,11 +6,8 @@ from pathlib import Path
 
 import click
 
-from midbench.envs.tasks import TASKS
-
-from .cli_options import option_group
-
-TASK_CHOICE = click.Choice(list(TASKS))
+from .cli_options import SPLIT_CHOICE, TASK_CHOICE, option_group
+from .evaluate import DEFAULT_STEP_LIMIT
 
 
 def _seeds(text: str | None) -> list[int] | None:
@@ -25,7 +22,7 @@ def _seeds(text: str | None) -> list[int] | None:
 @click.command()
 @click.argument("agent_file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--task", type=TASK_CHOICE, required=True)
-@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--split", type=SPLIT_CHOICE, default="test", show_default=True)
 @click.option("--seeds", help="Comma-separated seeds of the agent file (default: all its SEEDS).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
               help="The results file (default: results/<agent>_<task>_<split>.json, or ..._partial.json when "
@@ -37,8 +34,8 @@ def _seeds(text: str | None) -> list[int] | None:
               help="Worker processes (each loads the agent once).")
 @click.option("--batch", type=click.IntRange(1), default=8, show_default=True,
               help="Episodes an act_batch agent steps in lockstep.")
-@click.option("--step-limit", type=click.FloatRange(min=0, min_open=True), default=2.0, show_default=True,
-              help="Seconds an agent may take per observation.")
+@click.option("--step-limit", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_STEP_LIMIT,
+              show_default=True, help="Seconds an agent may take per observation.")
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Feature bank directory for agents with FEATURES (default: the shipped bank).")
 def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_building, workers, batch, step_limit,
@@ -81,6 +78,8 @@ def _load_board(paths, allow_partial):
         raise click.ClickException(str(error)) from None
 
 
+# scoring and compare import scipy (a second), so these defaults are written here and a test
+# (tests/test_cli.py) holds them equal to compare_task's and the choices to scoring.TESTS.
 _comparison_options = option_group(
     click.option("--control", default="scratch", show_default=True, help="The agent every other is tested against."),
     click.option("--calibrate", default="blind", show_default=True, help="The agent RR_blind divides by."),
@@ -183,7 +182,7 @@ def plot_curves(run_dirs, out):
 @plot.command("ranks")
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--tasks", default="MidNav,MidExplore", show_default=True, help="TASK_X,TASK_Y.")
-@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--split", type=SPLIT_CHOICE, default="test", show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
 def plot_ranks(results, tasks, split, out):
     """The rank on one task against the rank on another (navigation vs exploration by default)."""
@@ -202,7 +201,7 @@ def plot_ranks(results, tasks, split, out):
 @plot.command("trajectories")
 @click.argument("agent_file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--task", type=TASK_CHOICE, required=True)
-@click.option("--split", type=click.Choice(["val", "test"]), default="test", show_default=True)
+@click.option("--split", type=SPLIT_CHOICE, default="test", show_default=True)
 @click.option("--episodes", type=click.IntRange(1, 16), default=4, show_default=True)
 @click.option("--seed", type=int, help="The agent seed (default: its first).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)

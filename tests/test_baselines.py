@@ -17,10 +17,12 @@ from click.testing import CliRunner
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
-from midbench.baselines.agents import FrameEncoder, parse_agent, pixels
+from midbench.baselines.agents import parse_agent
+from midbench.baselines.config import PPOConfig, RunConfig
+from midbench.baselines.frame_encoder import FrameEncoder, pixels
 from midbench.baselines.networks import MidBenchExtractor
 from midbench.baselines.sweep import load_zoo, run_local
-from midbench.baselines.train import PPOConfig, RunConfig, train_run
+from midbench.baselines.train import train_run
 from midbench.baselines.vec import STACK_ORDER, FrameStacker, make_training_env
 from midbench.cli import main
 from midbench.features.networks import Encoder
@@ -176,10 +178,13 @@ def test_corrupt_checkpoint_and_bad_input_give_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="cannot be resumed"):
         train_run(config, tmp_path, progress=False)
     runner = CliRunner()
-    for args, message in ((["--agent", "feature:depth"], "not in the bank"), (["--agent", "hero"], "not a zoo agent"),
-                          (["--agent", "scratch", "--frames", "0"], "frames must be at least 1")):
+    for args, message, code in ((["--agent", "feature:depth"], "not in the bank", 1),
+                                (["--agent", "hero"], "not a zoo agent", 1),
+                                (["--agent", "scratch", "--frames", "0"], "0 is not in the range x>=1", 2)):
         result = runner.invoke(main, ["train", "--task", "MidPlan", "--out", str(tmp_path / "x"), *args])
-        assert result.exit_code == 1 and message in result.output, result.output
+        assert result.exit_code == code and message in result.output, result.output
+    with pytest.raises(ValueError, match="frames must be at least 1"):  # zoo files reach RunConfig's own check
+        RunConfig(task="MidPlan", agent="scratch", frames=0).check()
     result = runner.invoke(main, ["train", "--task", "MidFly", "--agent", "scratch"])
     assert result.exit_code == 2 and "MidFly" in result.output
 
@@ -270,8 +275,9 @@ def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch)
 
 
 def test_a_run_another_process_is_training_is_refused_and_a_sweep_leaves_it_to_that_process(tmp_path):
+    from midbench.baselines.config import run_directory
     from midbench.baselines.sweep import run_local
-    from midbench.baselines.train import RunBusy, run_directory
+    from midbench.baselines.train import RunBusy
 
     config = RunConfig(task="MidNav", agent="random_actions", seed=0, final_split="val", final_episodes=1)
     run_dir = run_directory(tmp_path, "MidNav", "random_actions", 0)

@@ -114,3 +114,18 @@ def test_features_readouts_on_test_buildings_end_to_end(tmp_path):
     figures = json.loads(out.read_text())["features"]
     assert set(figures) == set(FEATURES) and all(len(f["controls"]) == 2 for f in figures.values())
     assert (tmp_path / "f" / "frames_test_6_0.npz").is_file() and (tmp_path / "f" / "frames_learn_12_1.npz").is_file()
+
+
+def test_cli_options_mirror_the_objects_they_stand_for():
+    """Where the CLI cannot import the object (it would load scipy or torch at start) it repeats a
+    value; these must not drift."""
+    import inspect
+
+    from midbench import scoring
+    from midbench.compare import compare_task
+
+    options = {p.name: p for p in main.commands["compare"].params}
+    defaults = inspect.signature(compare_task).parameters
+    for name in ("control", "calibrate", "q", "test"):
+        assert options[name].default == defaults[name].default, name
+    assert tuple(options["test"].type.choices) == scoring.TESTS

@@ -13,10 +13,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
 from midbench import precision as numerics
-from midbench.baselines.agents import FrameEncoder, parse_agent
+from midbench.baselines.agents import parse_agent
+from midbench.baselines.config import PPOConfig, RunConfig
+from midbench.baselines.frame_encoder import FrameEncoder
 from midbench.baselines.networks import Float32Head, MidBenchPolicy
 from midbench.baselines.ppo import MidBenchPPO
-from midbench.baselines.train import PPOConfig, RunConfig, _new_model, train_run
+from midbench.baselines.train import _new_model, train_run
 from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import load_run
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank

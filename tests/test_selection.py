@@ -98,6 +98,7 @@ def test_cli_prints_the_set_and_who_covers_whom():
     assert "max-coverage set (k = 3, affinity taskonomy)" in result.output
     assert "covering distance delta" in result.output and "class_scene" in result.output
     assert result.output.count("\n") >= 3 + 17
+    assert "hard-codes for k = 3: edge_texture, reshading, curvature" in result.output
 
 
 @pytest.mark.parametrize("content,message", [

@@ -1,0 +1,68 @@
+"""A zoo run's configuration: :class:`PPOConfig` (every PPO hyperparameter, the paper's values where
+it gives them) and :class:`RunConfig` (task, agent, seed, budget, evaluation, precision). Torch-free,
+so the CLI takes its defaults from here and zoo files are checked before anything heavy loads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from midbench import precision as numerics
+from midbench.envs.tasks import TASKS
+
+from .agents import parse_agent
+
+
+@dataclass
+class PPOConfig:
+    learning_rate: float = 1e-4  # paper
+    clip_range: float = 0.1  # paper
+    gamma: float = 0.99  # paper
+    gae_lambda: float = 0.95  # paper
+    ent_coef: float = 1e-4  # paper
+    n_epochs: int = 8  # paper
+    n_envs: int = 8
+    n_steps: int = 128  # per env: 1,024 frames a rollout
+    batch_size: int = 256
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+
+
+@dataclass
+class RunConfig:
+    task: str
+    agent: str
+    seed: int = 0
+    frames: int = 100_000
+    eval_every: int = 10_240
+    eval_episodes: int = 8
+    checkpoint_every: int = 10_240
+    final_split: str = "test"
+    final_episodes: int | None = None  # per building; None: every frozen episode
+    bank: str | None = None  # feature bank directory; None: the shipped bank
+    affinity: str = "auto"  # for max_coverage agents
+    precision: str = numerics.DEFAULT_PRECISION  # auto, fp32 or bf16 (midbench.precision)
+    device: str = numerics.DEFAULT_DEVICE  # auto, cpu or cuda
+    protocol: str = ""  # the study protocol the run belongs to (benchmarks/study/PROTOCOL.md), recorded
+    variant: str = ""  # a hyperparameter-search point: its runs live under <out>/<variant>/
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def compute(self) -> tuple[str, str]:
+        """The (precision, device) this run resolves to on this machine."""
+        device = numerics.resolve_device(self.device)
+        return numerics.resolve_precision(self.precision, device), device
+
+    def check(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"task {self.task!r} is not allowed; allowed: {', '.join(TASKS)}")
+        if self.frames < 1:
+            raise ValueError(f"frames must be at least 1, not {self.frames}")
+        if self.final_split not in ("val", "test"):
+            raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: val, test")
+        parse_agent(self.agent, self.affinity)
+        self.compute()
+
+
+def run_directory(out: str | Path, task: str, agent: str, seed: int, variant: str = "") -> Path:
+    return Path(out) / variant / task / agent.replace(":", "-") / f"seed{seed}"
