@@ -59,8 +59,7 @@ class ZooAgent:
 
 
 class RunAgentSource:
-    """What the harness's chunk runner needs (``make``, ``call``, ``path``, ``features``) for an
-    agent that is already in memory."""
+    """An agent already in memory as the harness's :class:`~midbench.agents.AgentSource`."""
 
     def __init__(self, agent, name: str, path: str = "<zoo policy>"):
         self.agent, self.name, self.path, self.features, self.seeds = agent, name, Path(path), [], [0]

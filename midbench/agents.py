@@ -37,6 +37,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Protocol
 
 from .features import check_feature
 from .results import MAX_AGENT_NAME, valid_agent_name
@@ -44,6 +45,22 @@ from .results import MAX_AGENT_NAME, valid_agent_name
 
 class AgentError(RuntimeError):
     """A broken agent file or agent, with the file, the line where known, and the episode."""
+
+
+class AgentSource(Protocol):
+    """What the harness runs (``evaluate.ChunkRunner``): an agent file (:class:`AgentFile`) or an
+    agent already in memory (the zoo's ``RunAgentSource``, for training's test curves)."""
+
+    path: Path
+    name: str
+    seeds: list[int]
+    features: list[str]  # bank features the harness encodes frames with; empty: the agent sees rgb
+
+    def make(self, seed: int):
+        """The agent (an object with ``act`` or ``act_batch``) of ``seed``."""
+
+    def call(self, function, what: str):
+        """``function()``, with what it raises turned into an AgentError that names ``what``."""
 
 
 @dataclass

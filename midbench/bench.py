@@ -138,7 +138,7 @@ def synthetic_results(agents: int, seeds: int, seed: int = 0):
     returns drawn at random (for timing the harness only: they measure nothing)."""
     from midbench.envs import splits
 
-    from .results import Results, expected_episodes
+    from .results import Results, episode_record, expected_episodes
 
     rng = np.random.default_rng(seed)
     names = ["scratch", "blind"] + [f"agent_{k:03d}" for k in range(agents - 2)]
@@ -147,8 +147,7 @@ def synthetic_results(agents: int, seeds: int, seed: int = 0):
         episodes = expected_episodes(task, "test")
         for name in names:
             skill = rng.normal()
-            records = [{"seed": s, "building": b, "episode_id": e,
-                        **synthetic_episode(task, float(rng.normal(skill, 1)), rng)}
+            records = [episode_record(s, b, e, synthetic_episode(task, float(rng.normal(skill, 1)), rng))
                        for s in range(seeds) for b, e in episodes]
             out.append(Results(task, "test", name, records, list(range(seeds))))
     return out

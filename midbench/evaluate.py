@@ -30,9 +30,9 @@ from tqdm import tqdm
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
 
-from .agents import AgentError, AgentFile, load_agent_file
+from .agents import AgentError, AgentSource, load_agent_file
 from .features.observation import encode_observations
-from .results import EVALUATED_SPLITS, Results
+from .results import EVALUATED_SPLITS, Results, episode_record
 
 CHUNK = 25  # episodes of one seed and building per job
 DEFAULT_STEP_LIMIT = 2.0  # seconds per observation
@@ -103,7 +103,7 @@ class ChunkRunner:
     slots' envs are made once per building and kept while chunks of that building follow (a new
     building closes them): :meth:`close` closes the last ones."""
 
-    def __init__(self, agent_file: AgentFile, task: str, split: str, batch: int, step_limit: float, bank_dir=None,
+    def __init__(self, agent_file: AgentSource, task: str, split: str, batch: int, step_limit: float, bank_dir=None,
                  render: bool = False):
         self.file, self.task, self.split = agent_file, task, split
         self.batch, self.step_limit = batch, step_limit
@@ -160,82 +160,97 @@ class ChunkRunner:
         position in ``act_batch`` for the whole chunk (an agent may keep memory per position)."""
         pending = list(chunk.indices)
         records: dict[int, dict] = {}
-        state = [self._start(agent, batched, env, pending.pop(0), chunk) for env in envs]  # [index, obs, record, start]
-        while any(s[0] is not None for s in state):
-            actions = self._actions(agent, batched, state, chunk)
-            for k, action in enumerate(actions):
-                index, _, record, _ = state[k]
-                if index is None:
+        slots = [self._start(agent, batched, env, pending.pop(0), chunk) for env in envs]
+        while any(slot.running for slot in slots):
+            actions = self._actions(agent, batched, slots)
+            for slot, env, action in zip(slots, envs, actions, strict=True):
+                if not slot.running:
                     continue
-                self._check_action(envs[k], action, record)
-                observation, reward, terminated, truncated, info = envs[k].step(int(action))
-                record["return"] += float(reward)
-                record["length"] += 1
-                state[k] = [index, observation, record, False]
+                self._check_action(env, action, slot)
+                slot.observation, reward, terminated, truncated, info = env.step(int(action))
+                slot.episode_return += float(reward)
+                slot.length += 1
+                slot.starts = False
                 if terminated or truncated:
-                    records[index] = self._finish(record, info)
+                    records[slot.index] = episode_record(chunk.seed, chunk.building, slot.episode_id,
+                                                         self._metrics(slot, info))
                     if self.render:
-                        self.pictures[(chunk.seed, chunk.building, record["episode_id"])] = envs[k].render()
-                    state[k] = (self._start(agent, batched, envs[k], pending.pop(0), chunk) if pending
-                                else [None, observation, record, False])
+                        self.pictures[(chunk.seed, chunk.building, slot.episode_id)] = env.render()
+                    if pending:
+                        slots[slots.index(slot)] = self._start(agent, batched, env, pending.pop(0), chunk)
+                    else:
+                        slot.index = None
         return [records[i] for i in chunk.indices]
 
-    def _start(self, agent, batched, env, index: int, chunk: Chunk):
+    def _start(self, agent, batched, env, index: int, chunk: Chunk) -> _Slot:
         observation, info = env.reset(options={"episode_index": index})
-        record = {"seed": chunk.seed, "building": chunk.building, "episode_id": info["episode_id"],
-                  "return": 0.0, "length": 0}
+        slot = _Slot(index, info["episode_id"], chunk.seed, observation)
         if not batched and callable(getattr(agent, "reset", None)):
-            self._timed(lambda: agent.reset(), "reset()", record, 1)
-        return [index, observation, record, True]
+            self._timed(lambda: agent.reset(), "reset()", slot, 1)
+        return slot
 
-    def _actions(self, agent, batched: bool, state: list, chunk: Chunk) -> list:
+    def _actions(self, agent, batched: bool, slots: list[_Slot]) -> list:
         if not batched:
-            _, observation, record, _ = state[0]
-            seen = {k: v[0] for k, v in self._seen({k: v[None] for k, v in observation.items()}).items()}
-            return [self._timed(lambda: agent.act(seen), "act(observation)", record, 1)]
-        observations = self._seen({key: np.stack([s[1][key] for s in state]) for key in state[0][1]})
-        starts = np.array([s[3] for s in state])
-        record = next(s[2] for s in state if s[0] is not None)
+            slot = slots[0]
+            seen = {k: v[0] for k, v in self._seen({k: v[None] for k, v in slot.observation.items()}).items()}
+            return [self._timed(lambda: agent.act(seen), "act(observation)", slot, 1)]
+        observations = self._seen({key: np.stack([s.observation[key] for s in slots]) for key in slots[0].observation})
+        starts = np.array([s.starts for s in slots])
+        named = next(s for s in slots if s.running)  # the episode an error message names
         actions = self._timed(lambda: agent.act_batch(observations, starts), "act_batch(observations, episode_starts)",
-                              record, len(state))
+                              named, len(slots))
         actions = list(np.asarray(actions).reshape(-1)) if not isinstance(actions, (list, tuple)) else list(actions)
-        if len(actions) != len(state):
-            raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(state)} "
-                             f"observations (episode {_episode(record)})")
+        if len(actions) != len(slots):
+            raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(slots)} "
+                             f"observations (episode {named.name})")
         return actions
 
-    def _timed(self, call, what: str, record: dict, observations: int):
+    def _timed(self, call, what: str, slot: _Slot, observations: int):
         limit = self.step_limit * observations
         start = time.perf_counter()
         try:
             with _Timer(limit):
-                result = self.file.call(call, f"{what} in episode {_episode(record)}")
+                result = self.file.call(call, f"{what} in episode {slot.name}")
         except StepTimeout:
             result = None
         if time.perf_counter() - start > limit:
             raise AgentError(f"{self.file.path}: {what} took longer than the limit of {limit:g} s "
-                             f"({self.step_limit:g} s per observation) in episode {_episode(record)}")
+                             f"({self.step_limit:g} s per observation) in episode {slot.name}")
         return result
 
-    def _check_action(self, env, action, record: dict) -> None:
+    def _check_action(self, env, action, slot: _Slot) -> None:
         if not env.action_space.contains(action):
-            raise AgentError(f"{self.file.path}: action {action!r} in episode {_episode(record)} (step "
-                             f"{record['length']}) is outside the action space {env.action_space}; "
+            raise AgentError(f"{self.file.path}: action {action!r} in episode {slot.name} (step "
+                             f"{slot.length}) is outside the action space {env.action_space}; "
                              f"allowed: the integers 0 to {env.action_space.n - 1}")
 
-    def _finish(self, record: dict, info: dict) -> dict:
+    def _metrics(self, slot: _Slot, info: dict) -> dict:
         goal_task = TASKS[self.task].goal_reaching
-        record.update({
-            "success": bool(info["success"]) if goal_task else None,
-            "spl": float(info["spl"]) if goal_task else None,
-            "coverage_m2": None if goal_task else float(info["coverage_m2"]),
-            "collisions": int(info["collisions"]),
-        })
-        return record
+        return {"return": slot.episode_return, "success": bool(info["success"]) if goal_task else None,
+                "spl": float(info["spl"]) if goal_task else None,
+                "coverage_m2": None if goal_task else float(info["coverage_m2"]),
+                "length": slot.length, "collisions": int(info["collisions"])}
 
 
-def _episode(record: dict) -> str:
-    return f"{record['episode_id']} (seed {record['seed']})"  # frozen ids start with the building
+@dataclass
+class _Slot:
+    """One position of the lockstep batch and the episode it runs."""
+
+    index: int | None  # the episode's index in its building's frozen list; None: parked, nothing left
+    episode_id: str
+    seed: int
+    observation: dict
+    starts: bool = True  # the observation is an episode's first (act_batch's episode_starts)
+    episode_return: float = 0.0
+    length: int = 0
+
+    @property
+    def running(self) -> bool:
+        return self.index is not None
+
+    @property
+    def name(self) -> str:
+        return f"{self.episode_id} (seed {self.seed})"  # frozen ids start with the building
 
 
 _worker_runner: ChunkRunner | None = None

@@ -48,8 +48,21 @@ EVALUATED_SPLITS = ("val", "test")  # the splits with frozen episode lists
 MAX_AGENT_NAME = 80
 
 
+EPISODE_ORDER = ("seed", "building", "episode_id", "return", "length", "success", "spl", "coverage_m2", "collisions")
+METRICS = EPISODE_ORDER[3:]  # what an episode measured; the first three say which episode it was
+
+
 class ResultsError(ValueError):
     """A results file that cannot be used, with the reason."""
+
+
+def episode_record(seed: int, building: str, episode_id: str, metrics: dict) -> dict:
+    """One episode's record (the ``episodes`` entries of a results file), fields in the files' order;
+    ``metrics`` has exactly :data:`METRICS` (``success``/``spl`` None on MidExplore, ``coverage_m2``
+    None on the goal tasks). Every producer of records builds them here."""
+    if set(metrics) != set(METRICS):
+        raise ValueError(f"an episode's metrics are {list(METRICS)}, not {sorted(metrics)}")
+    return {"seed": seed, "building": building, "episode_id": episode_id, **{k: metrics[k] for k in METRICS}}
 
 
 @dataclass

@@ -3,7 +3,7 @@
 import numpy as np
 
 from midbench.bench import synthetic_episode
-from midbench.results import Results, expected_episodes
+from midbench.results import Results, episode_record, expected_episodes
 
 
 def made_up_results(task: str, agent: str, seeds, mean: float, seed_sd: float = 0.3, episode_sd: float = 1.0,
@@ -13,6 +13,6 @@ def made_up_results(task: str, agent: str, seeds, mean: float, seed_sd: float = 
     for s in seeds:
         effect = mean + rng.normal(0, seed_sd)
         for building, episode_id in expected_episodes(task, split):
-            episodes.append({"seed": s, "building": building, "episode_id": episode_id,
-                             **synthetic_episode(task, float(effect + rng.normal(0, episode_sd)), rng)})
+            episodes.append(episode_record(s, building, episode_id,
+                                           synthetic_episode(task, float(effect + rng.normal(0, episode_sd)), rng)))
     return Results(task, split, agent, episodes, list(seeds))
