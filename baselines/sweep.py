@@ -99,6 +99,8 @@ def _train_unless_busy(config: RunConfig, out, progress: bool = True) -> str | N
 
 
 def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[str]:
+    """Train the unfinished ``runs`` under ``out`` in this process or ``workers`` processes (a run
+    another process holds is left to it); returns the results files trained now."""
     todo = [r for r in runs if not is_finished(r, out)]
     bar = tqdm(total=len(runs), initial=len(runs) - len(todo), desc="runs", unit="run")
     done = []

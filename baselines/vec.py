@@ -78,6 +78,10 @@ class VecBlind(VecEnvWrapper):
 
 def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train",
                       channels_last_images: bool = False):
+    """The training env of a zoo run: ``n_envs`` seeded envs of ``task`` (seeds ``seed * 1000 + rank``),
+    the agent's view (blind zeros, or frames encoded by ``encoder``) and the paper's 4-frame stack;
+    images get SB3's usual transpose unless ``channels_last_images`` (the bf16 path keeps them as rendered)."""
+
     def make(rank: int):
         def thunk():
             env = Monitor(gym.make(TASKS[task].env_id, split=split))

@@ -27,6 +27,10 @@ from .vec import FrameStacker
 
 
 class ZooAgent:
+    """A trained zoo policy as a harness agent (``act_batch``): it sees what it trained on (blind
+    zeros, encoded features, the 4-frame stack) and samples its actions with a generator seeded from
+    the first observations of a batch, so an evaluation is reproducible (``deterministic``: argmax)."""
+
     def __init__(self, model, spec, encoder=None, deterministic: bool = False):
         self.model, self.spec, self.encoder = model, spec, encoder
         self.deterministic = deterministic

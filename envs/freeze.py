@@ -93,6 +93,9 @@ def _write(path: Path, text: str) -> None:
 
 
 def freeze(out: Path, log=print) -> dict:
+    """Regenerate the benchmark's frozen data under ``out`` from the seeds in this file: textures,
+    building specs, each task's val and test episode lists and the manifest (returned), exactly as
+    shipped (``midbench make-splits --check`` compares byte for byte)."""
     out = Path(out)
     (out / "textures").mkdir(parents=True, exist_ok=True)
     for split in DATA_SPLITS:

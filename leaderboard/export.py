@@ -13,6 +13,8 @@ from .store import Store
 
 
 def export_site(store: Store, directory: str | Path) -> list[Path]:
+    """Write the server's pages (index, boards, charts, submissions, curves) as a static site under
+    ``directory``; returns the files written."""
     directory = Path(directory)
     written = []
 

@@ -41,6 +41,8 @@ async def _read_capped(request: Request) -> bytes:
 
 
 def create_app(store: Store) -> FastAPI:
+    """The leaderboard's web app over ``store``: the pages, the JSON API and ``POST /api/submissions``
+    (bearer token). A client's mistake is a 4xx with a JSON ``error``; nothing else leaks a trace."""
     app = FastAPI(title="MidBench leaderboard", docs_url=None, redoc_url=None)
 
     @app.exception_handler(Exception)

@@ -123,6 +123,11 @@ def database_url(db: str) -> str:
 
 
 class Store:
+    """The leaderboard's store at ``db`` (a SQLite file or a SQLAlchemy URL), created or migrated when
+    opened; ``reference_dir``'s results files (the reference study's) are stored as the board's
+    reference entries. Submissions are checked, capped and de-duplicated in one write transaction
+    with the board they change (:meth:`submit`)."""
+
     def __init__(self, db: str, reference_dir: str | Path | None = None):
         url = database_url(db)
         try:
@@ -325,6 +330,7 @@ class Store:
 
     # --- reading ----------------------------------------------------------------------------------
     def board(self, task: str, split: str) -> dict | None:
+        """The stored board of a task and split (its entries ranked, as the pages show them), or None."""
         with self.engine.connect() as connection:
             data = connection.execute(select(boards.c.data).where(boards.c.task == task,
                                                                   boards.c.split == split)).scalar()
@@ -336,6 +342,8 @@ class Store:
         return [json.loads(r) for r in rows]
 
     def submission(self, submission_id: int) -> dict | None:
+        """One submission as its page shows it (task, split, agent, submitter's name, seeds, episode
+        count, mean return per seed, whether curves are attached), or None for an unknown id."""
         if not 1 <= submission_id <= MAX_ID:
             return None
         with self.engine.connect() as connection:

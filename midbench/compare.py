@@ -89,6 +89,12 @@ def _mean_of(seeds: dict[int, list[dict]], metric: str) -> float | None:
 def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str, control: str = "scratch",
                  calibrate: str = "blind", q: float = 0.2, test: str = "seeds", reps: int = 2000,
                  seed: int = 0) -> TaskComparison:
+    """Every agent of one task and split against ``control``: RR_blind with its bootstrap interval
+    (``reps`` resamples of seed means, calibrated by ``calibrate`` and the task's r_min), success and
+    SPL or coverage, and a one-sided ``test`` (:data:`~midbench.scoring.TESTS`) of each agent against
+    the control with Benjamini-Hochberg at ``q`` over the agents. ``agents`` maps an agent name to
+    its seeds' episode records (``{seed: [record, ...]}``). Rows are sorted by RR_blind, partial
+    results last; CompareError when the control or the calibration agent is missing."""
     for role, name in (("control", control), ("calibration", calibrate)):
         if name not in agents:
             raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}")

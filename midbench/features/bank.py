@@ -26,6 +26,10 @@ def shipped_bank() -> Path:
 
 
 class FeatureBank:
+    """Frozen bank encoders for ``names``, loaded from ``directory`` (the shipped bank by default), in
+    ``precision`` on ``device``; :meth:`encode` maps uint8 frames (n, H, W, 3) to float32 features
+    (n, 8 x len(names), 16, 16), the features' maps concatenated in the order of ``names``."""
+
     def __init__(self, names: list[str], directory: str | Path | None = None, precision: str = "fp32",
                  device: str = "cpu"):
         if not names:
