@@ -12,12 +12,15 @@ so the CLI and zoo files can check a name cheaply (the encoders are in :mod:`.fr
 - ``max_coverage:k<k>``: the max-coverage set of k features (on the bank's transfer matrix when
   it is shipped, Taskonomy's affinities otherwise; the run's config records which).
 - ``random_set:k<k>:s<seed>``: k features drawn at random with that seed.
+- ``encoder:<path>``: your own frozen encoder, an encoder file
+  (:mod:`midbench.features.encoder_file`); its runs are named ``encoder:<its NAME>``.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -26,14 +29,15 @@ from midbench.features import FEATURES, check_feature
 FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 RANDOM_PROJECTION_SEED = 10_000
 ALLOWED = ("scratch, blind, random_projection, pixels, random_actions, feature:<name>, max_coverage:k<k>, "
-           "random_set:k<k>:s<seed>")
+           "random_set:k<k>:s<seed>, encoder:<path to an encoder file>")
 
 
 @dataclass(frozen=True)
 class AgentSpec:
     name: str
-    kind: str  # "scratch", "blind", "random_projection", "pixels", "random_actions" or "features"
+    kind: str  # "scratch", "blind", "random_projection", "pixels", "random_actions", "features" or "encoder"
     features: tuple[str, ...] = ()
+    encoder: str | None = None  # the encoder file of an ``encoder:<path>`` agent
 
     @property
     def trains(self) -> bool:
@@ -42,7 +46,7 @@ class AgentSpec:
     @property
     def encodes(self) -> bool:
         """Whether frames go through a frozen encoder before the policy (the feature readout)."""
-        return self.kind in ("features", "random_projection", "pixels")
+        return self.kind in ("features", "random_projection", "pixels", "encoder")
 
 
 def parse_agent(name: str, affinity: str = "auto") -> AgentSpec:
@@ -62,7 +66,20 @@ def parse_agent(name: str, affinity: str = "auto") -> AgentSpec:
             raise ValueError(f"agent {name!r}: k = {k} is more than the bank's {len(FEATURES)} features")
         chosen = np.random.default_rng(seed).choice(len(FEATURES), size=k, replace=False)
         return AgentSpec(name, "features", tuple(FEATURES[i] for i in sorted(chosen)))
+    if name.startswith("encoder:"):
+        path = Path(name.split(":", 1)[1])
+        if path.suffix != ".py" or not path.is_file():
+            raise ValueError(f"agent {name!r}: encoder:<path> names an existing encoder file (.py); {path} is not one")
+        return AgentSpec(name, "encoder", encoder=str(path))
     raise ValueError(f"agent {name!r} is not a zoo agent; allowed: {ALLOWED}")
+
+
+def directory_name(agent: str) -> str:
+    """The run directory of an agent name: ``feature:normal`` -> ``feature-normal``; an encoder file's
+    runs by the file's stem (``encoder:path/to/my_cnn.py`` -> ``encoder-my_cnn``)."""
+    if agent.startswith("encoder:"):
+        return "encoder-" + Path(agent.split(":", 1)[1]).stem
+    return agent.replace(":", "-")
 
 
 def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:

@@ -18,6 +18,8 @@ import time
 import numpy as np
 import torch
 
+from midbench.envs.tasks import DEFAULT_RESOLUTION
+
 from .agents import parse_agent
 from .config import PPOConfig, RunConfig
 from .frame_encoder import FrameEncoder
@@ -46,7 +48,8 @@ def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=N
         resolved, device = config.compute()
         encoder = FrameEncoder(spec, 0, bank, resolved, device) if spec.encodes else None
         venv = make_training_env(task, spec, encoder, config.ppo.n_envs, repeat,
-                                 channels_last_images=resolved == "bf16")
+                                 channels_last_images=resolved == "bf16",
+                                 resolution=getattr(encoder, "resolution", DEFAULT_RESOLUTION))
         model = _new_model(config, venv)
         timings = {"rollout": 0.0, "update": 0.0, "env": 0.0}
         model.collect_rollouts = _timed(model.collect_rollouts, timings, "rollout")

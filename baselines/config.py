@@ -11,7 +11,7 @@ from pathlib import Path
 from midbench import precision as numerics
 from midbench.envs.tasks import TASKS
 
-from .agents import parse_agent
+from .agents import directory_name, parse_agent
 
 
 @dataclass
@@ -65,4 +65,4 @@ class RunConfig:
 
 
 def run_directory(out: str | Path, task: str, agent: str, seed: int, variant: str = "") -> Path:
-    return Path(out) / variant / task / agent.replace(":", "-") / f"seed{seed}"
+    return Path(out) / variant / task / directory_name(agent) / f"seed{seed}"

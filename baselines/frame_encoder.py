@@ -1,5 +1,5 @@
 """Frames -> the policy's ``features`` for the zoo agents that encode (:class:`FrameEncoder`):
-frozen bank features, a random projection, or pixels (:func:`pixels`)."""
+frozen bank features, a random projection, pixels (:func:`pixels`), or a user's encoder file."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import torch
 from torch.nn import functional
 
 from midbench.features.bank import encode_frames, frozen_encoder
+from midbench.features.encoder_file import DEFAULT_RESOLUTION, load_encoder_file
+from midbench.features.networks import FEATURE_SHAPE
 
 from .agents import RANDOM_PROJECTION_SEED, AgentSpec
 
@@ -22,19 +24,25 @@ def pixels(rgb: np.ndarray) -> np.ndarray:
 
 class FrameEncoder:
     """Frames -> the policy's ``features`` for the agents that encode: a bank of frozen features,
-    a random projection, or pixels. One batched call per step for all envs; the frozen encoders run
-    in the run's precision (:mod:`midbench.precision`) on its device."""
+    a random projection, pixels, or an encoder file. One batched call per step for all envs; the
+    frozen encoders run in the run's precision (:mod:`midbench.precision`) on its device. ``shape``
+    is what the policy sees per frame, ``resolution`` the frame size the envs render for it."""
 
     def __init__(self, spec: AgentSpec, seed: int, bank_dir=None, precision: str = "fp32", device: str = "cpu"):
         self.spec, self.precision, self.device = spec, precision, device
         self.random_projection_seed = None
-        if spec.kind == "features":
+        self.encoder_file = None
+        self.resolution = DEFAULT_RESOLUTION
+        if spec.kind == "encoder":
+            self.encoder_file = load_encoder_file(spec.encoder, device)
+            self.channels, self.resolution = self.encoder_file.shape[0], self.encoder_file.resolution
+        elif spec.kind == "features":
             from midbench.features.bank import FeatureBank
 
             bank = FeatureBank(list(spec.features), bank_dir, precision, device)
             self.encoders, self.channels = bank.encoders, bank.channels
         elif spec.kind == "random_projection":
-            from midbench.features.networks import FEATURE_SHAPE, random_projection
+            from midbench.features.networks import random_projection
 
             self.random_projection_seed = RANDOM_PROJECTION_SEED + seed
             self.encoders = [frozen_encoder(random_projection(self.random_projection_seed), precision, device)]
@@ -43,8 +51,11 @@ class FrameEncoder:
             self.channels = 8
         else:
             raise ValueError(f"agent {spec.name!r} does not encode frames")
+        self.shape = self.encoder_file.shape if self.encoder_file else (self.channels, *FEATURE_SHAPE[1:])
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
+        if self.encoder_file is not None:
+            return self.encoder_file.encode(rgb, self.precision, self.device)
         if self.spec.kind == "pixels":
             return pixels(rgb)
         return encode_frames(self.encoders, rgb, self.precision, self.device)

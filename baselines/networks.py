@@ -11,8 +11,10 @@ keys, channel-first and scaled to [0, 1] by stable-baselines3:
   then FC 1024 -> FC 512.
 - ``map`` (MidExplore, 4 x 64 x 64): its own AtariNet conv tower, concatenated with the visual
   tower's map before the FC layers.
+- ``features`` as a vector (4 x D: an encoder file's vector output, :mod:`midbench.features.encoder_file`):
+  an MLP, FC 1024 -> FC 512, with the target values (if any) appended to its input.
 - ``target`` (MidPlan, 4 x 3 values): each value tiled as a constant plane and appended to the
-  channels before the last conv layer.
+  channels before the last conv layer (appended as values to a vector input).
 
 The policy and value heads are linear on the 512 outputs (``net_arch=[]``).
 
@@ -79,9 +81,14 @@ class MidBenchExtractor(BaseFeaturesExtractor):
         visual = channel_first_shape(observation_space[self.visual])
         self.has_target, self.has_map = "target" in keys, "map" in keys
         extra = observation_space["target"].shape[0] if self.has_target else 0
+        self.vector = len(visual) == 1  # an encoder file's vector features: an MLP, the target appended
         if self.visual == "rgb":
             self.before_last, self.last = atari_convs(visual[0], extra)
             hidden = [FC_OUT]
+        elif self.vector:
+            self.before_last, self.last = nn.Identity(), nn.Identity()
+            self.target_width = extra
+            hidden = [1024, FC_OUT]
         else:
             self.before_last = nn.Identity()
             self.last = nn.Sequential(nn.Conv2d(visual[0] + extra, 32, 4, stride=2), nn.ReLU())
@@ -98,6 +105,11 @@ class MidBenchExtractor(BaseFeaturesExtractor):
         self.fc = nn.Sequential(*layers)
 
     def _visual_map(self, x: torch.Tensor, target: torch.Tensor | None) -> torch.Tensor:
+        if self.vector:
+            if self.has_target:
+                target = torch.zeros(x.shape[0], self.target_width) if target is None else target
+                x = torch.cat([x, target.to(x.dtype)], 1)
+            return x
         x = self.before_last(x)
         if self.has_target:
             target = torch.zeros(x.shape[0], self.last[0].in_channels - x.shape[1]) if target is None else target

@@ -40,7 +40,9 @@ from tqdm import tqdm
 
 import midbench
 from midbench import precision as numerics
+from midbench.agents import results_name
 from midbench.envs import splits
+from midbench.envs.tasks import DEFAULT_RESOLUTION
 from midbench.evaluate import ChunkRunner, plan_chunks
 from midbench.results import Results, save
 
@@ -51,9 +53,18 @@ from .ppo import MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
 
 
+def _encoder_card(encoder) -> dict | None:
+    """What a run records of an encoder file: enough to refuse a changed one and to name it."""
+    file = getattr(encoder, "encoder_file", None)
+    if file is None:
+        return None
+    return {"name": file.name, "path": str(file.path), "sha256": file.sha256, "parameters": file.parameters,
+            "resolution": file.resolution, "output": list(file.raw_shape), "features": list(file.shape)}
+
+
 def _config_document(config: RunConfig, spec, encoder) -> dict:
     precision, device = config.compute()
-    return {**asdict(config), "features": list(spec.features),
+    return {**asdict(config), "features": list(spec.features), "encoder": _encoder_card(encoder),
             "random_projection_seed": getattr(encoder, "random_projection_seed", None),
             "compute": {"precision": precision, "device": device, "hardware": numerics.hardware()},
             "versions": {"midbench": midbench.__version__, "benchmark": splits.benchmark_version(),
@@ -64,6 +75,10 @@ def _check_same_run(path: Path, document: dict) -> None:
     stored = json.loads(path.read_text())
     keys = ("task", "agent", "seed", "frames", "ppo", "features", "final_split", "final_episodes")
     different = [k for k in keys if stored.get(k) != document.get(k)]
+    old, new = stored.get("encoder") or {}, document.get("encoder") or {}
+    if old.get("sha256") != new.get("sha256"):
+        different.append(f"the encoder file: SHA-256 {old.get('sha256', 'none')[:12]} there, "
+                         f"{new.get('sha256', 'none')[:12]} now (the file changed)")
     if run_precision(stored) != document["compute"]["precision"]:
         different.append(f"precision: {run_precision(stored)} there, {document['compute']['precision']} now")
     if different:
@@ -128,7 +143,14 @@ class Stopwatch:
 
 def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = 8) -> ChunkRunner:
     """The harness's chunk runner for an in-memory zoo agent (keep it to reuse its envs; close it)."""
-    return ChunkRunner(RunAgentSource(agent, name), task, split, batch, step_limit=60.0)
+    return ChunkRunner(RunAgentSource(agent, name, resolution=agent.resolution), task, split, batch, step_limit=60.0)
+
+
+def results_agent_name(config: RunConfig, encoder) -> str:
+    """The agent name of a run's results: the zoo name, an encoder file's ``encoder:<NAME>``, with
+    ``@<resolution>px`` off the benchmark's 64 x 64."""
+    file = getattr(encoder, "encoder_file", None)
+    return results_name(file.agent_name, file.resolution) if file is not None else config.agent
 
 
 def evaluate_policy(runner: ChunkRunner, seed: int, episodes_per_building: int | None,
@@ -186,14 +208,15 @@ def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
     torch.set_num_threads(max(1, torch.get_num_threads()))
     stopwatch = Stopwatch(run_dir / "compute.json")
     agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress, stopwatch)
-    runner = policy_runner(agent, config.agent, config.task, config.final_split)
+    name = results_agent_name(config, encoder)
+    runner = policy_runner(agent, name, config.task, config.final_split)
     try:
         with stopwatch.timing("final_evaluation"):
             records = evaluate_policy(runner, config.seed, config.final_episodes)
     finally:
         runner.close()
     stopwatch.write()
-    return save(Results(config.task, config.final_split, config.agent, records, [config.seed]), results_path)
+    return save(Results(config.task, config.final_split, name, records, [config.seed]), results_path)
 
 
 def _new_model(config: RunConfig, venv):
@@ -227,18 +250,20 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
 
     precision, device = config.compute()
     venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed,
-                             channels_last_images=precision == "bf16")
+                             channels_last_images=precision == "bf16",
+                             resolution=getattr(encoder, "resolution", DEFAULT_RESOLUTION))
     checkpoint = run_dir / "model.zip"
     model = _load_model(checkpoint, venv, device) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
     agent = ZooAgent(model, spec, encoder)
-    test_runner = policy_runner(agent, config.agent, config.task, "test")  # its envs serve every test-curve point
+    # its envs serve every test-curve point
+    test_runner = policy_runner(agent, results_agent_name(config, encoder), config.task, "test")
 
     class Progress(BaseCallback):
         def _on_training_start(self):
             self.bar = tqdm(total=config.frames, initial=self.num_timesteps, unit="frame", disable=not progress,
-                            desc=f"{config.agent} on {config.task} seed {config.seed}")
+                            desc=f"{results_agent_name(config, encoder)} on {config.task} seed {config.seed}")
             self.train_returns, self.next_eval = [], _next_multiple(self.num_timesteps, config.eval_every)
             self.next_checkpoint = _next_multiple(self.num_timesteps, config.checkpoint_every)
             if self.num_timesteps == 0:

@@ -21,7 +21,6 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecFrameStack, VecTransposeImage
 
 from midbench.envs.tasks import TASKS
-from midbench.features.networks import FEATURE_SHAPE
 from midbench.features.observation import encode_observations, features_space
 
 from .agents import AgentSpec
@@ -35,7 +34,7 @@ class VecEncodeFrames(VecEnvWrapper):
 
     def __init__(self, venv, encoder):
         self.encoder = encoder
-        space = features_space(venv.observation_space, (encoder.channels, *FEATURE_SHAPE[1:]))
+        space = features_space(venv.observation_space, encoder.shape)
         super().__init__(venv, observation_space=space)
 
     def _encode(self, observations: dict) -> dict:
@@ -77,14 +76,15 @@ class VecBlind(VecEnvWrapper):
 
 
 def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train",
-                      channels_last_images: bool = False):
+                      channels_last_images: bool = False, resolution: int = 64):
     """The training env of a zoo run: ``n_envs`` seeded envs of ``task`` (seeds ``seed * 1000 + rank``),
-    the agent's view (blind zeros, or frames encoded by ``encoder``) and the paper's 4-frame stack;
-    images get SB3's usual transpose unless ``channels_last_images`` (the bf16 path keeps them as rendered)."""
+    rendered at ``resolution``, the agent's view (blind zeros, or frames encoded by ``encoder``) and
+    the paper's 4-frame stack; images get SB3's usual transpose unless ``channels_last_images`` (the
+    bf16 path keeps them as rendered)."""
 
     def make(rank: int):
         def thunk():
-            env = Monitor(gym.make(TASKS[task].env_id, split=split))
+            env = Monitor(gym.make(TASKS[task].env_id, split=split, resolution=resolution))
             env.reset(seed=seed * 1000 + rank)
             return env
         return thunk

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from midbench import precision as numerics
+from midbench.envs.tasks import DEFAULT_RESOLUTION
 from midbench.features.observation import encode_observations
 
 from .agents import parse_agent
@@ -33,6 +34,7 @@ class ZooAgent:
 
     def __init__(self, model, spec, encoder=None, deterministic: bool = False):
         self.model, self.spec, self.encoder = model, spec, encoder
+        self.resolution = getattr(encoder, "resolution", DEFAULT_RESOLUTION)  # the frames it trained on
         self.deterministic = deterministic
         self.stacker = FrameStacker()
         self.rng = np.random.default_rng(0)
@@ -65,8 +67,9 @@ class ZooAgent:
 class RunAgentSource:
     """An agent already in memory as the harness's :class:`~midbench.agents.AgentSource`."""
 
-    def __init__(self, agent, name: str, path: str = "<zoo policy>"):
+    def __init__(self, agent, name: str, path: str = "<zoo policy>", resolution: int = DEFAULT_RESOLUTION):
         self.agent, self.name, self.path, self.features, self.seeds = agent, name, Path(path), [], [0]
+        self.resolution = resolution
 
     def make(self, seed: int):
         return self.agent
@@ -86,7 +89,9 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
     if not config_path.is_file():
         raise ValueError(f"{run_dir} is not a run directory of `midbench train`: it has no config.json")
     config = json.loads(config_path.read_text())
-    spec = parse_agent(config["agent"], config.get("affinity", "auto"))
+    card = config.get("encoder") or {}  # an encoder file's run: the file by its absolute path, from any directory
+    agent = f"encoder:{card['path']}" if card.get("path") and Path(card["path"]).is_file() else config["agent"]
+    spec = parse_agent(agent, config.get("affinity", "auto"))
     if tuple(config.get("features", ())) != spec.features:
         raise ValueError(f"{run_dir}: its config names the features {config.get('features')}, but {spec.name} "
                          f"is now {list(spec.features)}")
@@ -101,5 +106,9 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
         raise ValueError(f"{checkpoint} is not a readable stable-baselines3 PPO model: {error}") from None
     encoder = (FrameEncoder(spec, config["seed"], bank_dir or config.get("bank"), run_precision(config), device)
                if spec.encodes else None)
+    trained_with = (config.get("encoder") or {}).get("sha256")
+    if encoder is not None and encoder.encoder_file is not None and encoder.encoder_file.sha256 != trained_with:
+        raise ValueError(f"{run_dir}: its encoder file {spec.encoder} changed since the run trained (SHA-256 "
+                         f"{str(trained_with)[:12]} then, {encoder.encoder_file.sha256[:12]} now)")
     numerics.frozen(model.policy.features_extractor, run_precision(config))  # evaluation only: weights fixed
     return ZooAgent(model, spec, encoder, deterministic)

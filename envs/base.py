@@ -19,8 +19,8 @@ from . import sim_pool, splits
 from .episode import Episode
 from .episodes import SAMPLERS
 from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
-from .simulator import FORWARD_STEP, Pose, Simulator, check_resolution
-from .tasks import TaskSpec
+from .simulator import FORWARD_STEP, Pose, Simulator
+from .tasks import TaskSpec, check_resolution
 from .topdown import TopDownView
 
 ACTION_MEANINGS = ("move_forward", "turn_left", "turn_right")

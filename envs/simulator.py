@@ -27,7 +27,7 @@ from .meshes import Part, Scene, box_arrays
 from .navgrid import NavGrid, build_navgrid
 from .pose import Pose
 from .raster import RasterScene
-from .tasks import CRATE_SIZE
+from .tasks import CRATE_SIZE, DEFAULT_RESOLUTION, check_resolution
 
 
 def _import_pybullet_quietly():
@@ -58,7 +58,6 @@ NEAR, FAR = 0.05, 30.0
 SCAN_RANGE = 1.5  # m (paper)
 SCAN_SAMPLES = 16  # the scanner reads a 16 x 16 grid of depth pixels from its strip of the image
 RAY_BATCH = 16_000  # pybullet takes at most 16 x 1024 rays a batch
-MIN_RESOLUTION, MAX_RESOLUTION = 16, 512
 # "raster": MidBench's rasteriser (the benchmark's pixels); "tiny": pybullet's TinyRenderer.
 RENDERERS = ("raster", "tiny")
 TEXTURE_FILTER = "mipmap"  # the raster's texture filter (raster.FILTERS; benchmark 1.0 sampled the nearest texel)
@@ -70,16 +69,9 @@ def check_renderer(renderer) -> str:
     return renderer
 
 
-def check_resolution(resolution) -> int:
-    if not isinstance(resolution, (int, np.integer)) or not MIN_RESOLUTION <= resolution <= MAX_RESOLUTION:
-        raise ValueError(
-            f"resolution {resolution!r} is not allowed; allowed: an integer from {MIN_RESOLUTION} to {MAX_RESOLUTION}"
-        )
-    return int(resolution)
-
 
 class Simulator:
-    def __init__(self, scene: Scene, resolution: int = 64, renderer: str = "raster",
+    def __init__(self, scene: Scene, resolution: int = DEFAULT_RESOLUTION, renderer: str = "raster",
                  texture_filter: str = TEXTURE_FILTER):
         self.scene = scene
         self.resolution = check_resolution(resolution)

@@ -12,6 +12,18 @@ import math
 from dataclasses import dataclass
 
 CRATE_SIZE = 0.5  # m: the side of MidNav's target, a wooden crate identical in every building
+DEFAULT_RESOLUTION = 64  # the benchmark's observations: 64 x 64 first-person frames, every task
+MIN_RESOLUTION, MAX_RESOLUTION = 16, 512  # what the renderer takes
+
+
+def check_resolution(resolution) -> int:
+    """``resolution`` as an int; ValueError naming what is allowed."""
+    if (isinstance(resolution, bool) or not hasattr(resolution, "__index__")
+            or not MIN_RESOLUTION <= resolution <= MAX_RESOLUTION):
+        raise ValueError(
+            f"resolution {resolution!r} is not allowed; allowed: an integer from {MIN_RESOLUTION} to {MAX_RESOLUTION}"
+        )
+    return int(resolution)
 
 
 @dataclass(frozen=True)

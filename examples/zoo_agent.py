@@ -8,6 +8,7 @@ directories that exist. The agent steps episodes in batches (``act_batch``), enc
 of a step in one call.
 """
 
+import json
 import os
 from pathlib import Path
 
@@ -16,9 +17,14 @@ from midbench.baselines.zoo_agent import load_run
 
 RUNS = Path(os.environ.get("MIDBENCH_RUNS", "runs"))
 TASK = os.environ.get("MIDBENCH_TASK", "MidPlan")
-NAME = os.environ.get("MIDBENCH_AGENT", "scratch")
-SEEDS = sorted(int(p.name[4:]) for p in run_directory(RUNS, TASK, NAME, 0).parent.glob("seed*")) or [0]
+AGENT = os.environ.get("MIDBENCH_AGENT", "scratch")  # the zoo name, e.g. feature:normal or encoder:my_cnn.py
+SEEDS = sorted(int(p.name[4:]) for p in run_directory(RUNS, TASK, AGENT, 0).parent.glob("seed*")) or [0]
+NAME, RESOLUTION = AGENT, 64
+_first = run_directory(RUNS, TASK, AGENT, SEEDS[0]) / "config.json"
+if _first.is_file() and json.loads(_first.read_text()).get("encoder"):  # an encoder file's runs: its name and frames
+    _encoder = json.loads(_first.read_text())["encoder"]
+    NAME, RESOLUTION = f"encoder:{_encoder['name']}", _encoder["resolution"]
 
 
 def make_agent(seed):
-    return load_run(run_directory(RUNS, TASK, NAME, seed))
+    return load_run(run_directory(RUNS, TASK, AGENT, seed))

@@ -10,6 +10,9 @@ An agent file defines, at module level:
 - ``FEATURES`` (optional): bank feature names; the harness then encodes every frame with the
   frozen bank (batched, once per frame), so observations carry ``features`` (8 channels per
   feature, 16 x 16) instead of ``rgb``.
+- ``RESOLUTION`` (optional): the size (16 to 512) the frames are rendered at. Default 64, the
+  benchmark's observation; at any other size the results carry ``@<RESOLUTION>px`` in their agent
+  name, since the agent saw more (or fewer) pixels than the benchmark's.
 
 An agent object has:
 
@@ -28,19 +31,16 @@ Examples: ``examples/random_agent.py``, ``examples/scripted_agent.py``, ``exampl
 
 from __future__ import annotations
 
-import importlib.util
-import signal
-import sys
-import threading
-import traceback
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Protocol
 
+from midbench.envs.tasks import DEFAULT_RESOLUTION, check_resolution
+
 from .features import check_feature
 from .results import MAX_AGENT_NAME, valid_agent_name
+from .user_code import import_file, noting_ctrl_c, where
 
 
 class AgentError(RuntimeError):
@@ -55,6 +55,7 @@ class AgentSource(Protocol):
     name: str
     seeds: list[int]
     features: list[str]  # bank features the harness encodes frames with; empty: the agent sees rgb
+    resolution: int  # the frames' size (64: the benchmark's)
 
     def make(self, seed: int):
         """The agent (an object with ``act`` or ``act_batch``) of ``seed``."""
@@ -70,6 +71,7 @@ class AgentFile:
     name: str
     seeds: list[int]
     features: list[str]
+    resolution: int = DEFAULT_RESOLUTION
 
     def make(self, seed: int):
         """The agent of ``seed``, checked to have an act method."""
@@ -87,7 +89,7 @@ class AgentFile:
     def call(self, function, what: str):
         """Run ``function``; an exception becomes an AgentError naming the agent file's line. So do
         sys.exit() and a KeyboardInterrupt the agent raises itself; Ctrl-C still interrupts."""
-        with _noting_ctrl_c() as pressed:
+        with noting_ctrl_c() as pressed:
             try:
                 return function()
             except SystemExit as error:  # sys.exit() in agent code ends the evaluation with a reason, not silently
@@ -103,59 +105,22 @@ class AgentFile:
 
     def where(self, error: BaseException) -> str:
         """``path:line`` of the deepest frame of ``error`` inside the agent file, or just the path."""
-        lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == self.path]
-        return f"{self.path}:{lines[-1]}" if lines else str(self.path)
-
-
-@contextmanager
-def _noting_ctrl_c():
-    """A list that gets an entry when SIGINT (Ctrl-C) arrives inside the block, which it still
-    interrupts: a KeyboardInterrupt with the list empty was raised by the code itself. Only the main
-    thread receives signals, and with SIGINT ignored (evaluate's workers) none arrives."""
-    pressed: list[int] = []
-    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
-    if not callable(previous):
-        yield pressed
-        return
-
-    def note(signum, frame):
-        pressed.append(signum)
-        previous(signum, frame)
-
-    signal.signal(signal.SIGINT, note)
-    try:
-        yield pressed
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        return where(self.path, error)
 
 
 def load_agent_file(path: str | Path) -> AgentFile:
     """Import an agent file and read its protocol attributes; AgentError on anything wrong."""
-    path = Path(path).resolve()
-    if not path.is_file():
-        raise AgentError(f"agent file {path} does not exist")
-    if path.suffix != ".py":
-        raise AgentError(f"agent file {path} is not a Python file (.py)")
-    spec = importlib.util.spec_from_file_location(f"midbench_agent_{abs(hash(str(path)))}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, str(path.parent))  # the file may import its neighbours
-    try:
-        with _noting_ctrl_c() as pressed:
-            spec.loader.exec_module(module)
-    except SyntaxError as error:
-        raise AgentError(f"{path}:{error.lineno}: syntax error: {error.msg}") from None
-    except (Exception, SystemExit, KeyboardInterrupt) as error:
-        if isinstance(error, KeyboardInterrupt) and pressed:
-            raise
-        lines = [f.lineno for f in traceback.extract_tb(error.__traceback__) if Path(f.filename) == path]
-        where = f"{path}:{lines[-1]}" if lines else str(path)
-        raise AgentError(f"{where}: importing the agent file raised {type(error).__name__}: {error}") from error
-    finally:
-        sys.path.remove(str(path.parent))
+    path, module = import_file(path, AgentError, "agent file")
     return AgentFile(path, module, *_protocol_attributes(path, module))
 
 
-def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int], list[str]]:
+def results_name(name: str, resolution: int) -> str:
+    """The agent name results carry: ``name``, with ``@<resolution>px`` when the frames were not the
+    benchmark's 64 x 64."""
+    return name if resolution == DEFAULT_RESOLUTION else f"{name}@{resolution}px"
+
+
+def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int], list[str], int]:
     if not hasattr(module, "make_agent") and not hasattr(module, "agent"):
         raise AgentError(f"{path} defines no agent: it needs make_agent(seed) or a module-level `agent`")
     if hasattr(module, "make_agent") and not callable(module.make_agent):
@@ -176,4 +141,12 @@ def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int]
         features = [check_feature(f) for f in features]
     except ValueError as error:
         raise AgentError(f"{path}: FEATURES: {error}") from None
-    return name, list(seeds), features
+    try:
+        resolution = check_resolution(getattr(module, "RESOLUTION", DEFAULT_RESOLUTION))
+    except ValueError as error:
+        raise AgentError(f"{path}: RESOLUTION: {error}") from None
+    if features and resolution != DEFAULT_RESOLUTION:
+        raise AgentError(f"{path}: the bank's FEATURES read 64 x 64 frames; leave RESOLUTION out (or 64)")
+    if not valid_agent_name(results_name(name, resolution)):
+        raise AgentError(f"{path}: NAME with @{resolution}px must fit in {MAX_AGENT_NAME} characters")
+    return name, list(seeds), features, resolution

@@ -39,12 +39,14 @@ PPO = PPOConfig()
               help="Steps per env in a rollout.")
 @click.option("--epochs", type=click.IntRange(1), default=PPO.n_epochs, show_default=True,
               help="PPO epochs per rollout.")
+@click.option("--batch-size", type=click.IntRange(1), default=PPO.batch_size, show_default=True,
+              help="PPO minibatch size (a divisor of n-envs x n-steps).")
 @click.option("--precision", type=click.Choice(PRECISIONS), default=RUN.precision, show_default=True,
               help="bf16: towers and frozen encoders under bf16 autocast (fp32 weights and heads); auto: bf16 on "
                    "CUDA or a CPU with bf16 matrix units, else fp32.")
 @click.option("--device", type=click.Choice(DEVICES), default=RUN.device, show_default=True)
 def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank,
-          learning_rate, ent_coef, n_envs, n_steps, epochs, precision, device):
+          learning_rate, ent_coef, n_envs, n_steps, epochs, batch_size, precision, device):
     """Train one zoo agent with PPO; write its run directory (resumes a stopped run). Every other
     hyperparameter is PPOConfig's (baselines/config.py); a zoo file (`midbench sweep`) sets any of them."""
     from midbench.baselines.train import train_run
@@ -53,7 +55,7 @@ def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
                        final_episodes=final_episodes, bank=bank, precision=precision, device=device,
                        ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, n_envs=n_envs, n_steps=n_steps,
-                                     n_epochs=epochs))
+                                     n_epochs=epochs, batch_size=batch_size))
     try:
         results = train_run(config, out)
     except ValueError as error:

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
 
-from .agents import AgentError, AgentSource, load_agent_file
+from .agents import AgentError, AgentSource, load_agent_file, results_name
 from .features.observation import encode_observations
 from .results import EVALUATED_SPLITS, Results, episode_record
 
@@ -120,7 +120,7 @@ class ChunkRunner:
         self._building, self._envs = None, []
 
     def _env(self, building: str):
-        return gym.make(TASKS[self.task].env_id, split=self.split, building=building,
+        return gym.make(TASKS[self.task].env_id, split=self.split, building=building, resolution=self.file.resolution,
                         render_mode="rgb_array" if self.render else None)
 
     def _seen(self, observations: dict) -> dict:
@@ -323,7 +323,7 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
     finally:
         bar.close()
     episodes = [record for chunk in chunks for record in done[chunk]]
-    return Results(task, split, agent_file.name, episodes, seeds)
+    return Results(task, split, results_name(agent_file.name, agent_file.resolution), episodes, seeds)
 
 
 def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar) -> dict:

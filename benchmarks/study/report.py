@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from midbench.baselines.agents import directory_name
 from midbench.plots import learning_curves, read_curves
 from midbench.results import load
 
@@ -90,7 +91,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
         for point, changes in search.items():
             for agent in zoo["agents"]:
                 for seed in zoo["seeds"]:
-                    run_dir = runs / point / task / agent.replace(":", "-") / f"seed{seed}"
+                    run_dir = runs / point / task / directory_name(agent) / f"seed{seed}"
                     finished = (run_dir / "results_val.json").is_file()
                     r = run_summary(run_dir) if finished else None
                     missing += not finished
@@ -101,7 +102,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
                     run_dirs.append(run_dir)
                     if agent == "scratch":
                         scratch_val[point] = r["val_return"]
-                    copy = out / stem / point / task / agent.replace(":", "-")
+                    copy = out / stem / point / task / directory_name(agent)
                     copy.mkdir(parents=True, exist_ok=True)
                     for name in SMALL_OUTPUTS:
                         shutil.copy2(run_dir / name, copy / name)
