@@ -241,3 +241,35 @@ def selector_seconds(repeats: int) -> tuple[dict[int, tuple[str, ...]], float, o
         sets.update({k: select(transfers, affinity.sources, affinity.targets, k).features for k in range(1, 5)})
 
     return sets, median_seconds(solve, repeats), affinity
+
+
+def _rss_mib() -> float:
+    with open("/proc/self/statm") as statm:  # Linux: resident pages
+        return int(statm.read().split()[1]) * 4096 / 2**20
+
+
+def env_lifecycle(env_ids, count: int, pool: bool = True) -> list[dict]:
+    """Per env id: seconds to make, reset and close one env, and the resident memory (MiB) each
+    such env leaves behind, over ``count`` envs after a first, untimed one; ``pool=False`` builds a
+    new simulator every time (the simulator pool's limit set to 0), for comparison."""
+    from midbench.envs import sim_pool
+
+    limit = sim_pool.IDLE_LIMIT
+    sim_pool.IDLE_LIMIT = limit if pool else 0
+    rows = []
+    try:
+        for env_id in env_ids:
+            warm = gym.make(env_id)  # compiles the rasteriser and fills the caches: not counted
+            warm.reset(seed=count)
+            warm.close()
+            before, start = _rss_mib(), time.perf_counter()
+            for k in range(count):
+                env = gym.make(env_id)
+                env.reset(seed=k)
+                env.close()
+            rows.append({"env": env_id, "pool": pool, "seconds_per_env": (time.perf_counter() - start) / count,
+                         "mib_per_env": (_rss_mib() - before) / count})
+    finally:
+        sim_pool.IDLE_LIMIT = limit
+        sim_pool.clear()
+    return rows

@@ -324,6 +324,20 @@ def features_bench(batch, repeats, precisions):
         click.echo(f"{precision}: one feature, median {rate:,.0f} frames/s over {repeats} repeats")
 
 
+@main.command("bench-env-lifecycle")
+@click.option("--envs", "env_ids", default=",".join(ENV_IDS), show_default=True, help="Comma-separated env ids.")
+@click.option("--count", type=click.IntRange(1), default=200, show_default=True, help="Envs made and closed per id.")
+@click.option("--pool/--no-pool", default=True, show_default=True,
+              help="Reuse split buildings' simulators within the process (envs/sim_pool.py), or build each anew.")
+def bench_env_lifecycle(env_ids, count, pool):
+    """Time and memory of making, resetting and closing environments in one process (Linux)."""
+    from .bench import env_lifecycle
+
+    for row in env_lifecycle([e.strip() for e in env_ids.split(",") if e.strip()], count, pool):
+        click.echo(f"{row['env']:14s} pool {'on ' if row['pool'] else 'off'}: {row['seconds_per_env'] * 1000:7.1f} ms "
+                   f"and {row['mib_per_env']:+.3f} MiB resident per env over {count} envs")
+
+
 @main.command("select-features")
 @click.option("--k", "k", type=int, required=True, help="The largest number of features in the set (k >= 1).")
 @click.option("--affinity", "affinity_spec", default="taskonomy", show_default=True,

@@ -114,3 +114,12 @@ def test_beyond_the_limit_the_oldest_idle_simulators_are_closed(monkeypatch):
     assert all(pybullet.isConnected(c) for c in clients[1:])
     sim_pool.clear()
     assert not any(pybullet.isConnected(c) for c in clients)
+
+
+def test_the_lifecycle_benchmark_measures_both_ways_and_restores_the_pool():
+    from midbench.bench import env_lifecycle
+
+    rows = env_lifecycle(["MidPlan-v0"], 3, pool=False) + env_lifecycle(["MidPlan-v0"], 3, pool=True)
+    assert [r["pool"] for r in rows] == [False, True]
+    assert all(r["seconds_per_env"] > 0 and "mib_per_env" in r for r in rows)
+    assert sim_pool.IDLE_LIMIT == 16 and sim_pool.idle_count() == 0
