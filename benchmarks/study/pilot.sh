@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The study's pilot (issue 12), resumable: run it again (or twice at once, one per core) until done.
-#   bash benchmarks/study/pilot.sh [OUT [TASK ...]]     (default runs/pilot, MidNav MidExplore)
+#   bash benchmarks/study/pilot.sh [OUT [TASK ...]]     (default runs/pilot, MidNav MidExplore MidPlan)
 #   python3 benchmarks/study/report.py benchmarks/study/pilot_<task>.yaml runs/pilot   # each task's table and curves
 set -euo pipefail
 out="${1:-runs/pilot}"
 shift || true
-tasks="${*:-MidNav MidExplore}"  # MidPlan's pilot waits for the second round of its search
+tasks="${*:-MidNav MidExplore MidPlan}"
 export OMP_NUM_THREADS=1
 for task in $tasks; do
   midbench sweep "benchmarks/study/pilot_$task.yaml" --out "$out"
