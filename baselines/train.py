@@ -58,8 +58,7 @@ def _encoder_card(encoder) -> dict | None:
     file = getattr(encoder, "encoder_file", None)
     if file is None:
         return None
-    return {"name": file.name, "path": str(file.path), "sha256": file.sha256, "parameters": file.parameters,
-            "resolution": file.resolution, "output": list(file.raw_shape), "features": list(file.shape)}
+    return {**file.card(), "path": str(file.path), "features": list(file.shape)}
 
 
 def _config_document(config: RunConfig, spec, encoder) -> dict:

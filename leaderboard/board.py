@@ -21,7 +21,7 @@ from midbench import compare
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 3  # of the board data; a store recomputes boards of another format when it opens
+FORMAT = 4  # of the board data (4: an entry's encoder card); a store recomputes boards of another format on opening
 METRICS = ("success", "spl", "coverage_m2")
 
 
@@ -89,6 +89,14 @@ def _finite_or_none(row: dict) -> None:
         row["note"] = "; ".join(filter(None, [row["note"], f"not computable: {', '.join(blanked)}"]))
 
 
+def _encoder_summary(data: str | None) -> dict | None:
+    """An attached encoder card as the board shows it (self-reported): its name and parameters."""
+    if not data:
+        return None
+    card = json.loads(data)
+    return {"name": card["name"], "parameters": card["parameters"]}
+
+
 def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
     returns = [e["return"] for eps in episodes.values() for e in eps]
     seed_means = {seed: float(np.mean([e["return"] for e in eps])) for seed, eps in sorted(episodes.items())}
@@ -97,7 +105,8 @@ def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
            "mean_return": float(np.mean(returns)), "seed_mean_returns": list(seed_means.values()),
            **{m: _mean(episodes, m) for m in METRICS},
            "rr_blind": None, "rr_low": None, "rr_high": None, "p_value": None, "q_value": None,
-           "significant": False, "note": "", "curves": bool(stored.get("has_curves"))}
+           "significant": False, "note": "", "curves": bool(stored.get("has_curves")),
+           "encoder": _encoder_summary(stored.get("encoder"))}
     if compared is not None:
         row.update(rr_blind=compared.rr_blind, rr_low=compared.rr_low, rr_high=compared.rr_high, note=compared.note)
         if tested:

@@ -62,7 +62,8 @@ alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
 <th class="l">submitted (UTC)</th><th class="l">curves</th><th class="l">note</th></tr></thead><tbody>
 {% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
-<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a></td>
+<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a>{% if e.encoder %}
+<small class="encoder">{{ "{:,}".format(e.encoder.parameters) }} parameters</small>{% endif %}</td>
 <td class="l">{{ e.user }} <small>({{ "reference" if e.reference else "self-reported" }})</small></td>
 {{ cell(e.rr_blind) }}<td data-value="{{ num(e.rr_low) }}">{% if e.rr_low is not none %}[{{ fmt(e.rr_low) }},
 {{ fmt(e.rr_high) }}]{% else %}-{% endif %}</td>
@@ -93,6 +94,13 @@ SUBMISSION = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
 </tbody></table><p>{% if reference %}A reference entry of the benchmark (baselines/reference).{% else %}
 Self-reported: the file's checksum catches edits, not forgers.{% endif %}</p>
+{% if encoder %}<h2 id="encoder">Encoder (described by the submitter)</h2>
+<table><tbody><tr><th class="l">name</th><td class="l">{{ encoder.name }}</td></tr>
+<tr><th class="l">parameters</th><td class="l">{{ "{:,}".format(encoder.parameters) }}</td></tr>
+<tr><th class="l">frames</th><td class="l">{{ encoder.resolution }} x {{ encoder.resolution }}</td></tr>
+<tr><th class="l">output per frame</th><td class="l">{{ encoder.output | join(" x ") }}</td></tr>
+<tr><th class="l">encoder file SHA-256</th><td class="l"><code>{{ encoder.sha256 }}</code></td></tr>
+</tbody></table>{% endif %}
 {% if curves %}<h2 id="curves">Learning curves (attached by the submitter)</h2>
 <p><img id="curves-chart" src="{{ id }}-curves.png" alt="train and test return against frames"></p>{% endif %}
 <h2>Mean return per seed</h2><table><thead><tr><th>seed</th><th>mean return</th></tr></thead>
@@ -151,4 +159,5 @@ def submission_page(submission: dict) -> str:
     return _templates["submission"].render(title=f"Submission {submission['id']}: {submission['agent']}",
                                            style=STYLE, root="../", fields=fields, per_seed=per_seed,
                                            reference=submission["user"] == REFERENCE_USER,
-                                           curves=submission.get("has_curves", False), id=submission["id"])
+                                           curves=submission.get("has_curves", False), id=submission["id"],
+                                           encoder=submission.get("encoder"))

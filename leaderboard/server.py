@@ -99,6 +99,17 @@ def create_app(store: Store) -> FastAPI:
             return _error(error.status, str(error))
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
 
+    @app.post("/api/submissions/{submission_id}/encoder", status_code=201)
+    async def attach_encoder(submission_id: int, request: Request):
+        authorization = request.headers.get("authorization", "")
+        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
+        try:
+            body = await _read_capped(request)
+            await run_in_threadpool(store.attach_encoder, token, submission_id, body)
+        except SubmissionError as error:
+            return _error(error.status, str(error))
+        return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
+
     @app.get("/api/boards/{task}/{split}")
     async def board_json(task: str, split: str):
         board = await run_in_threadpool(store.board, task, split)

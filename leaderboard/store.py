@@ -44,8 +44,9 @@ from midbench.results import Results, ResultsError, parse
 from .board import FORMAT as BOARD_FORMAT
 from .board import REFERENCE_USER, compute_board
 from .curves import CurvesError, parse_curves
+from .encoders import EncoderCardError, parse_encoder_card
 
-SCHEMA_VERSION = 2  # 2: the curves table (a version-1 store gains it when opened)
+SCHEMA_VERSION = 3  # 2: the curves table; 3: the encoders table (an older store gains them when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
@@ -72,6 +73,9 @@ submissions = Table("submissions", metadata,
 curves = Table("curves", metadata,  # learning curves a submitter attached to their entry (self-reported)
                Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
                Column("data", Text, nullable=False))
+encoders = Table("encoders", metadata,  # encoder cards a submitter attached to an encoder:<NAME> entry
+                 Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
+                 Column("data", Text, nullable=False))
 boards = Table("boards", metadata,
                Column("task", String(20), primary_key=True), Column("split", String(10), primary_key=True),
                Column("computed", DateTime, nullable=False), Column("data", Text, nullable=False))
@@ -212,17 +216,43 @@ class Store:
             raise SubmissionError(str(error), 422) from None
         with self._writing() as connection:
             user = self._user(connection, token)
-            owner = connection.execute(select(submissions.c.user_id, submissions.c.task, submissions.c.split)
-                                       .where(submissions.c.id == submission_id)).first() \
-                if 1 <= submission_id <= MAX_ID else None
-            if owner is None:
-                raise SubmissionError(f"there is no submission {submission_id}", 404)
-            if owner.user_id != user.id:
-                raise SubmissionError(f"submission {submission_id} is not yours: only its submitter attaches curves",
-                                      403)
+            owner = self._owned(connection, user, submission_id, "attaches curves")
             connection.execute(curves.delete().where(curves.c.submission_id == submission_id))
             connection.execute(curves.insert().values(submission_id=submission_id, data=json.dumps(rows)))
             self._recompute(connection, owner.task, owner.split, _utc())
+
+    def attach_encoder(self, token: str | None, submission_id: int, text: bytes | str) -> None:
+        """Attach (or replace) the encoder card of one's own ``encoder:<NAME>`` entry."""
+        with self._writing() as connection:
+            user = self._user(connection, token)
+            owner = self._owned(connection, user, submission_id, "attaches an encoder card")
+            try:
+                card = parse_encoder_card(text, owner.agent)
+            except EncoderCardError as error:
+                raise SubmissionError(str(error), 422) from None
+            connection.execute(encoders.delete().where(encoders.c.submission_id == submission_id))
+            connection.execute(encoders.insert().values(submission_id=submission_id, data=json.dumps(card)))
+            self._recompute(connection, owner.task, owner.split, _utc())
+
+    def encoder(self, submission_id: int) -> dict | None:
+        """The encoder card attached to an entry, or None."""
+        if not 1 <= submission_id <= MAX_ID:
+            return None
+        with self.engine.connect() as connection:
+            data = connection.execute(select(encoders.c.data).where(encoders.c.submission_id == submission_id)).scalar()
+        return json.loads(data) if data else None
+
+    @staticmethod
+    def _owned(connection, user, submission_id: int, what: str):
+        """The submission's (user_id, task, split, agent), if ``user`` sent it; SubmissionError otherwise."""
+        owner = connection.execute(select(submissions.c.user_id, submissions.c.task, submissions.c.split,
+                                          submissions.c.agent).where(submissions.c.id == submission_id)).first() \
+            if 1 <= submission_id <= MAX_ID else None
+        if owner is None:
+            raise SubmissionError(f"there is no submission {submission_id}", 404)
+        if owner.user_id != user.id:
+            raise SubmissionError(f"submission {submission_id} is not yours: only its submitter {what}", 403)
+        return owner
 
     def curves(self, submission_id: int) -> list[dict] | None:
         if not 1 <= submission_id <= MAX_ID:
@@ -318,9 +348,10 @@ class Store:
         rows = connection.execute(
             select(submissions.c.id, submissions.c.agent, submissions.c.seeds, submissions.c.created,
                    submissions.c.metrics, users.c.name.label("user"),
-                   (curves.c.submission_id.is_not(None)).label("has_curves"))
+                   (curves.c.submission_id.is_not(None)).label("has_curves"), encoders.c.data.label("encoder"))
             .join(users, users.c.id == submissions.c.user_id)
             .outerjoin(curves, curves.c.submission_id == submissions.c.id)
+            .outerjoin(encoders, encoders.c.submission_id == submissions.c.id)
             .where(submissions.c.task == task, submissions.c.split == split,
                    submissions.c.benchmark_version == splits.benchmark_version())
             .order_by(submissions.c.id)).mappings().all()
@@ -362,6 +393,7 @@ class Store:
         record["mean_return_per_seed"] = {s: sum(m["return"]) / len(m["return"]) for s, m in metrics.items()}
         record["created"] = record["created"].isoformat(timespec="seconds")
         record["has_curves"] = self.curves(submission_id) is not None
+        record["encoder"] = self.encoder(submission_id)
         return record
 
     def submission_ids(self) -> list[int]:

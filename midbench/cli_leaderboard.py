@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from importlib import resources
 from pathlib import Path
@@ -105,7 +106,9 @@ def export(directory, db):
 @click.option("--token", required=True, help="Your token (`midbench leaderboard add-user`).")
 @click.option("--curves", "curves_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also attach these learning curves to the entry (a run directory's curves.csv).")
-def submit(results, server, db, token, curves_path):
+@click.option("--encoder", "encoder_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also attach the card (name, parameters, SHA-256) of this encoder file to an encoder:<NAME> entry.")
+def submit(results, server, db, token, curves_path, encoder_path):
     """Submit a results file to a leaderboard server (--server) or a local store (--db)."""
     from .results import ResultsError, load
 
@@ -115,10 +118,13 @@ def submit(results, server, db, token, curves_path):
         raise click.BadParameter(f"{server!r} has no scheme; allowed: an http:// or https:// URL, "
                                  f"e.g. http://{server}", param_hint="--server")
     try:
-        load(results)  # the same checks the board makes, before anything is sent
+        agent = load(results).agent  # the same checks the board makes, before anything is sent
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
     body = results.read_bytes()
+    attachments = []  # (what, route, content type, body), sent after the results
+    if encoder_path is not None:
+        attachments.append(("encoder card", "encoder", "application/json", _encoder_card(encoder_path, agent)))
     curves = None
     if curves_path is not None:
         from midbench.leaderboard.curves import CurvesError, parse_curves
@@ -128,17 +134,20 @@ def submit(results, server, db, token, curves_path):
             parse_curves(curves)  # checked before anything is sent
         except (OSError, CurvesError) as error:
             raise click.ClickException(f"{curves_path}: {error}") from None
+        attachments.append(("curves", "curves", "text/csv", curves))
+    with_what = (" with its " + " and ".join(what for what, *_ in attachments)) if attachments else ""
     if db is not None:
         from midbench.leaderboard.store import SubmissionError
 
         try:
             store = _store(db)
             submission_id = store.submit(token, body)
-            if curves is not None:
-                store.attach_curves(token, submission_id, curves)
+            attach = {"curves": store.attach_curves, "encoder": store.attach_encoder}
+            for _, route, _, content in attachments:
+                attach[route](token, submission_id, content)
         except SubmissionError as error:
             raise click.ClickException(str(error)) from None
-        click.echo(f"stored as submission {submission_id} in {db}{' with its curves' if curves else ''}")
+        click.echo(f"stored as submission {submission_id} in {db}{with_what}")
         return
     import httpx
 
@@ -150,14 +159,27 @@ def submit(results, server, db, token, curves_path):
     if response.status_code != 201:
         raise click.ClickException(f"refused ({response.status_code}): {_reason(response)}")
     stored = response.json()
-    if curves is not None:
-        attached = httpx.post(f"{server.rstrip('/')}/api/submissions/{stored['id']}/curves", content=curves,
-                              timeout=120, headers={"Authorization": f"Bearer {token}", "Content-Type": "text/csv"})
+    for what, route, content_type, content in attachments:
+        attached = httpx.post(f"{server.rstrip('/')}/api/submissions/{stored['id']}/{route}", content=content,
+                              timeout=120, headers={"Authorization": f"Bearer {token}", "Content-Type": content_type})
         if attached.status_code != 201:
-            raise click.ClickException(f"stored as submission {stored['id']}, but its curves were refused "
+            raise click.ClickException(f"stored as submission {stored['id']}, but its {what} was refused "
                                        f"({attached.status_code}): {_reason(attached)}")
-    click.echo(f"stored as submission {stored['id']}{' with its curves' if curves else ''}: "
-               f"{server.rstrip('/')}{stored['url']}")
+    click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
+
+
+def _encoder_card(path: Path, agent: str) -> bytes:
+    """The encoder file's card as JSON, checked against the results' agent name before anything is sent."""
+    from midbench.leaderboard.encoders import EncoderCardError, parse_encoder_card
+
+    from .features.encoder_file import EncoderError, load_encoder_file
+
+    try:
+        card = json.dumps(load_encoder_file(path).card()).encode()
+        parse_encoder_card(card, agent)
+    except (EncoderError, EncoderCardError) as error:
+        raise click.ClickException(f"{path}: {error}") from None
+    return card
 
 
 def _reason(response) -> str:

@@ -527,14 +527,50 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
 
 
-def test_a_schema_1_store_gains_the_curves_table_when_opened(tmp_path):
+def test_a_schema_1_store_gains_the_curves_and_encoders_tables_when_opened(tmp_path):
     db = tmp_path / "old.sqlite"
     store = Store(str(db))
     submission = store.submit(store.add_user("dave"), _body("MidPlan", "old_entry"))
     with sqlite3.connect(db) as connection:  # what a MidBench of schema 1 left behind
         connection.execute("DROP TABLE curves")
+        connection.execute("DROP TABLE encoders")
         connection.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     reopened = Store(str(db))
     assert reopened.curves(submission) is None and reopened.submission(submission)["agent"] == "old_entry"
+    assert reopened.encoder(submission) is None
     with sqlite3.connect(db) as connection:
-        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("2",)
+        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("3",)
+
+
+EXAMPLE_ENCODER = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "small_cnn.py"
+
+
+def test_an_encoder_card_attached_to_an_encoder_entry(server, store_and_token, tmp_path):
+    store, token = store_and_token
+    path = save(made_up_results("MidNav", "encoder:small_cnn", [0, 1, 2], -5, rng_seed=12), tmp_path / "r.json")
+    result = CliRunner().invoke(main, ["submit", str(path), "--server", server.url, "--token", token,
+                                       "--encoder", str(EXAMPLE_ENCODER)])
+    assert result.exit_code == 0 and "with its encoder card" in result.output, result.output
+    entry = next(e for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"]
+                 if e["agent"] == "encoder:small_cnn")
+    assert entry["encoder"] == {"name": "small_cnn", "parameters": 25424}
+    assert "25,424 parameters" in httpx.get(server.url + "/boards/MidNav-val.html").text
+    page = httpx.get(server.url + f"/submissions/{entry['id']}.html").text
+    assert "described by the submitter" in page and "32 x 8 x 8" in page and "25,424" in page
+    card = store.encoder(entry["id"])
+    assert len(card["sha256"]) == 64 and card["resolution"] == 64
+    attach = lambda body, who: httpx.post(server.url + f"/api/submissions/{entry['id']}/encoder",  # noqa: E731
+                                          content=body, headers={"Authorization": f"Bearer {who}"})
+    assert attach(json.dumps(card).encode(), token).status_code == 201  # replacing one's own card
+    renamed = attach(json.dumps({**card, "name": "resnet"}).encode(), token)
+    assert renamed.status_code == 422 and "describes 'encoder:resnet'" in renamed.json()["error"]
+    bad = attach(json.dumps({**card, "parameters": -1, "sha256": "xyz"}).encode(), token)
+    assert bad.status_code == 422 and "parameters" in bad.json()["error"] and "sha256" in bad.json()["error"]
+    assert attach(b"[1, 2]", token).status_code == 422
+    assert attach(json.dumps(card).encode(), store.add_user("mallory")).status_code == 403
+    other = save(made_up_results("MidNav", "not_an_encoder", [0, 1, 2], -5, rng_seed=13), tmp_path / "o.json")
+    refused = CliRunner().invoke(main, ["submit", str(other), "--server", server.url, "--token", token,
+                                        "--encoder", str(EXAMPLE_ENCODER)])
+    assert refused.exit_code == 1 and "the entry is agent 'not_an_encoder'" in refused.output  # nothing sent
+    board = httpx.get(server.url + "/api/boards/MidNav/val").json()
+    assert not any(e["agent"] == "not_an_encoder" for e in board["entries"])

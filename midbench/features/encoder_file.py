@@ -79,6 +79,11 @@ class EncoderFile:
         """The name its runs' results carry (the harness adds ``@<resolution>px`` off 64 x 64)."""
         return f"encoder:{self.name}"
 
+    def card(self) -> dict:
+        """What describes it on a run's config and a leaderboard entry (``midbench submit --encoder``)."""
+        return {"name": self.name, "parameters": self.parameters, "sha256": self.sha256,
+                "resolution": self.resolution, "output": list(self.raw_shape)}
+
     def encode(self, frames: np.ndarray, precision: str = "fp32", device: str = "cpu") -> np.ndarray:
         """uint8 frames (N, H, W, 3) -> float32 features (N, *shape), in one batched call."""
         with torch.no_grad():
