@@ -28,6 +28,12 @@ def _error(status: int, message: str) -> JSONResponse:
     return JSONResponse({"error": message}, status_code=status)
 
 
+def _bearer(request: Request) -> str | None:
+    """The token of an ``Authorization: Bearer <token>`` header, or None."""
+    authorization = request.headers.get("authorization", "")
+    return authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
+
+
 async def _read_capped(request: Request) -> bytes:
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_SUBMISSION_BYTES:
@@ -88,27 +94,22 @@ def create_app(store: Store) -> FastAPI:
         return Response(await run_in_threadpool(curves_png, rows, f"submission {submission_id}"),
                         media_type="image/png")
 
-    @app.post("/api/submissions/{submission_id}/curves", status_code=201)
-    async def attach(submission_id: int, request: Request):
-        authorization = request.headers.get("authorization", "")
-        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
+    async def attach(submission_id: int, request: Request, attach_to_store):
+        """An attachment to one's own entry (curves, an encoder card): the store checks and keeps it."""
         try:
             body = await _read_capped(request)
-            await run_in_threadpool(store.attach_curves, token, submission_id, body)
+            await run_in_threadpool(attach_to_store, _bearer(request), submission_id, body)
         except SubmissionError as error:
             return _error(error.status, str(error))
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
 
+    @app.post("/api/submissions/{submission_id}/curves", status_code=201)
+    async def attach_curves(submission_id: int, request: Request):
+        return await attach(submission_id, request, store.attach_curves)
+
     @app.post("/api/submissions/{submission_id}/encoder", status_code=201)
     async def attach_encoder(submission_id: int, request: Request):
-        authorization = request.headers.get("authorization", "")
-        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
-        try:
-            body = await _read_capped(request)
-            await run_in_threadpool(store.attach_encoder, token, submission_id, body)
-        except SubmissionError as error:
-            return _error(error.status, str(error))
-        return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
+        return await attach(submission_id, request, store.attach_encoder)
 
     @app.get("/api/boards/{task}/{split}")
     async def board_json(task: str, split: str):
@@ -122,11 +123,9 @@ def create_app(store: Store) -> FastAPI:
 
     @app.post("/api/submissions", status_code=201)
     async def submit(request: Request):
-        authorization = request.headers.get("authorization", "")
-        token = authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
         try:
             body = await _read_capped(request)
-            submission_id = await run_in_threadpool(store.submit, token, body)
+            submission_id = await run_in_threadpool(store.submit, _bearer(request), body)
         except SubmissionError as error:
             return _error(error.status, str(error))
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)

@@ -163,7 +163,7 @@ class ChunkRunner:
         slots = [self._start(agent, batched, env, pending.pop(0), chunk) for env in envs]
         while any(slot.running for slot in slots):
             actions = self._actions(agent, batched, slots)
-            for slot, env, action in zip(slots, envs, actions, strict=True):
+            for k, (slot, env, action) in enumerate(zip(slots, envs, actions, strict=True)):
                 if not slot.running:
                     continue
                 self._check_action(env, action, slot)
@@ -177,7 +177,7 @@ class ChunkRunner:
                     if self.render:
                         self.pictures[(chunk.seed, chunk.building, slot.episode_id)] = env.render()
                     if pending:
-                        slots[slots.index(slot)] = self._start(agent, batched, env, pending.pop(0), chunk)
+                        slots[k] = self._start(agent, batched, env, pending.pop(0), chunk)
                     else:
                         slot.index = None
         return [records[i] for i in chunk.indices]

@@ -145,13 +145,20 @@ def test_random_actions_train_nothing(tmp_path):
     assert not (tmp_path / "MidPlan" / "random_actions" / "seed1" / "model.zip").exists()
 
 
+SMALL_CNN = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "small_cnn.py"
+
+
 @pytest.mark.slow
-def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
+@pytest.mark.parametrize("agent, directory, results_agent", [
+    ("pixels", "pixels", "pixels"),
+    (f"encoder:{SMALL_CNN}", "encoder-small_cnn", "encoder:small_cnn"),  # an encoder file's run (issue 15)
+])
+def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, agent, directory, results_agent):
     out = tmp_path / "runs"
-    command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent", "pixels", "--seed",
+    command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent", agent, "--seed",
                "2", "--frames", "1024", "--eval-every", "256", "--eval-episodes", "1", "--final-split", "val",
                "--final-episodes", "1", "--n-envs", "2", "--epochs", "1", "--out", str(out)]
-    run_dir = out / "MidNav" / "pixels" / "seed2"
+    run_dir = out / "MidNav" / directory / "seed2"
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
     deadline = time.time() + 240
@@ -165,6 +172,7 @@ def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
     result = CliRunner().invoke(main, command[3:])
     assert result.exit_code == 0, result.output
     assert PPO.load(run_dir / "model.zip", device="cpu").num_timesteps >= 1024
+    assert load(run_dir / "results_val.json", allow_partial=True).agent == results_agent
     frames = [int(line.split(",")[0]) for line in (run_dir / "curves.csv").read_text().splitlines()[1:]
               if ",test," in line]
     assert frames == sorted(set(frames)) and frames[0] == 0 and frames[-1] >= 1024

@@ -162,29 +162,3 @@ def test_each_example_encoder_trains_on_each_task(tmp_path, task, example):
     results = load(train_run(config, tmp_path, progress=False), allow_partial=True)
     assert results.agent == f"encoder:{example}" and len(results.episodes) == 3
     assert all(np.isfinite(e["return"]) for e in results.episodes)
-
-
-def test_a_killed_encoder_run_resumes_from_its_checkpoint(tmp_path):
-    import os
-    import signal
-    import time
-
-    out = tmp_path / "runs"
-    command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent",
-               f"encoder:{EXAMPLES / 'small_cnn.py'}", "--frames", "1024", "--eval-every", "256", "--eval-episodes",
-               "1", "--final-split", "val", "--final-episodes", "1", "--n-envs", "2", "--n-steps", "64",
-               "--batch-size", "64", "--epochs", "1", "--out", str(out)]
-    run_dir = out / "MidNav" / "encoder-small_cnn" / "seed0"
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.time() + 240
-    while not (run_dir / "model.zip").exists() and time.time() < deadline and process.poll() is None:
-        time.sleep(0.2)
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
-    assert (run_dir / "model.zip").exists() and not (run_dir / "results_val.json").exists()
-    result = CliRunner().invoke(main, command[3:])
-    assert result.exit_code == 0, result.output
-    assert load(run_dir / "results_val.json", allow_partial=True).agent == "encoder:small_cnn"
-    frames = [int(line.split(",")[0]) for line in (run_dir / "curves.csv").read_text().splitlines()[1:]
-              if ",test," in line]
-    assert frames == sorted(set(frames)) and frames[0] == 0 and frames[-1] >= 1024

@@ -497,16 +497,19 @@ def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(board_db):
 CURVES = "frames,split,mean_return,episodes\n0,test,-9.5,8\n1024,train,-8.0,12\n1024,test,-7.5,8\n2048,train,-6.0,15\n"
 
 
+def _submit_and_find(server, token, tmp_path, agent: str, rng_seed: int, *options: str, said: str) -> dict:
+    """`midbench submit` a made-up MidNav val entry with an attachment option; its board entry."""
+    path = save(made_up_results("MidNav", agent, [0, 1, 2], -5, rng_seed=rng_seed), tmp_path / f"{rng_seed}.json")
+    result = CliRunner().invoke(main, ["submit", str(path), "--server", server.url, "--token", token, *options])
+    assert result.exit_code == 0 and f"with its {said}" in result.output, result.output
+    return next(e for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"] if e["agent"] == agent)
+
+
 def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path):
     store, token = store_and_token
     curves = tmp_path / "curves.csv"
     curves.write_text(CURVES)
-    path = save(made_up_results("MidNav", "with_curves", [0, 1, 2], -5, rng_seed=11), tmp_path / "r.json")
-    result = CliRunner().invoke(main, ["submit", str(path), "--server", server.url, "--token", token,
-                                       "--curves", str(curves)])
-    assert result.exit_code == 0 and "with its curves" in result.output, result.output
-    entry = next(e for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"]
-                 if e["agent"] == "with_curves")
+    entry = _submit_and_find(server, token, tmp_path, "with_curves", 11, "--curves", str(curves), said="curves")
     assert entry["curves"]
     png = httpx.get(server.url + f"/submissions/{entry['id']}-curves.png")
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
@@ -547,12 +550,8 @@ EXAMPLE_ENCODER = Path(__file__).resolve().parents[1] / "examples" / "encoders" 
 
 def test_an_encoder_card_attached_to_an_encoder_entry(server, store_and_token, tmp_path):
     store, token = store_and_token
-    path = save(made_up_results("MidNav", "encoder:small_cnn", [0, 1, 2], -5, rng_seed=12), tmp_path / "r.json")
-    result = CliRunner().invoke(main, ["submit", str(path), "--server", server.url, "--token", token,
-                                       "--encoder", str(EXAMPLE_ENCODER)])
-    assert result.exit_code == 0 and "with its encoder card" in result.output, result.output
-    entry = next(e for e in httpx.get(server.url + "/api/boards/MidNav/val").json()["entries"]
-                 if e["agent"] == "encoder:small_cnn")
+    entry = _submit_and_find(server, token, tmp_path, "encoder:small_cnn", 12, "--encoder", str(EXAMPLE_ENCODER),
+                             said="encoder card")
     assert entry["encoder"] == {"name": "small_cnn", "parameters": 25424}
     assert "25,424 parameters" in httpx.get(server.url + "/boards/MidNav-val.html").text
     page = httpx.get(server.url + f"/submissions/{entry['id']}.html").text
