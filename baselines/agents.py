@@ -12,6 +12,9 @@ so the CLI and zoo files can check a name cheaply (the encoders are in :mod:`.fr
 - ``max_coverage:k<k>``: the max-coverage set of k features (on the bank's transfer matrix when
   it is shipped, Taskonomy's affinities otherwise; the run's config records which).
 - ``random_set:k<k>:s<seed>``: k features drawn at random with that seed.
+- ``random_set:k<k>``: k features drawn at random with the run's seed (seed s trains the set of
+  ``random_set:k<k>:s<s>``): across seeds, a sample of random sets, the control a max-coverage
+  set of size k is compared with.
 - ``encoder:<path>``: your own frozen encoder, an encoder file
   (:mod:`midbench.features.encoder_file`); its runs are named ``encoder:<its NAME>``.
 """
@@ -29,7 +32,7 @@ from midbench.features import FEATURES, check_feature
 FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 RANDOM_PROJECTION_SEED = 10_000
 ALLOWED = ("scratch, blind, random_projection, pixels, random_actions, feature:<name>, max_coverage:k<k>, "
-           "random_set:k<k>:s<seed>, encoder:<path to an encoder file>")
+           "random_set:k<k>, random_set:k<k>:s<seed>, encoder:<path to an encoder file>")
 
 
 @dataclass(frozen=True)
@@ -49,8 +52,9 @@ class AgentSpec:
         return self.kind in ("features", "random_projection", "pixels", "encoder")
 
 
-def parse_agent(name: str, affinity: str = "auto") -> AgentSpec:
-    """The spec of a zoo agent name; ValueError naming what is allowed."""
+def parse_agent(name: str, affinity: str = "auto", seed: int | None = None) -> AgentSpec:
+    """The spec of a zoo agent name for a run of ``seed`` (only ``random_set:k<k>`` depends on it);
+    ValueError naming what is allowed."""
     if name in FIXED:
         return AgentSpec(name, name)
     if name.startswith("feature:"):
@@ -60,12 +64,14 @@ def parse_agent(name: str, affinity: str = "auto") -> AgentSpec:
             raise ValueError(f"agent {name!r}: {error}") from None
     if match := re.fullmatch(r"max_coverage:k([1-9][0-9]*)", name):
         return AgentSpec(name, "features", max_coverage_set(int(match.group(1)), affinity))
-    if match := re.fullmatch(r"random_set:k([1-9][0-9]*):s([0-9]+)", name):
-        k, seed = int(match.group(1)), int(match.group(2))
+    if match := re.fullmatch(r"random_set:k([1-9][0-9]*)(?::s([0-9]+))?", name):
+        k = int(match.group(1))
         if k > len(FEATURES):
             raise ValueError(f"agent {name!r}: k = {k} is more than the bank's {len(FEATURES)} features")
-        chosen = np.random.default_rng(seed).choice(len(FEATURES), size=k, replace=False)
-        return AgentSpec(name, "features", tuple(FEATURES[i] for i in sorted(chosen)))
+        if match.group(2) is None and seed is None:
+            raise ValueError(f"agent {name!r} draws its set with the run's seed: give the seed, or name the set "
+                             f"with its own seed (random_set:k{k}:s<seed>)")
+        return AgentSpec(name, "features", random_set(k, int(match.group(2) or seed)))
     if name.startswith("encoder:"):
         path = Path(name.split(":", 1)[1])
         if path.suffix != ".py" or not path.is_file():
@@ -80,6 +86,12 @@ def directory_name(agent: str) -> str:
     if agent.startswith("encoder:"):
         return "encoder-" + Path(agent.split(":", 1)[1]).stem
     return agent.replace(":", "-")
+
+
+def random_set(k: int, seed: int) -> tuple[str, ...]:
+    """k of the bank's features, drawn without replacement with ``seed``, in the bank's order."""
+    chosen = np.random.default_rng(seed).choice(len(FEATURES), size=k, replace=False)
+    return tuple(FEATURES[i] for i in sorted(chosen))
 
 
 def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:

@@ -40,7 +40,7 @@ def _timed(function, timings: dict, key: str):
 def training_throughput(task: str, agent: str, frames: int, repeats: int, bank=None, epochs: int = 8,
                         precision: str = "fp32", device: str = "cpu") -> dict:
     """Medians over ``repeats`` runs of ``frames`` frames (see the module docstring for the keys)."""
-    spec = parse_agent(agent)
+    spec = parse_agent(agent, seed=0)  # the set of a random_set:k<k> is the one of seed 0
     rows = []
     for repeat in range(repeats):
         config = RunConfig(task=task, agent=agent, seed=repeat, frames=frames, precision=precision, device=device,

@@ -13,6 +13,10 @@ from midbench.envs.tasks import TASKS
 
 from .agents import directory_name, parse_agent
 
+# What a run's final evaluation scores: one split, or both (test first; a study scores every seed on
+# both, val to choose among agents and test to report them).
+FINAL_SPLITS = {"test": ("test",), "val": ("val",), "both": ("test", "val")}
+
 
 @dataclass
 class PPOConfig:
@@ -38,7 +42,7 @@ class RunConfig:
     eval_every: int = 10_240
     eval_episodes: int = 8
     checkpoint_every: int = 10_240
-    final_split: str = "test"
+    final_split: str = "test"  # a key of FINAL_SPLITS
     final_episodes: int | None = None  # per building; None: every frozen episode
     bank: str | None = None  # feature bank directory; None: the shipped bank
     affinity: str = "auto"  # for max_coverage agents
@@ -58,10 +62,16 @@ class RunConfig:
             raise ValueError(f"task {self.task!r} is not allowed; allowed: {', '.join(TASKS)}")
         if self.frames < 1:
             raise ValueError(f"frames must be at least 1, not {self.frames}")
-        if self.final_split not in ("val", "test"):
-            raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: val, test")
-        parse_agent(self.agent, self.affinity)
+        if self.final_split not in FINAL_SPLITS:
+            raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: {', '.join(FINAL_SPLITS)}")
+        parse_agent(self.agent, self.affinity, self.seed)
         self.compute()
+
+
+    @property
+    def final_splits(self) -> tuple[str, ...]:
+        """The splits the final evaluation scores, in the order it scores them."""
+        return FINAL_SPLITS[self.final_split]
 
 
 def run_directory(out: str | Path, task: str, agent: str, seed: int, variant: str = "") -> Path:

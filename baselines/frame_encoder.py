@@ -32,6 +32,7 @@ class FrameEncoder:
         self.spec, self.precision, self.device = spec, precision, device
         self.random_projection_seed = None
         self.encoder_file = None
+        self.bank_weights: dict[str, str] | None = None  # features: each one's weights file's SHA-256
         self.resolution = DEFAULT_RESOLUTION
         if spec.kind == "encoder":
             self.encoder_file = load_encoder_file(spec.encoder, device)
@@ -41,6 +42,7 @@ class FrameEncoder:
 
             bank = FeatureBank(list(spec.features), bank_dir, precision, device)
             self.encoders, self.channels = bank.encoders, bank.channels
+            self.bank_weights = bank.weights_sha256()
         elif spec.kind == "random_projection":
             from midbench.features.networks import random_projection
 

@@ -14,9 +14,18 @@ A zoo file::
       paper: {}               # over the ppo block; each point's runs go to <out>/<point>/
       lr3e-4: {learning_rate: 3.0e-4}
 
-Finished runs (their results file exists) are skipped, a run that was stopped resumes from its
-checkpoint, and a run that another process is training is left to it, so a sweep can be started
-again (or twice at once) until it is done.
+``tasks`` may instead map each task to what is its own (a study's per-task settings)::
+
+    tasks:
+      MidNav: {}
+      MidPlan:
+        ppo: {learning_rate: 1.0e-3}       # over the file's ppo block
+        extra_seeds: {scratch: [3, 4]}     # more seeds for some of the agents
+
+Runs go in the order task, agent, seed (an agent's extra seeds right after its others), so a
+sweep stopped early leaves whole agents. Finished runs (their results files exist) are skipped, a
+run that was stopped resumes from its checkpoint, and a run that another process is training is
+left to it, so a sweep can be started again (or twice at once) until it is done.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
 
 ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
+TASK_KEYS = {"ppo", "extra_seeds"}
 
 
 def load_zoo(path: str | Path) -> list[RunConfig]:
@@ -55,19 +65,26 @@ def load_zoo(path: str | Path) -> list[RunConfig]:
     if not isinstance(search, dict) or not all(isinstance(v, dict) for v in search.values()):
         raise ValueError(f"{path}: search maps point names to PPOConfig fields, e.g. {{lr3e-4: {{learning_rate: "
                          "3.0e-4}}}")
+    tasks = _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]])
     checks = [("run", overrides, run_fields), ("ppo", ppo, ppo_fields)]
     checks += [(f"search point {name!r}", point, ppo_fields) for name, point in search.items()]
+    checks += [(f"task {task}'s ppo", own.get("ppo") or {}, ppo_fields) for task, own in tasks.items()]
     for name, given, allowed in checks:
         bad = sorted(set(given) - allowed)
         if bad:
             raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
     runs = []
     for variant, point in search.items():
-        for task in zoo["tasks"]:
+        for task, own in tasks.items():
+            extra = own.get("extra_seeds") or {}
             for agent in zoo["agents"]:
-                for seed in zoo["seeds"]:
-                    config = RunConfig(task=task, agent=str(agent), seed=int(seed),
-                                       frames=int(zoo.get("frames", 100_000)), ppo=PPOConfig(**{**ppo, **point}),
+                seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
+                if len(set(seeds)) != len(seeds):
+                    raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({seeds}); give each once")
+                for seed in seeds:
+                    config = RunConfig(task=task, agent=str(agent), seed=seed,
+                                       frames=int(zoo.get("frames", 100_000)),
+                                       ppo=PPOConfig(**{**ppo, **(own.get("ppo") or {}), **point}),
                                        variant=str(variant), **overrides)
                     try:
                         config.check()
@@ -77,9 +94,31 @@ def load_zoo(path: str | Path) -> list[RunConfig]:
     return runs
 
 
+def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:
+    """``tasks`` as a mapping task -> its own settings (a list of tasks has none), checked."""
+    if isinstance(tasks, list):
+        return {str(task): {} for task in tasks}
+    if not isinstance(tasks, dict) or not all(isinstance(v, dict) or v is None for v in tasks.values()):
+        raise ValueError(f"{path}: tasks is a list of tasks or a mapping of each task to its settings "
+                         f"({', '.join(sorted(TASK_KEYS))})")
+    settings = {str(task): own or {} for task, own in tasks.items()}
+    for task, own in settings.items():
+        bad = sorted(set(own) - TASK_KEYS)
+        if bad:
+            raise ValueError(f"{path}: task {task} has unknown keys {bad}; allowed: {sorted(TASK_KEYS)}")
+        extra = own.get("extra_seeds") or {}
+        if not isinstance(extra, dict) or not all(isinstance(v, list) for v in extra.values()):
+            raise ValueError(f"{path}: task {task}'s extra_seeds maps agents to lists of seeds, "
+                             "e.g. {scratch: [3, 4]}")
+        strangers = sorted(set(extra) - set(agents))
+        if strangers:
+            raise ValueError(f"{path}: task {task}'s extra_seeds names agents that are not in agents: {strangers}")
+    return settings
+
+
 def is_finished(config: RunConfig, out: str | Path) -> bool:
     run_dir = run_directory(out, config.task, config.agent, config.seed, config.variant)
-    return (run_dir / f"results_{config.final_split}.json").is_file()
+    return all((run_dir / f"results_{split}.json").is_file() for split in config.final_splits)
 
 
 def _train_quietly(config: RunConfig, out: str) -> str | None:

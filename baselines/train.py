@@ -11,12 +11,13 @@ and :class:`~.config.RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>
   episodes that ended since the last point (``train``, train buildings) and of the first
   ``eval_episodes`` frozen episodes of the main test building (``test``), every ``eval_every`` frames;
 - ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
-  episodes of the split, or the first ``final_episodes`` of each building);
+  episodes of the split, or the first ``final_episodes`` of each building), one file a split of
+  ``final_split`` (``both``: test and val);
 - ``compute.json``: the wall seconds spent training (test-curve evaluations included and also
   counted apart) and in the final evaluation, summed over resumes (up to each checkpoint), and the
   torch threads: what a study's compute budget is measured with.
 
-A finished run (its results file exists) is never trained again, and a run that another process
+A finished run (its results files exist) is never trained again, and a run that another process
 is training (it holds the run directory's ``.lock``) is refused with :class:`RunBusy`, so two
 sweeps over one output directory share the work instead of corrupting a run.
 """
@@ -64,6 +65,7 @@ def _encoder_card(encoder) -> dict | None:
 def _config_document(config: RunConfig, spec, encoder) -> dict:
     precision, device = config.compute()
     return {**asdict(config), "features": list(spec.features), "encoder": _encoder_card(encoder),
+            "bank_weights": getattr(encoder, "bank_weights", None),
             "random_projection_seed": getattr(encoder, "random_projection_seed", None),
             "compute": {"precision": precision, "device": device, "hardware": numerics.hardware()},
             "versions": {"midbench": midbench.__version__, "benchmark": splits.benchmark_version(),
@@ -78,6 +80,8 @@ def _check_same_run(path: Path, document: dict) -> None:
     if old.get("sha256") != new.get("sha256"):
         different.append(f"the encoder file: SHA-256 {old.get('sha256', 'none')[:12]} there, "
                          f"{new.get('sha256', 'none')[:12]} now (the file changed)")
+    if "bank_weights" in stored and stored["bank_weights"] != document["bank_weights"]:  # older runs lack it
+        different.append("the bank's weights files (another bank, or retrained)")
     if run_precision(stored) != document["compute"]["precision"]:
         different.append(f"precision: {run_precision(stored)} there, {document['compute']['precision']} now")
     if different:
@@ -193,29 +197,39 @@ def train_run(config: RunConfig, out: str | Path, progress: bool = True) -> Path
 
 
 def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
-    results_path = run_dir / f"results_{config.final_split}.json"
-    spec = parse_agent(config.agent, config.affinity)
+    results_paths = [run_dir / f"results_{split}.json" for split in config.final_splits]
+    spec = parse_agent(config.agent, config.affinity, config.seed)
     precision, device = config.compute()
     encoder = FrameEncoder(spec, config.seed, config.bank, precision, device) if spec.encodes else None
     document = _config_document(config, spec, encoder)
     config_path = run_dir / "config.json"
     if config_path.is_file():
         _check_same_run(config_path, document)
-    if results_path.is_file():
-        return results_path
+    if all(path.is_file() for path in results_paths):
+        return results_paths[0]
     config_path.write_text(json.dumps(document, indent=1) + "\n")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     stopwatch = Stopwatch(run_dir / "compute.json")
     agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress, stopwatch)
     name = results_agent_name(config, encoder)
-    runner = policy_runner(agent, name, config.task, config.final_split)
+    for split, path in zip(config.final_splits, results_paths, strict=True):
+        if not path.is_file():
+            _final_evaluation(config, agent, name, split, path, stopwatch)
+    return results_paths[0]
+
+
+def _final_evaluation(config: RunConfig, agent: ZooAgent, name: str, split: str, path: Path,
+                      stopwatch: Stopwatch) -> None:
+    """Score the trained agent on every frozen episode of ``split`` (or the first ``final_episodes``)
+    and write its results file; the seconds go to ``compute.json``'s ``final_evaluation``."""
+    runner = policy_runner(agent, name, config.task, split)
     try:
         with stopwatch.timing("final_evaluation"):
             records = evaluate_policy(runner, config.seed, config.final_episodes)
     finally:
         runner.close()
     stopwatch.write()
-    return save(Results(config.task, config.final_split, name, records, [config.seed]), results_path)
+    save(Results(config.task, split, name, records, [config.seed]), path)
 
 
 def _new_model(config: RunConfig, venv):

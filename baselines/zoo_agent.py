@@ -91,7 +91,7 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
     config = json.loads(config_path.read_text())
     card = config.get("encoder") or {}  # an encoder file's run: the file by its absolute path, from any directory
     agent = f"encoder:{card['path']}" if card.get("path") and Path(card["path"]).is_file() else config["agent"]
-    spec = parse_agent(agent, config.get("affinity", "auto"))
+    spec = parse_agent(agent, config.get("affinity", "auto"), config["seed"])
     if tuple(config.get("features", ())) != spec.features:
         raise ValueError(f"{run_dir}: its config names the features {config.get('features')}, but {spec.name} "
                          f"is now {list(spec.features)}")

@@ -16,6 +16,8 @@ import numpy as np
 from gymnasium import spaces
 
 from . import sim_pool, splits
+from .buildings import CHALLENGE
+from .challenge import ChallengeData
 from .episode import Episode
 from .episodes import SAMPLERS
 from .meshes import MESH_SUFFIXES, scene_from_mesh, scene_from_spec
@@ -24,6 +26,16 @@ from .tasks import TaskSpec, check_resolution
 from .topdown import TopDownView
 
 ACTION_MEANINGS = ("move_forward", "turn_left", "turn_right")
+
+
+def _challenge_data(split: str, challenge) -> ChallengeData | None:
+    """The challenge split an env of ``split`` plays in (a directory is opened), or None."""
+    if (split == CHALLENGE) != (challenge is not None):
+        raise ValueError(f"split {split!r} with challenge={challenge!r}: the challenge split needs its directory "
+                         "(challenge=...), and only the challenge split takes one")
+    if challenge is None or isinstance(challenge, ChallengeData):
+        return challenge
+    return ChallengeData(challenge)
 
 
 class MidBenchEnv(gym.Env):
@@ -44,15 +56,18 @@ class MidBenchEnv(gym.Env):
         return cls.task_spec.r_min
 
     def __init__(self, split: str = "train", building: str | Path | None = None, resolution: int = 64,
-                 render_mode: str | None = None, renderer: str = "raster"):
+                 render_mode: str | None = None, renderer: str = "raster",
+                 challenge: ChallengeData | str | Path | None = None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} is not allowed; allowed: None, 'rgb_array'")
-        self.split = splits.check_split(split)
+        self.challenge = _challenge_data(split, challenge)
+        self.split = split if self.challenge else splits.check_split(split)
         self.resolution = check_resolution(resolution)
         self.render_mode = render_mode
         self.building, make_scene, self.episodes, pooled = self._load_building(building)
         # Simulators of split buildings are reused within a process (envs/sim_pool.py says why).
-        self._pool_key = (self.task, self.building, self.resolution, renderer) if pooled else None
+        source = (self.challenge.sha256,) if self.challenge else ()  # two challenge splits share building names
+        self._pool_key = (self.task, self.building, self.resolution, renderer, *source) if pooled else None
         self.sim = sim_pool.take(self._pool_key) if self._pool_key else None
         if self.sim is None:
             self.sim = Simulator(make_scene(), self.resolution, renderer)
@@ -80,6 +95,8 @@ class MidBenchEnv(gym.Env):
 
         A split building's scene is made only when no pooled simulator has it; a mesh file is read
         now (so that a bad one fails here) and its simulator is never pooled."""
+        if self.challenge:
+            return self._challenge_building(building)
         names = splits.buildings(self.task, self.split)
         if building is None:
             building = names[0]
@@ -94,6 +111,15 @@ class MidBenchEnv(gym.Env):
             f"building {building!r} is not in the {self.split} split of {self.task}; "
             f"allowed: {', '.join(names)}, or a path to a mesh file"
         )
+
+    def _challenge_building(self, building):
+        names = self.challenge.buildings(self.task)
+        building = names[0] if building is None else building
+        if building not in names:
+            raise ValueError(f"building {building!r} is not in the challenge split of {self.task}; "
+                             f"allowed: {', '.join(names)}")
+        episodes = self.challenge.load_episodes(self.task, building)
+        return building, lambda: self.challenge.scene(building), episodes, True
 
     def _check_episodes_exist(self, building) -> None:
         """Fail now, not at some later reset, when a mesh building cannot hold this task's episodes."""

@@ -26,6 +26,14 @@ from importlib import resources
 from pathlib import Path
 
 
+def files_digest(files: dict[str, str], relevant) -> str:
+    """One SHA-256 over the manifest entries (path: SHA-256) of the ``relevant`` files it lists."""
+    digest = hashlib.sha256()
+    for relative in sorted(r for r in set(relevant) if r in files):
+        digest.update(f"{relative}:{files[relative]}\n".encode())
+    return digest.hexdigest()
+
+
 def data_path(*parts: str) -> Path:
     """A file of the frozen data shipped in the package (``envs/data/``)."""
     return Path(str(resources.files("midbench.envs"))) / "data" / Path(*parts)
@@ -33,6 +41,7 @@ def data_path(*parts: str) -> Path:
 SPEC_FORMAT = 2  # 2: rooms have a light level
 RL_SPLITS = ("train", "val", "test")  # the splits tasks have episodes in
 DATA_SPLITS = RL_SPLITS + ("vision",)  # every split of the frozen data (vision: frames for the feature bank)
+CHALLENGE = "challenge"  # made on a leaderboard server from a secret seed (envs/challenge.py); never shipped
 
 ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room", "corridor")
 FURNITURE_CATEGORIES = (

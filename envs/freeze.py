@@ -92,6 +92,51 @@ def _write(path: Path, text: str) -> None:
     path.write_text(text)
 
 
+def make_buildings(out: Path, family: str, split: str, areas: list[float], seed_of, info: dict, log) -> list[str]:
+    """Generate and write the split's buildings of ``family``, one per area (m^2 of episode region):
+    building ``i`` takes generator seeds ``seed_of(i, attempt)`` until it is a good building.
+    Records each in ``info``; returns their names."""
+    names = []
+    for i, area in enumerate(areas):
+        name = f"{family}_{split}_{i:02d}"
+        for attempt in range(50):
+            spec = generate_building(name, split, family, area * FOOTPRINT_PER_REGION, MAX_ROOM_AREA[family],
+                                     seed_of(i, attempt))
+            if _good_building(spec, out):
+                break
+        else:
+            raise RuntimeError(f"no good building found for {name}")
+        _write(out / "buildings" / f"{name}.json", spec.to_json())
+        names.append(name)
+        info[name] = {"split": split, "family": family, "area_m2": round(spec.area, 2),
+                      "rooms": len(spec.rooms), "objects": len(spec.objects)}
+        log(f"{name}: {spec.area:.1f} m^2, {len(spec.rooms)} rooms, {len(spec.objects)} objects")
+    return names
+
+
+def write_episodes(out: Path, task: str, split: str, protocol_split: str, names: list[str], rng_of, log) -> None:
+    """Draw and write ``task``'s frozen episodes of the buildings ``names`` (written under ``out``):
+    building ``b`` draws with ``rng_of(b)``, as many episodes and in the distance bands as
+    ``protocol_split`` (val or test) has."""
+    for b, name in enumerate(names):
+        sim = Simulator(_scene(BuildingSpec.load(out / "buildings" / f"{name}.json"), out), 16)
+        if task == "MidNav":
+            sim.add_crate()
+        rng = rng_of(b)
+        count = episodes_per_building(task, protocol_split, b)
+        episodes = [SAMPLERS[task](rng, sim, protocol_split, f"{name}/{k:03d}").to_dict() for k in range(count)]
+        sim.close()
+        _write(out / "episodes" / task / f"{name}.json", json.dumps(episodes, indent=0) + "\n")
+    counts = [episodes_per_building(task, protocol_split, b) for b in range(len(names))]
+    log(f"{task} {split}: {sum(counts)} episodes in {len(counts)} buildings ({counts[0]} in the first)")
+
+
+def file_checksums(out: Path, manifest_name: str) -> dict[str, str]:
+    """Every data file under ``out`` (the manifest aside) by its path and SHA-256."""
+    data_files = [p for p in sorted(out.rglob("*")) if p.is_file() and p.name != manifest_name]
+    return {str(p.relative_to(out)): sha256_file(p) for p in data_files}
+
+
 def freeze(out: Path, log=print) -> dict:
     """Regenerate the benchmark's frozen data under ``out`` from the seeds in this file: textures,
     building specs, each task's val and test episode lists and the manifest (returned), exactly as
@@ -106,38 +151,17 @@ def freeze(out: Path, log=print) -> dict:
     names: dict[tuple[str, str], list[str]] = {}
     info = {}
     for (family, split), _ in SPLIT_AREA.items():
-        names[family, split] = []
-        for i, area in enumerate(_building_areas(family, split)):
-            name = f"{family}_{split}_{i:02d}"
-            for attempt in range(50):
-                spec = generate_building(name, split, family, area * FOOTPRINT_PER_REGION, MAX_ROOM_AREA[family],
-                                         _building_seed(family, split, i, attempt))
-                if _good_building(spec, out):
-                    break
-            else:
-                raise RuntimeError(f"no good building found for {name}")
-            _write(out / "buildings" / f"{name}.json", spec.to_json())
-            names[family, split].append(name)
-            info[name] = {"split": split, "family": family, "area_m2": round(spec.area, 2),
-                          "rooms": len(spec.rooms), "objects": len(spec.objects)}
-            log(f"{name}: {spec.area:.1f} m^2, {len(spec.rooms)} rooms, {len(spec.objects)} objects")
+        names[family, split] = make_buildings(
+            out, family, split, _building_areas(family, split),
+            lambda i, attempt, family=family, split=split: _building_seed(family, split, i, attempt), info, log)
 
     for task, family in FAMILY_OF_TASK.items():
         for split in ("val", "test"):
-            for b, name in enumerate(names[family, split]):
-                sim = Simulator(_scene(BuildingSpec.load(out / "buildings" / f"{name}.json"), out), 16)
-                if task == "MidNav":
-                    sim.add_crate()
-                rng = np.random.default_rng([SEED, len(task), b, len(split)])
-                count = episodes_per_building(task, split, b)
-                episodes = [SAMPLERS[task](rng, sim, split, f"{name}/{k:03d}").to_dict() for k in range(count)]
-                sim.close()
-                _write(out / "episodes" / task / f"{name}.json", json.dumps(episodes, indent=0) + "\n")
-            counts = [episodes_per_building(task, split, b) for b in range(len(names[family, split]))]
-            log(f"{task} {split}: {sum(counts)} episodes in {len(counts)} buildings ({counts[0]} in the first)")
+            write_episodes(out, task, split, split, names[family, split],
+                           lambda b, task=task, split=split: np.random.default_rng([SEED, len(task), b, len(split)]),
+                           log)
 
-    data_files = [p for p in sorted(out.rglob("*")) if p.is_file() and p.name != "splits.json"]
-    files = {str(p.relative_to(out)): sha256_file(p) for p in data_files}
+    files = file_checksums(out, "splits.json")
     manifest = {
         "benchmark_version": BENCHMARK_VERSION,
         "tasks": {task: {split: names[family, split] for split in RL_SPLITS}

@@ -10,12 +10,11 @@ and changing the splits on purpose means changing this constant and the benchmar
 
 from __future__ import annotations
 
-import hashlib
 import json
 from functools import lru_cache
 from pathlib import Path
 
-from .buildings import RL_SPLITS, BuildingSpec, data_path, sha256_file
+from .buildings import RL_SPLITS, BuildingSpec, data_path, files_digest, sha256_file
 from .episode import Episode
 from .tasks import TASKS as TASK_TABLE
 
@@ -101,7 +100,4 @@ def split_hash(task: str, split: str) -> str:
     for n in names:
         textures |= BuildingSpec.load(data_path(f"buildings/{n}.json")).textures()
     relevant += [f"textures/{t}.png" for t in sorted(textures | {"crate"})]
-    digest = hashlib.sha256()
-    for relative in sorted(r for r in relevant if r in files):
-        digest.update(f"{relative}:{files[relative]}\n".encode())
-    return digest.hexdigest()
+    return files_digest(files, relevant)

@@ -21,12 +21,13 @@ import colorsys
 
 import numpy as np
 
-from .buildings import DATA_SPLITS
+from .buildings import CHALLENGE, DATA_SPLITS
 
 TEXTURE_SIZE = 64  # pixels per metre
-# Seeds are disjoint per split, so no image can repeat across splits.
+# Seeds are disjoint per split, so no image can repeat across splits; a challenge split's come from
+# its secret (envs/challenge.py).
 SPLIT_SEED_OFFSET = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "vision": 4_000_000}
-TEXTURES_PER_MATERIAL = {"train": 3, "val": 3, "test": 4, "vision": 8}
+TEXTURES_PER_MATERIAL = {"train": 3, "val": 3, "test": 4, "vision": 8, CHALLENGE: 4}
 
 # (hue range in degrees, saturation range, value range) of each material's base colour.
 PALETTES = {
@@ -215,13 +216,17 @@ DRAW = {
 }
 
 
-def make_texture(name: str) -> np.ndarray:
-    """The (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 image of the texture ``<split>_<material>_<index>``."""
+def make_texture(name: str, seed_offset: int | None = None) -> np.ndarray:
+    """The (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 image of the texture ``<split>_<material>_<index>``;
+    a challenge texture's seeds start at ``seed_offset`` (from the challenge's secret)."""
     split, material, index = name.rsplit("_", 2)
-    if split not in DATA_SPLITS or material not in MATERIALS or not index.isdigit():
+    if split not in DATA_SPLITS + (CHALLENGE,) or material not in MATERIALS or not index.isdigit():
         raise ValueError(f"{name!r} is not a texture name: <split>_<material>_<index> with a split of "
-                         f"{', '.join(DATA_SPLITS)} and a material of {', '.join(MATERIALS)}")
-    seed = SPLIT_SEED_OFFSET[split] + 1000 * MATERIALS.index(material) + int(index)
+                         f"{', '.join(DATA_SPLITS + (CHALLENGE,))} and a material of {', '.join(MATERIALS)}")
+    if (split == CHALLENGE) != (seed_offset is not None):
+        raise ValueError(f"texture {name!r}: a seed offset is given for challenge textures, and only for them")
+    offset = SPLIT_SEED_OFFSET[split] if seed_offset is None else seed_offset
+    seed = offset + 1000 * MATERIALS.index(material) + int(index)
     rng = np.random.default_rng(seed)
     base = _colour(rng, material)
     return np.clip(DRAW[material](rng, TEXTURE_SIZE, base), 0, 255).round().astype(np.uint8)

@@ -7,9 +7,9 @@ from pathlib import Path
 import click
 
 from midbench.baselines.agents import ALLOWED
-from midbench.baselines.config import PPOConfig, RunConfig
+from midbench.baselines.config import FINAL_SPLITS, PPOConfig, RunConfig
 
-from .cli_options import SPLIT_CHOICE, TASK_CHOICE
+from .cli_options import TASK_CHOICE
 from .precision import DEVICES, PRECISIONS
 
 RUN = RunConfig(task="", agent="")  # the defaults every option below shows
@@ -27,7 +27,8 @@ PPO = PPOConfig()
               help="Frames between test-curve points (and checkpoints).")
 @click.option("--eval-episodes", type=click.IntRange(1), default=RUN.eval_episodes, show_default=True,
               help="Frozen episodes of the main test building per test-curve point.")
-@click.option("--final-split", type=SPLIT_CHOICE, default=RUN.final_split, show_default=True)
+@click.option("--final-split", type=click.Choice(list(FINAL_SPLITS)), default=RUN.final_split, show_default=True,
+              help="The split the final evaluation scores (both: test, then val).")
 @click.option("--final-episodes", type=click.IntRange(1),
               help="Final evaluation on the first N episodes of each building (default: all).")
 @click.option("--bank", type=click.Path(file_okay=False), help="Feature bank directory (default: the shipped bank).")

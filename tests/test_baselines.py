@@ -1,6 +1,7 @@
 """The baseline zoo: agent names, policy towers, stacking, PPO runs that write, resume and skip,
 sweeps (local pool and a local Ray instance), and stable-baselines3 on every env."""
 
+import hashlib
 import json
 import os
 import signal
@@ -21,7 +22,7 @@ from midbench.baselines.agents import parse_agent
 from midbench.baselines.config import PPOConfig, RunConfig
 from midbench.baselines.frame_encoder import FrameEncoder, pixels
 from midbench.baselines.networks import MidBenchExtractor
-from midbench.baselines.sweep import load_zoo, run_local
+from midbench.baselines.sweep import is_finished, load_zoo, run_local
 from midbench.baselines.train import train_run
 from midbench.baselines.vec import STACK_ORDER, FrameStacker, make_training_env
 from midbench.cli import main
@@ -46,6 +47,11 @@ def test_agent_names():
     assert parse_agent("random_set:k3:s7") == parse_agent("random_set:k3:s7")
     assert len(parse_agent("random_set:k3:s7").features) == 3
     assert len(parse_agent("max_coverage:k2", affinity="taskonomy").features) == 2
+    # random_set:k<k> draws with the run's seed: seed s trains the set random_set:k<k>:s<s> names
+    assert parse_agent("random_set:k3", seed=7).features == parse_agent("random_set:k3:s7").features
+    assert parse_agent("random_set:k3", seed=7).features != parse_agent("random_set:k3", seed=8).features
+    with pytest.raises(ValueError, match="draws its set with the run's seed"):
+        parse_agent("random_set:k3")
     for bad, message in (("feature:depth", "not in the bank"), ("hero", "allowed: scratch, blind"),
                          ("random_set:k30:s1", "more than the bank's 20"), ("max_coverage:k0", "not a zoo agent")):
         with pytest.raises(ValueError, match=message):
@@ -109,9 +115,9 @@ def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id):
     assert env.action_space.contains(int(action))
 
 
-def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, **kwargs):
+def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, final_split="val", **kwargs):
     return RunConfig(task=task, agent=agent, seed=1, frames=frames, eval_every=128, eval_episodes=1,
-                     checkpoint_every=128, final_split="val", final_episodes=1, ppo=TINY_PPO, **kwargs)
+                     checkpoint_every=128, final_split=final_split, final_episodes=1, ppo=TINY_PPO, **kwargs)
 
 
 @pytest.mark.slow
@@ -136,6 +142,14 @@ def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_
     assert (run_dir / "model.zip").stat().st_mtime == modified
     with pytest.raises(ValueError, match="belongs to another run"):
         train_run(_tiny_run(tmp_path, agent="feature:normal", bank=str(bank_dir), frames=512), tmp_path)
+    assert stored["bank_weights"] == {"normal": hashlib.sha256((bank_dir / "normal.pt").read_bytes()).hexdigest()}
+    (run_dir / "results_val.json").unlink()  # an unfinished run whose bank was retrained meanwhile
+    retrained = tmp_path / "retrained"
+    retrained.mkdir()
+    torch.manual_seed(99)
+    torch.save(Encoder().state_dict(), retrained / "normal.pt")
+    with pytest.raises(ValueError, match="the bank's weights files"):
+        train_run(_tiny_run(tmp_path, agent="feature:normal", bank=str(retrained)), tmp_path)
 
 
 def test_random_actions_train_nothing(tmp_path):
@@ -143,6 +157,24 @@ def test_random_actions_train_nothing(tmp_path):
                    allow_partial=True)
     assert len(results.episodes) == 3
     assert not (tmp_path / "MidPlan" / "random_actions" / "seed1" / "model.zip").exists()
+
+
+def test_a_final_split_of_both_scores_test_then_val(tmp_path):
+    config = _tiny_run(tmp_path, agent="random_actions", final_split="both")
+    assert config.final_splits == ("test", "val")
+    run_dir = tmp_path / "MidPlan" / "random_actions" / "seed1"
+    assert train_run(config, tmp_path, progress=False) == run_dir / "results_test.json"
+    counts = {split: len(load(run_dir / f"results_{split}.json", allow_partial=True).episodes)
+              for split in ("test", "val")}
+    assert counts == {"test": 10, "val": 3}  # the first episode of each building
+    assert is_finished(config, tmp_path)
+    (run_dir / "results_val.json").unlink()  # stopped between the two: only val runs again
+    written = (run_dir / "results_test.json").stat().st_mtime_ns
+    assert not is_finished(config, tmp_path)
+    train_run(config, tmp_path, progress=False)
+    assert (run_dir / "results_val.json").is_file() and (run_dir / "results_test.json").stat().st_mtime_ns == written
+    with pytest.raises(ValueError, match="allowed: test, val, both"):
+        RunConfig(task="MidPlan", agent="scratch", final_split="train").check()
 
 
 SMALL_CNN = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "small_cnn.py"
@@ -220,6 +252,18 @@ def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
     assert result.output.count("finished") == 4
 
 
+def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
+    zoo = tmp_path / "study.yaml"
+    zoo.write_text(ZOO.replace("tasks: [MidPlan]", "tasks:\n  MidNav:\n  MidPlan:\n    ppo: {n_epochs: 4}\n"
+                               "    extra_seeds: {pixels: [5]}"))
+    runs = load_zoo(zoo)
+    assert [(r.task, r.agent, r.seed, r.ppo.n_epochs, r.ppo.n_envs) for r in runs] == [
+        ("MidNav", "random_actions", 0, 1, 2), ("MidNav", "random_actions", 1, 1, 2),
+        ("MidNav", "pixels", 0, 1, 2), ("MidNav", "pixels", 1, 1, 2),
+        ("MidPlan", "random_actions", 0, 4, 2), ("MidPlan", "random_actions", 1, 4, 2),
+        ("MidPlan", "pixels", 0, 4, 2), ("MidPlan", "pixels", 1, 4, 2), ("MidPlan", "pixels", 5, 4, 2)]
+
+
 def test_a_search_zoo_runs_each_point_in_its_own_directory(tmp_path):
     zoo = tmp_path / "search.yaml"
     zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [random_actions]").replace(
@@ -255,6 +299,14 @@ def test_sweep_on_a_local_ray_instance(tmp_path):
     ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: {a: {lr: 1}}\n",
      "search point 'a' has unknown fields \\['lr'\\]"),
     ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: [1, 2]\n", "search maps point names"),
+    ("tasks: {MidPlan: {pp: {}}}\nagents: [scratch]\nseeds: [0]\n", "task MidPlan has unknown keys \\['pp'\\]"),
+    ("tasks: {MidPlan: {ppo: {lr: 1}}}\nagents: [scratch]\nseeds: [0]\n",
+     "task MidPlan's ppo has unknown fields \\['lr'\\]"),
+    ("tasks: {MidPlan: {extra_seeds: {blind: [3]}}}\nagents: [scratch]\nseeds: [0]\n",
+     "names agents that are not in agents: \\['blind'\\]"),
+    ("tasks: {MidPlan: {extra_seeds: {scratch: [0]}}}\nagents: [scratch]\nseeds: [0]\n", "a seed twice"),
+    ("tasks: {MidPlan: {extra_seeds: [3]}}\nagents: [scratch]\nseeds: [0]\n", "extra_seeds maps agents"),
+    ("tasks: MidPlan\nagents: [scratch]\nseeds: [0]\n", "tasks is a list of tasks or a mapping"),
 ])
 def test_bad_zoo_files_are_refused(tmp_path, text, message):
     zoo = tmp_path / "zoo.yaml"

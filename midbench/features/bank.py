@@ -52,6 +52,12 @@ class FeatureBank:
                              f"{error}") from None
         return encoder.eval().requires_grad_(False)
 
+    def weights_sha256(self) -> dict[str, str]:
+        """Each feature's weights file by its SHA-256: what a run records to refuse another bank."""
+        from .encoder_file import file_sha256
+
+        return {n: file_sha256(self.directory / f"{n}.pt") for n in self.names}
+
     @property
     def channels(self) -> int:
         return FEATURE_SHAPE[0] * len(self.names)

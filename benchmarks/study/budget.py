@@ -1,0 +1,139 @@
+"""What the study costs: core-hours projected from measured runs, and what is already spent.
+
+    python3 benchmarks/study/budget.py [ZOO] [--measured DIR ...] [--spent DIR ...] [--done RUNS]
+
+For each task of the zoo file (default ``study.yaml``), the cost of one run is built from the
+measured runs of that task (default: the pilot's and MidPlan's second search round, their
+committed copies here), each figure a median over them:
+
+- training: frames x (training seconds - test-curve seconds) / frames of the measured runs;
+- test curves: the measured seconds per curve point x the run's points (frames / eval_every + 1);
+- final evaluation: the measured seconds per val episode x the episodes the run scores (every
+  frozen episode of each split of ``final_split``).
+
+``random_actions`` trains nothing and has no curve. Every figure is wall seconds of one torch
+thread with a second process beside it (as the study runs), so the sum is core-seconds. ``--spent``
+adds up ``compute.json`` under the given directories (the search and pilot: what the budget has
+already paid); ``--done`` counts what the study's own runs under RUNS have spent so far.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+from midbench.baselines.sweep import load_zoo
+from midbench.evaluate import plan_chunks
+
+HERE = Path(__file__).parent
+MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
+SPENT = [HERE / "search", HERE / "search_MidPlan_2", HERE / "pilot_MidPlan_paper", HERE / "pilot_MidNav",
+         HERE / "pilot_MidExplore"]
+BUDGET_CORE_HOURS = 40.0  # issue 12
+TOP_THREE_EXTRA_RUNS = 6  # a task's top three features' seeds 3 and 4, added to the zoo after round one
+
+
+def _runs(directories) -> list[tuple[dict, dict, int]]:
+    """(config, wall seconds, val episodes scored) of each run directory under ``directories``."""
+    found = []
+    for directory in directories:
+        for compute in sorted(Path(directory).rglob("compute.json")):
+            config = json.loads((compute.parent / "config.json").read_text())
+            results = compute.parent / "results_val.json"
+            episodes = len(json.loads(results.read_text())["episodes"]) if results.is_file() else 0
+            found.append((config, json.loads(compute.read_text())["wall_seconds"], episodes))
+    return found
+
+
+def unit_costs(measured) -> dict[str, dict[str, float]]:
+    """Per task: seconds per training frame, per test-curve point and per val episode scored."""
+    by_task = defaultdict(list)
+    for config, seconds, episodes in _runs(measured):
+        if config["agent"] != "random_actions" and episodes:
+            by_task[config["task"]].append((config, seconds, episodes))
+    costs = {}
+    for task, runs in by_task.items():
+        curve = [s.get("test_curve_evaluation", 0.0) for _, s, _ in runs]
+        costs[task] = {
+            "frame": statistics.median((s["training"] - t) / c["frames"]
+                                       for (c, s, _), t in zip(runs, curve, strict=True)),
+            "curve_point": statistics.median(t / (c["frames"] // c["eval_every"] + 1)
+                                             for (c, _, _), t in zip(runs, curve, strict=True)),
+            "episode": statistics.median(s["final_evaluation"] / e for _, s, e in runs),
+            "measured_runs": len(runs)}
+    return costs
+
+
+def run_cost(config, costs: dict) -> dict[str, float]:
+    """Projected core-seconds of one run of the zoo, by phase."""
+    unit = costs[config.task]
+    episodes = sum(len(c.indices) for split in config.final_splits for c in plan_chunks(config.task, split, [0]))
+    if config.final_episodes is not None:
+        episodes = sum(min(config.final_episodes, len(c.indices))
+                       for split in config.final_splits for c in plan_chunks(config.task, split, [0]))
+    trains = config.agent != "random_actions"
+    return {"training": trains * config.frames * unit["frame"],
+            "test_curves": trains * (config.frames // config.eval_every + 1) * unit["curve_point"],
+            "final_evaluation": episodes * unit["episode"]}
+
+
+def spent_seconds(directories) -> float:
+    return sum(sum(seconds.values()) for _, seconds, _ in _runs(directories))
+
+
+def table(zoo: Path, measured, spent, done: Path | None) -> str:
+    runs = load_zoo(zoo)
+    costs = unit_costs(measured)
+    missing = sorted({r.task for r in runs} - set(costs))
+    if missing:
+        raise SystemExit(f"no measured runs of {', '.join(missing)} under {', '.join(map(str, measured))}")
+    lines = [f"# What {zoo.name} costs (projected from {sum(c['measured_runs'] for c in costs.values())} measured "
+             "runs; core-hours)", "",
+             "| task | runs | s / frame | s / curve point | s / val episode | training | test curves | "
+             "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|"]
+    total, pending = defaultdict(float), 0.0
+    for task in dict.fromkeys(r.task for r in runs):
+        phases = defaultdict(float)
+        task_runs = [r for r in runs if r.task == task]
+        for config in task_runs:
+            for phase, seconds in run_cost(config, costs).items():
+                phases[phase] += seconds
+        for phase, seconds in phases.items():
+            total[phase] += seconds
+        features = [r for r in task_runs if r.agent.startswith("feature:")]
+        if features and not any(r.seed > 2 for r in features):  # the top three not added yet
+            pending += TOP_THREE_EXTRA_RUNS * sum(run_cost(features[0], costs).values())
+        unit = costs[task]
+        lines.append(f"| {task} | {len(task_runs)} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "
+                     f"{unit['episode']:.2f} | {phases['training'] / 3600:.1f} | {phases['test_curves'] / 3600:.1f} | "
+                     f"{phases['final_evaluation'] / 3600:.1f} | {sum(phases.values()) / 3600:.1f} |")
+    study = (sum(total.values()) + pending) / 3600
+    already = spent_seconds(spent) / 3600
+    lines += [f"| all | {len(runs)} | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
+              f"{total['final_evaluation'] / 3600:.1f} | {sum(total.values()) / 3600:.1f} |", "",
+              f"Not in the file yet: each task's top three features' seeds 3 and 4, "
+              f"{TOP_THREE_EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more. The study: "
+              f"{study:.1f} core-hours.", "",
+              f"Spent before the study (search and pilot, `compute.json`): {already:.1f} core-hours. Study and "
+              f"spent together: {study + already:.1f} core-hours against the budget of {BUDGET_CORE_HOURS:g} "
+              f"({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
+    if done is not None:
+        lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("zoo", type=Path, nargs="?", default=HERE / "study.yaml")
+    parser.add_argument("--measured", type=Path, nargs="+", default=MEASURED)
+    parser.add_argument("--spent", type=Path, nargs="+", default=SPENT)
+    parser.add_argument("--done", type=Path, help="the study's --out directory, to count what it has spent")
+    args = parser.parse_args()
+    print(table(args.zoo, args.measured, args.spent, args.done), end="")
+
+
+if __name__ == "__main__":
+    main()

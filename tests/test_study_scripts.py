@@ -1,0 +1,65 @@
+"""The reference study's scripts (benchmarks/study/): keeping finished runs in the repository and
+restoring them, and the compute projection from the committed pilot runs."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from midbench.baselines.sweep import load_zoo
+
+STUDY = Path(__file__).resolve().parents[1] / "benchmarks" / "study"
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDY / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(root: Path, agent: str, seed: int, splits=("test", "val")) -> Path:
+    run_dir = root / "MidNav" / agent / f"seed{seed}"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps({"final_split": "both", "seed": seed}))
+    (run_dir / "curves.csv").write_text("frames,split,mean_return,episodes\n")
+    (run_dir / "compute.json").write_text('{"wall_seconds": {"training": 1.0}}')
+    (run_dir / "model.zip").write_bytes(b"a checkpoint, never kept")
+    for split in splits:
+        (run_dir / f"results_{split}.json").write_text(json.dumps({"split": split}))
+    return run_dir
+
+
+def test_collect_keeps_finished_runs_small_files_and_restores_them(tmp_path):
+    collect = _script("collect")
+    runs, kept = tmp_path / "runs", tmp_path / "kept"
+    _run(runs, "scratch", 0)
+    _run(runs, "blind", 0, splits=("test",))  # val not scored yet: not finished
+    assert collect.copy_runs(runs, kept) == [Path("MidNav/scratch/seed0")]
+    assert sorted(p.name for p in (kept / "MidNav" / "scratch" / "seed0").iterdir()) == [
+        "compute.json", "config.json", "curves.csv", "results_test.json", "results_val.json"]
+    assert not (kept / "MidNav" / "blind").exists()
+    assert collect.copy_runs(runs, kept) == []  # nothing new
+    (runs / "MidNav" / "blind" / "seed0" / "results_val.json").write_text("{}")
+    (runs / "MidNav" / "scratch" / "seed0" / "compute.json").write_text('{"wall_seconds": {"training": 2.0}}')
+    assert collect.copy_runs(runs, kept) == [Path("MidNav/blind/seed0"), Path("MidNav/scratch/seed0")]
+    fresh = tmp_path / "fresh"
+    assert len(collect.copy_runs(kept, fresh)) == 2
+    assert collect.finished_runs(fresh) == [fresh / "MidNav" / agent / "seed0" for agent in ("blind", "scratch")]
+
+
+def test_the_budget_projection_counts_every_run_of_the_study():
+    budget = _script("budget")
+    costs = budget.unit_costs(budget.MEASURED)
+    assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
+    runs = load_zoo(STUDY / "study.yaml")
+    assert len(runs) == 3 * (31 * 3 + 2 * 2)  # 31 agents x 3 seeds, scratch and blind 2 more
+    nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
+    cost = budget.run_cost(nav, costs)
+    # the final evaluation scores MidNav's 375 test and 120 val episodes
+    assert cost["final_evaluation"] == pytest.approx(495 * costs["MidNav"]["episode"])
+    assert cost["training"] == pytest.approx(nav.frames * costs["MidNav"]["frame"])
+    random_actions = next(r for r in runs if r.agent == "random_actions")
+    assert budget.run_cost(random_actions, costs)["training"] == 0
+    assert "| all | 291 |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, None)
