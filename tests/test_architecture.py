@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DIRECTORIES = {"midbench": "midbench", "envs": "midbench.envs", "baselines": "midbench.baselines",
                "leaderboard": "midbench.leaderboard"}
 HARNESS = ("midbench.agents", "midbench.bench", "midbench.compare", "midbench.evaluate", "midbench.gallery",
-           "midbench.plots", "midbench.precision", "midbench.results", "midbench.scoring")
+           "midbench.plots", "midbench.precision", "midbench.results", "midbench.sandbox", "midbench.sandbox_host",
+           "midbench.scoring")
 CLI = ("midbench.cli",)  # with cli_baselines, cli_scoring, ... (prefix match below)
 
 # (layer, what it must never import)

@@ -1,0 +1,349 @@
+"""Running an untrusted agent file in a sandbox, as an :class:`~midbench.agents.AgentSource`.
+
+:class:`SandboxedAgentFile` starts the agent in its own process under bubblewrap (``bwrap``,
+Debian's ``bubblewrap``): a read-only view of the system, the Python installation and MidBench's
+own source (nothing else of the host: no data directory, no secret, no home), the agent's
+directory read-only at ``/agent``, a private size-limited ``/tmp``, no network, its own PID, IPC
+and user namespaces, and it dies with the process that started it. The harness keeps the
+environments and the feature bank on its side and talks to the agent only through the agent
+protocol (:mod:`midbench.sandbox_host` answers inside): it sends observations and reads back
+actions, as JSON, so nothing the agent writes is ever unpickled or executed by the harness.
+
+Limits (:class:`Limits`): CPU seconds (``RLIMIT_CPU``), memory and processes (a cgroup of the
+``memory`` and ``pids`` controllers when ``/sys/fs/cgroup`` lets us make one; else
+``RLIMIT_AS``, and the process limit cannot hold for root), the size of files it writes
+(``RLIMIT_FSIZE`` and the tmpfs size), what it prints (kept up to ``output_bytes``), and the wall
+time of each call (the harness's step limit) and of the whole run (``wall_seconds``). Whatever
+stops the agent, the evaluation ends with an :class:`~midbench.agents.AgentError` giving the reason.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import resource
+import select
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .agents import AgentError
+
+AGENT_MOUNT = "/agent"
+CGROUP_ROOT = Path("/sys/fs/cgroup")
+ARRAYS_KEY = "__arrays__"  # the header's list of the message's arrays
+EPISODE_STARTS = "__episode_starts__"  # the array of act_batch's second argument
+MAX_REPLY_BYTES = 1 << 20  # a reply is a few actions; anything larger is an agent misbehaving
+SYSTEM_DIRECTORIES = ("/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin", "/etc/alternatives")
+SYSTEM_FILES = ("/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/localtime", "/etc/passwd", "/etc/group")
+
+
+@dataclass(frozen=True)
+class Limits:
+    cpu_seconds: int = 3600
+    wall_seconds: float = 3 * 3600
+    memory_bytes: int = 4 << 30
+    processes: int = 64  # threads count too
+    output_bytes: int = 1 << 20  # what the agent prints (kept; the rest is dropped)
+    tmp_bytes: int = 256 << 20  # its /tmp, and the largest file it may write
+    start_seconds: float = 120.0  # to import the agent file and answer
+
+
+# --- the wire: a JSON header, then raw numeric arrays (no pickles) ----------------------------------
+ARRAY_KINDS = "biuf"  # bool, integers, floats: what observations and actions are made of
+
+
+def write_message(stream, header: dict, arrays: dict[str, np.ndarray] | None = None) -> None:
+    """One message: 8-byte length + JSON header (with each array's name, dtype and shape), 8-byte
+    length + the arrays' bytes, one after the other."""
+    arrays = {k: np.ascontiguousarray(v) for k, v in (arrays or {}).items()}
+    specs = [[k, a.dtype.str, list(a.shape)] for k, a in arrays.items()]
+    encoded = json.dumps({**header, ARRAYS_KEY: specs}).encode()
+    body = b"".join(a.tobytes() for a in arrays.values())
+    stream.write(struct.pack("<Q", len(encoded)) + encoded + struct.pack("<Q", len(body)) + body)
+    stream.flush()
+
+
+def _read_exactly(stream, count: int) -> bytes:
+    data = b""
+    while len(data) < count:
+        chunk = stream.read(count - len(data))
+        if not chunk:
+            raise EOFError("the other side closed the stream")
+        data += chunk
+    return data
+
+
+def read_message(stream, max_bytes: int | None = None) -> tuple[dict, dict[str, np.ndarray]]:
+    """The header and arrays of one message; ValueError past ``max_bytes`` or on bad content."""
+    parts = []
+    for _ in range(2):
+        (length,) = struct.unpack("<Q", _read_exactly(stream, 8))
+        if max_bytes is not None and length > max_bytes:
+            raise ValueError(f"a message of {length} bytes is over the limit of {max_bytes}")
+        parts.append(_read_exactly(stream, length))
+    header = json.loads(parts[0])
+    if not isinstance(header, dict) or not isinstance(header.get(ARRAYS_KEY, []), list):
+        raise ValueError("a message header is a JSON object with a list of arrays")
+    arrays, offset = {}, 0
+    for name, dtype, shape in header.pop(ARRAYS_KEY, []):
+        dtype = np.dtype(dtype)
+        if dtype.kind not in ARRAY_KINDS or not all(isinstance(n, int) and n >= 0 for n in shape):
+            raise ValueError(f"array {name!r}: dtype {dtype} or shape {shape} is not allowed (numbers only)")
+        size = dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+        if offset + size > len(parts[1]):
+            raise ValueError(f"array {name!r} runs past the end of the message")
+        arrays[name] = np.frombuffer(parts[1], dtype, int(np.prod(shape)), offset).reshape(shape).copy()
+        offset += size
+    return header, arrays
+
+
+# --- the sandbox ------------------------------------------------------------------------------------
+def bwrap_available() -> bool:
+    if shutil.which("bwrap") is None:
+        return False
+    probe = subprocess.run(["bwrap", "--ro-bind", "/", "/", "--unshare-all", "true"], capture_output=True)
+    return probe.returncode == 0
+
+
+def _source_directories() -> list[Path]:
+    """MidBench's source directories (the code the host and agent files import), mounted read-only;
+    found without importing them."""
+    packages = ("midbench", "midbench.envs", "midbench.baselines", "midbench.leaderboard")
+    return sorted({Path(location).resolve() for name in packages
+                   for location in importlib.util.find_spec(name).submodule_search_locations})
+
+
+def _python_directories() -> list[Path]:
+    """The interpreter's installation and every directory on its import path."""
+    found = {Path(sys.base_prefix), Path(sys.prefix), Path(sys.executable).resolve().parent}
+    found |= {Path(p) for p in sys.path if p and Path(p).is_dir()}
+    return sorted(p.resolve() for p in found)
+
+
+def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable) -> list[str]:
+    """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent."""
+    command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv",
+               "--proc", "/proc", "--dev", "/dev", "--size", str(limits.tmp_bytes), "--tmpfs", "/tmp"]
+    for directory in SYSTEM_DIRECTORIES:
+        command += ["--ro-bind-try", directory, directory]
+    for file in SYSTEM_FILES:
+        command += ["--ro-bind-try", file, file]
+    for directory in {*_python_directories(), *_source_directories()}:
+        command += ["--ro-bind", str(directory), str(directory)]
+    command += ["--ro-bind", str(agent_dir), AGENT_MOUNT, "--chdir", "/tmp"]
+    environment = {"HOME": "/tmp", "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                   "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_CACHE_DIR": "/tmp/numba", "MPLCONFIGDIR": "/tmp/mpl"}
+    for key, value in environment.items():
+        command += ["--setenv", key, value]
+    return command + ["--", python, "-m", "midbench.sandbox_host"]
+
+
+class _Cgroups:
+    """A memory and a pids cgroup (v1 or v2) for one sandbox, where the host lets us make them."""
+
+    def __init__(self, name: str, limits: Limits):
+        self.paths: list[Path] = []
+        v1 = [(CGROUP_ROOT / "memory", "memory.limit_in_bytes", limits.memory_bytes),
+              (CGROUP_ROOT / "pids", "pids.max", limits.processes)]
+        v2 = [(CGROUP_ROOT, "memory.max", limits.memory_bytes), (CGROUP_ROOT, "pids.max", limits.processes)]
+        for controllers in (v1, v2):
+            try:
+                for root, knob, value in controllers:
+                    path = root / name
+                    if path not in self.paths:
+                        path.mkdir()
+                        self.paths.append(path)
+                    (path / knob).write_text(str(value))
+                self.available = True
+                return
+            except OSError:
+                self.remove()
+        self.available = False
+
+    def join(self, pid: int) -> None:
+        for path in self.paths:
+            (path / "cgroup.procs").write_text(str(pid))
+
+    def out_of_memory(self) -> bool:
+        """Whether the kernel killed a process of the cgroup for memory (``oom_kill`` in v1's
+        ``memory.oom_control`` or v2's ``memory.events``)."""
+        for path in self.paths:
+            for knob in ("memory.oom_control", "memory.events"):
+                if (path / knob).is_file():
+                    counts = dict(line.split() for line in (path / knob).read_text().splitlines() if line.strip())
+                    if int(counts.get("oom_kill", 0)) > 0:
+                        return True
+        return False
+
+    def remove(self) -> None:
+        for path in reversed(self.paths):
+            for _ in range(50):
+                try:
+                    path.rmdir()
+                    break
+                except OSError:
+                    time.sleep(0.02)
+        self.paths = []
+
+
+class SandboxedAgentFile:
+    """An agent file run in a sandbox, as the harness's AgentSource. Use as a context manager (or
+    call :meth:`close`): the sandbox is killed on close, and after any call that fails."""
+
+    def __init__(self, agent_file: str | Path, limits: Limits = Limits()):
+        self.path = Path(agent_file).resolve()
+        if not self.path.is_file() or self.path.suffix != ".py":
+            raise AgentError(f"agent file {self.path} does not exist or is not a Python file (.py)")
+        self.limits = limits
+        self._cgroups = _Cgroups(f"midbench-sandbox-{os.getpid()}-{id(self)}", limits)
+        self._stderr = bytearray()
+        self._what: str | None = None  # the call in progress, as the harness names it
+        self._started = time.monotonic()
+        self._process = subprocess.Popen(bwrap_command(self.path.parent, limits), stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         preexec_fn=self._limit_child, start_new_session=True)
+        self._drain = threading.Thread(target=self._keep_output, daemon=True)
+        self._drain.start()
+        hello = self._request({"op": "load", "file": f"{AGENT_MOUNT}/{self.path.name}"}, limits.start_seconds)
+        self.name, self.seeds, self.features = hello["name"], hello["seeds"], hello["features"]
+        self.resolution = hello["resolution"]
+
+    @property
+    def sandboxed_limits(self) -> str:
+        """How memory and processes are held here: a cgroup, or only rlimits."""
+        return "cgroup" if self._cgroups.available else "rlimit"
+
+    def _limit_child(self) -> None:  # runs in the child between fork and exec (inherited by bwrap's child)
+        resource.setrlimit(resource.RLIMIT_CPU, (self.limits.cpu_seconds, self.limits.cpu_seconds + 5))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (self.limits.tmp_bytes, self.limits.tmp_bytes))
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        if self._cgroups.available:
+            self._cgroups.join(os.getpid())
+        else:
+            resource.setrlimit(resource.RLIMIT_AS, (self.limits.memory_bytes, self.limits.memory_bytes))
+            resource.setrlimit(resource.RLIMIT_NPROC, (self.limits.processes, self.limits.processes))
+
+    def _keep_output(self) -> None:
+        for chunk in iter(lambda: self._process.stderr.read(4096), b""):
+            room = self.limits.output_bytes - len(self._stderr)
+            if room > 0:
+                self._stderr += chunk[:room]
+
+    def output(self) -> str:
+        """What the agent printed (stdout and stderr), up to the limit."""
+        return self._stderr.decode(errors="replace")
+
+    # --- the protocol ---------------------------------------------------------------------------------
+    def _request(self, header: dict, seconds: float, arrays: dict | None = None) -> dict:
+        """Send a request and wait at most ``seconds`` (and the run's wall limit) for its reply."""
+        header = {**header, "what": self._what}
+        if self._process.poll() is not None:
+            reason = self._death()
+            self.close()
+            raise AgentError(f"{self.path}: the sandboxed agent is not running ({reason})")
+        try:
+            write_message(self._process.stdin, header, arrays)
+            deadline = min(time.monotonic() + seconds, self._started + self.limits.wall_seconds)
+            ready, _, _ = select.select([self._process.stdout], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                over = time.monotonic() >= self._started + self.limits.wall_seconds
+                self.close()
+                limit = (f"the run passed its wall-time limit of {self.limits.wall_seconds:g} s" if over
+                         else f"no answer to {header['op']} within {seconds:g} s")
+                raise AgentError(f"{self.path}: {limit}")
+            reply, _ = read_message(self._process.stdout, MAX_REPLY_BYTES)
+        except (EOFError, BrokenPipeError, ValueError) as error:
+            reason = self._death(error)  # before close, which removes the cgroups it reads
+            self.close()
+            raise AgentError(f"{self.path}: the sandboxed agent stopped ({reason})") from None
+        if not reply.get("ok"):
+            self.close()
+            raise AgentError(str(reply.get("error", "the sandboxed agent failed")))
+        return reply
+
+    def _death(self, error: BaseException | None = None) -> str:
+        """Why the sandboxed process ended, as far as can be told."""
+        try:
+            code = self._process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            return f"it broke the protocol: {error}"
+        if self._cgroups.out_of_memory():
+            return f"killed at its memory limit of {self.limits.memory_bytes / 2**20:g} MiB"
+        killed_by = -code if code < 0 else code - 128 if code > 128 else None  # bwrap reports 128 + signal
+        if killed_by == signal.SIGXCPU:
+            return f"killed at its CPU-time limit of {self.limits.cpu_seconds} s"
+        if killed_by is not None:
+            return f"killed by signal {signal.Signals(killed_by).name}"
+        tail = self.output().strip().splitlines()[-3:]
+        return f"exit status {code}" + (f"; it printed: {' | '.join(tail)}" if tail else "")
+
+    def make(self, seed: int):
+        if seed not in self.seeds:
+            raise AgentError(f"{self.path}: seed {seed} is not one of the file's SEEDS {self.seeds}")
+        reply = self._request({"op": "make", "seed": seed}, self.limits.start_seconds)
+        return _RemoteBatchAgent(self, seed) if reply["batched"] else _RemoteAgent(self, seed)
+
+    def call(self, function, what: str):
+        """``function()``: a call into the remote agent, whose errors come back from the host as
+        AgentErrors naming the agent's line and ``what`` (the call and its episode)."""
+        self._what = what
+        try:
+            return function()
+        finally:
+            self._what = None
+
+    def close(self) -> None:
+        if self._process.poll() is None:
+            os.killpg(self._process.pid, signal.SIGKILL)
+        self._process.wait()
+        for stream in (self._process.stdin, self._process.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        self._drain.join(timeout=5)
+        self._cgroups.remove()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _RemoteAgent:
+    """An agent with ``act`` inside the sandbox (``reset`` does nothing where the agent has none)."""
+
+    def __init__(self, source: SandboxedAgentFile, seed: int):
+        self.source, self.seed = source, seed
+
+    def reset(self) -> None:
+        self.source._request({"op": "reset", "seed": self.seed}, self.source.limits.wall_seconds)
+
+    def act(self, observation: dict):
+        reply = self.source._request({"op": "act", "seed": self.seed}, self.source.limits.wall_seconds,
+                                     {k: np.asarray(v) for k, v in observation.items()})
+        return reply["actions"][0]
+
+
+class _RemoteBatchAgent:
+    """An agent with ``act_batch`` inside the sandbox."""
+
+    def __init__(self, source: SandboxedAgentFile, seed: int):
+        self.source, self.seed = source, seed
+
+    def act_batch(self, observations: dict, episode_starts):
+        arrays = {**{k: np.asarray(v) for k, v in observations.items()},
+                  EPISODE_STARTS: np.asarray(episode_starts, bool)}
+        return self.source._request({"op": "act_batch", "seed": self.seed}, self.source.limits.wall_seconds,
+                                    arrays)["actions"]

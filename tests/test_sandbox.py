@@ -1,0 +1,132 @@
+"""The sandbox that runs untrusted agents (issue 17, midbench/sandbox.py), with real bubblewrap:
+a sandboxed agent plays exactly as it does in process, and an agent that opens the network, reads
+a secret, writes outside /tmp, forks without end, allocates past its memory, spins forever or
+floods its output is stopped with a reason, leaving nothing behind."""
+
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from midbench.agents import AgentError, load_agent_file
+from midbench.evaluate import ChunkRunner, plan_chunks
+from midbench.sandbox import Limits, SandboxedAgentFile, bwrap_available
+
+pytestmark = pytest.mark.skipif(not bwrap_available(), reason="bubblewrap (bwrap) is not installed or cannot run")
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SMALL = Limits(cpu_seconds=60, wall_seconds=120, memory_bytes=1 << 30, processes=32, output_bytes=4096,
+               tmp_bytes=8 << 20, start_seconds=60)
+
+
+def _records(source, task="MidNav", episodes=2, step_limit=5.0):
+    chunk = plan_chunks(task, "val", [source.seeds[0]], buildings=None, episodes_per_building=episodes)[0]
+    runner = ChunkRunner(source, task, "val", 8, step_limit)
+    try:
+        return runner.run(chunk)
+    finally:
+        runner.close()
+
+
+def _agent(tmp_path: Path, body: str, act: str = "return 0") -> Path:
+    """An agent file whose act() runs ``act`` (indented by the caller's lines) after ``body``."""
+    path = tmp_path / "agent" / "evil_agent.py"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(f"{body}\n\nclass Agent:\n    def act(self, observation):\n"
+                    + "".join(f"        {line}\n" for line in act.splitlines()) + "\n\nagent = Agent()\n")
+    return path
+
+
+@pytest.mark.parametrize("example", ["random_agent.py", "scripted_agent.py"])  # act_batch and act
+def test_a_sandboxed_agent_plays_exactly_as_in_process(example):
+    in_process = _records(load_agent_file(EXAMPLES / example))
+    with SandboxedAgentFile(EXAMPLES / example, SMALL) as source:
+        assert source.name == load_agent_file(EXAMPLES / example).name
+        assert _records(source) == in_process
+
+
+def test_the_agent_cannot_reach_the_network(tmp_path):
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()
+    path = _agent(tmp_path, "import socket", f"socket.create_connection(('127.0.0.1', {port}), timeout=2)\nreturn 0")
+    refused = r"evil_agent.py:\d+.*(Refused|unreachable)"
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match=refused):
+        _records(source)
+    time.sleep(0.2)
+    assert not accepted
+    server.close()
+
+
+def test_the_agent_cannot_read_what_is_outside_its_mounts(tmp_path):
+    secret = tmp_path / "challenge-secret.txt"
+    secret.write_text("the seed of the challenge buildings")
+    path = _agent(tmp_path, "", f"print(open({str(secret)!r}).read())\nreturn 0")
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="FileNotFoundError"):
+        _records(source)
+    assert "the seed" not in source.output()
+
+
+def test_the_agent_cannot_write_outside_its_private_tmp(tmp_path):
+    leak = tmp_path / "leak.txt"
+    path = _agent(tmp_path, "", f"open('/tmp/scratch.txt', 'w').write('fine')\nopen({str(leak)!r}, 'w').write('x')\n"
+                                "return 0")
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="FileNotFoundError"):
+        _records(source)
+    assert not leak.exists()
+    for target in ("/agent/overwrite.py", "/usr/lib/escape"):  # its own files and the system: read-only
+        path = _agent(tmp_path, "", f"open({target!r}, 'w')\nreturn 0")
+        with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="Read-only file system"):
+            _records(source)
+
+
+def test_a_fork_bomb_is_stopped_and_leaves_no_process(tmp_path):
+    path = _agent(tmp_path, "import os, time", "for _ in range(10_000):\n    if os.fork() == 0:\n"
+                                               "        time.sleep(600)\n        os._exit(0)\nreturn 0")
+    with SandboxedAgentFile(path, SMALL) as source:
+        assert source.sandboxed_limits == "cgroup", "this machine cannot hold a fork bomb (no writable pids cgroup)"
+        cgroups = list(source._cgroups.paths)
+        with pytest.raises(AgentError, match="BlockingIOError|Resource temporarily unavailable"):
+            _records(source)
+    assert cgroups and not any(p.exists() for p in cgroups)  # killed, and its cgroups removed
+
+
+def test_memory_past_the_limit_kills_the_agent_with_a_reason(tmp_path):
+    path = _agent(tmp_path, "", "hog = bytearray(3 << 30)\nreturn 0")
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="memory limit of 1024 MiB"):
+        _records(source)
+
+
+def test_an_agent_that_spins_forever_hits_the_step_limit(tmp_path):
+    path = _agent(tmp_path, "", "while True:\n    pass")
+    started = time.monotonic()
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="longer than the limit of 1 s"):
+        _records(source, step_limit=1.0)
+    assert time.monotonic() - started < 30
+
+
+def test_cpu_time_past_the_limit_kills_the_agent(tmp_path):
+    path = tmp_path / "agent" / "spin_on_import.py"
+    path.parent.mkdir()
+    path.write_text("while True:\n    pass\n")
+    limits = Limits(cpu_seconds=2, wall_seconds=60, memory_bytes=1 << 30, processes=32, start_seconds=30)
+    with pytest.raises(AgentError, match="CPU-time limit of 2 s"):
+        SandboxedAgentFile(path, limits)
+
+
+def test_prints_are_kept_up_to_the_limit_and_do_not_break_the_protocol(tmp_path):
+    path = _agent(tmp_path, "", "print('x' * 100_000)\nreturn 0")
+    with SandboxedAgentFile(path, SMALL) as source:
+        records = _records(source, episodes=1)
+        assert len(records) == 1 and records[0]["length"] > 0
+        assert 0 < len(source.output()) <= SMALL.output_bytes
+
+
+def test_an_agent_error_names_the_agent_file_and_line(tmp_path):
+    path = _agent(tmp_path, "", "raise ValueError('no policy here')")
+    named = r"/agent/evil_agent.py:\d+: act\(observation\) in episode .* raised ValueError: no policy"
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match=named):
+        _records(source)
