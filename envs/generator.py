@@ -82,6 +82,12 @@ class Split:
     hi: float
 
 
+def _uniform(rng, low: float, high: float) -> float:
+    """``rng.uniform(low, high)``, where a range the checks above allow only up to rounding (high a
+    hair under low) is the point ``low``: the same draw as before wherever numpy accepted it."""
+    return float(rng.uniform(low, max(low, high)))
+
+
 def _partition(rng, rect, max_room_area, splits, rooms):
     """Split ``rect`` recursively; appends the split lines and the leaf cells (with corridor flags)."""
     x0, y0, x1, y1 = rect
@@ -95,10 +101,10 @@ def _partition(rng, rect, max_room_area, splits, rooms):
     lo, hi = (x0, x1) if axis == 0 else (y0, y1)
     corridor = round(float(rng.uniform(*CORRIDOR_WIDTH)), 1)
     if w * d > 2 * max_room_area and hi - lo >= 2 * MIN_ROOM_SIDE + corridor and rng.random() < CORRIDOR_CHANCE:
-        cut = round(float(rng.uniform(lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE - corridor)), 1)
+        cut = round(_uniform(rng, lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE - corridor), 1)
         cuts = [cut, round(cut + corridor, 1)]
     else:
-        cuts = [round(float(rng.uniform(lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE)), 1)]
+        cuts = [round(_uniform(rng, lo + MIN_ROOM_SIDE, hi - MIN_ROOM_SIDE), 1)]
     bounds = [lo] + cuts + [hi]
     for cut in cuts:
         splits.append(Split(axis, cut, y0, y1) if axis == 0 else Split(axis, cut, x0, x1))

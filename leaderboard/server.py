@@ -7,6 +7,10 @@
 - ``POST /api/submissions`` with ``Authorization: Bearer <token>`` and a results file as the body:
   201 and the new id, or a 4xx with ``{"error": reason}`` (401 token, 409 duplicate, 413 too
   large, 422 not a complete, valid results file of this benchmark version, 429 daily cap).
+- ``POST /api/agents?task=<task>&entry=<agent file in the archive>`` with a bearer token and a zip
+  of the agent as the body: queues a verified evaluation on the challenge split (:mod:`.queue`);
+  201 and the job's id, or a 4xx as above. ``GET /api/jobs/<id>``: the job's state (queued,
+  running, done with its submission's id, failed with the reason).
 
 Run it with ``midbench leaderboard serve``.
 """
@@ -21,7 +25,8 @@ from midbench.envs import splits
 
 from .curves import curves_png
 from .pages import board_chart, board_page, has_chart, index_page, submission_page
-from .store import MAX_SUBMISSION_BYTES, Store, SubmissionError
+from .queue import MAX_ARCHIVE_BYTES, JobQueue
+from .store import MAX_ID, MAX_SUBMISSION_BYTES, Store, SubmissionError
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -34,15 +39,15 @@ def _bearer(request: Request) -> str | None:
     return authorization[7:].strip() if authorization.lower().startswith("bearer ") else None
 
 
-async def _read_capped(request: Request) -> bytes:
+async def _read_capped(request: Request, limit: int = MAX_SUBMISSION_BYTES) -> bytes:
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > MAX_SUBMISSION_BYTES:
-        raise SubmissionError(f"the submission is {declared} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise SubmissionError(f"the submission is {declared} bytes; at most {limit} are taken", 413)
     body = bytearray()
     async for chunk in request.stream():
         body += chunk
-        if len(body) > MAX_SUBMISSION_BYTES:
-            raise SubmissionError(f"the submission is over {MAX_SUBMISSION_BYTES} bytes", 413)
+        if len(body) > limit:
+            raise SubmissionError(f"the submission is over {limit} bytes", 413)
     return bytes(body)
 
 
@@ -50,6 +55,7 @@ def create_app(store: Store) -> FastAPI:
     """The leaderboard's web app over ``store``: the pages, the JSON API and ``POST /api/submissions``
     (bearer token). A client's mistake is a 4xx with a JSON ``error``; nothing else leaks a trace."""
     app = FastAPI(title="MidBench leaderboard", docs_url=None, redoc_url=None)
+    queue = JobQueue(store)
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, error: Exception):  # never a stack trace to a client
@@ -110,6 +116,20 @@ def create_app(store: Store) -> FastAPI:
     @app.post("/api/submissions/{submission_id}/encoder", status_code=201)
     async def attach_encoder(submission_id: int, request: Request):
         return await attach(submission_id, request, store.attach_encoder)
+
+    @app.post("/api/agents", status_code=201)
+    async def submit_agent(request: Request, task: str = "", entry: str = ""):
+        try:
+            body = await _read_capped(request, MAX_ARCHIVE_BYTES)
+            job_id = await run_in_threadpool(queue.submit_agent, _bearer(request), task, body, entry)
+        except SubmissionError as error:
+            return _error(error.status, str(error))
+        return JSONResponse({"job": job_id, "url": f"/api/jobs/{job_id}"}, status_code=201)
+
+    @app.get("/api/jobs/{job_id}")
+    async def job_json(job_id: int):
+        job = await run_in_threadpool(queue.job, job_id) if 1 <= job_id <= MAX_ID else None
+        return job if job is not None else _error(404, f"no job {job_id}")
 
     @app.get("/api/boards/{task}/{split}")
     async def board_json(task: str, split: str):

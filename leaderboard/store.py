@@ -26,6 +26,7 @@ from sqlalchemy import (
     DateTime,
     ForeignKey,
     Integer,
+    LargeBinary,
     MetaData,
     String,
     Table,
@@ -46,7 +47,7 @@ from .board import REFERENCE_USER, compute_board
 from .curves import CurvesError, parse_curves
 from .encoders import EncoderCardError, parse_encoder_card
 
-SCHEMA_VERSION = 3  # 2: the curves table; 3: the encoders table (an older store gains them when opened)
+SCHEMA_VERSION = 4  # 2: curves; 3: encoders; 4: jobs (an older store gains the tables when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
@@ -76,6 +77,18 @@ curves = Table("curves", metadata,  # learning curves a submitter attached to th
 encoders = Table("encoders", metadata,  # encoder cards a submitter attached to an encoder:<NAME> entry
                  Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
                  Column("data", Text, nullable=False))
+jobs = Table("jobs", metadata,  # agent submissions for a verified evaluation on the challenge split (queue.py)
+             Column("id", Integer, primary_key=True),
+             Column("user_id", Integer, ForeignKey("users.id"), nullable=False),
+             Column("task", String(20), nullable=False),
+             Column("entry", String(200), nullable=False),  # the agent file, a path inside the archive
+             Column("archive", LargeBinary, nullable=False),  # a zip of the agent file and what it loads
+             Column("archive_sha256", String(64), nullable=False),
+             Column("state", String(10), nullable=False),  # queued, running, done, failed
+             Column("worker", String(80)), Column("attempts", Integer, nullable=False, default=0),
+             Column("created", DateTime, nullable=False), Column("started", DateTime),
+             Column("heartbeat", DateTime), Column("finished", DateTime),
+             Column("error", Text), Column("submission_id", Integer, ForeignKey("submissions.id")))
 boards = Table("boards", metadata,
                Column("task", String(20), primary_key=True), Column("split", String(10), primary_key=True),
                Column("computed", DateTime, nullable=False), Column("data", Text, nullable=False))

@@ -1,4 +1,4 @@
-"""The leaderboard's commands: ``leaderboard serve|add-user|export`` and ``submit``."""
+"""The leaderboard's commands: ``leaderboard serve|add-user|export|challenge-init|worker`` and ``submit``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ from importlib import resources
 from pathlib import Path
 
 import click
+
+from .cli_options import TASK_CHOICE
 
 DEFAULT_DB = "leaderboard.sqlite"
 
@@ -99,17 +101,73 @@ def export(directory, db):
     click.echo(f"wrote {len(written)} files under {directory} (open {directory / 'index.html'})")
 
 
+@leaderboard.command("challenge-init")
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+@click.option("--dir", "directory", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="A new directory for the challenge split (outside the Python installation and MidBench's source).")
+@click.option("--secret-file", type=click.Path(dir_okay=False, exists=True, path_type=Path), required=True,
+              help="A file holding the secret the buildings are made from (keep it on the server only).")
+def challenge_init(db, directory, secret_file):
+    """Make this server's challenge split from a secret and pin it in the store."""
+    from midbench.envs.challenge import ChallengeData, make_challenge
+    from midbench.leaderboard.queue import JobQueue
+    from midbench.leaderboard.worker import check_hidden
+
+    try:
+        pinned = make_challenge(directory, secret_file.read_text(), log=click.echo)
+        challenge = ChallengeData(directory, pinned)
+        check_hidden(challenge)
+        JobQueue(_store(db)).set_challenge(challenge)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"challenge split in {directory}, pinned to {pinned}, set for {db}")
+
+
+@leaderboard.command()
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+@click.option("--name", default=None, help="This worker's name in the store (default: host and process id).")
+@click.option("--once", is_flag=True, help="Stop when the queue is empty.")
+@click.option("--cpu-seconds", type=click.IntRange(1), default=3600, show_default=True, help="Per job.")
+@click.option("--memory-mb", type=click.IntRange(64), default=4096, show_default=True, help="Per job.")
+def worker(db, name, once, cpu_seconds, memory_mb):
+    """Run queued agents, sandboxed, on the challenge split; their results become challenge entries."""
+    import os
+    import socket
+
+    from midbench.leaderboard.queue import JobQueue
+    from midbench.leaderboard.worker import work
+    from midbench.sandbox import Limits, bwrap_available
+
+    if not bwrap_available():
+        raise click.ClickException("bubblewrap (bwrap) is not installed or cannot run here: apt-get install bubblewrap")
+    queue = JobQueue(_store(db))
+    try:
+        challenge = queue.challenge()
+        limits = Limits(cpu_seconds=cpu_seconds, memory_bytes=memory_mb << 20)
+        ran = work(queue, challenge, name or f"{socket.gethostname()}-{os.getpid()}", limits, once=once,
+                   log=click.echo)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    click.echo(f"{ran} job(s) run")
+
+
 @click.command()
-@click.argument("results", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("results", type=click.Path(dir_okay=False, path_type=Path), required=False)
 @click.option("--server", help="The leaderboard's URL, e.g. http://127.0.0.1:8000.")
 @click.option("--db", help="Submit to a local store instead (a SQLite file or SQLAlchemy URL).")
 @click.option("--token", required=True, help="Your token (`midbench leaderboard add-user`).")
 @click.option("--curves", "curves_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also attach these learning curves to the entry (a run directory's curves.csv).")
+@click.option("--agent", "agent_path", type=click.Path(dir_okay=False, exists=True, path_type=Path),
+              help="Instead of a results file: an agent file for the server to evaluate on its challenge split.")
+@click.option("--files", "files_dir", type=click.Path(file_okay=False, exists=True, path_type=Path),
+              help="With --agent: a directory the agent loads (weights, a zoo run); sent with it.")
+@click.option("--task", type=TASK_CHOICE, help="With --agent: the task.")
 @click.option("--encoder", "encoder_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also attach the card (name, parameters, SHA-256) of this encoder file to an encoder:<NAME> entry.")
-def submit(results, server, db, token, curves_path, encoder_path):
-    """Submit a results file to a leaderboard server (--server) or a local store (--db)."""
+def submit(results, server, db, token, agent_path, files_dir, task, curves_path, encoder_path):
+    """Submit a results file to a leaderboard server (--server) or a local store (--db); or, with
+    --agent, an agent for the server to evaluate itself on its hidden challenge split."""
     from .results import ResultsError, load
 
     if (server is None) == (db is None):
@@ -117,6 +175,11 @@ def submit(results, server, db, token, curves_path, encoder_path):
     if server is not None and not server.startswith(("http://", "https://")):
         raise click.BadParameter(f"{server!r} has no scheme; allowed: an http:// or https:// URL, "
                                  f"e.g. http://{server}", param_hint="--server")
+    if (results is None) == (agent_path is None):
+        raise click.UsageError("give a results file, or --agent AGENT.py (with --task) for a verified evaluation")
+    if agent_path is not None:
+        _submit_agent(agent_path, files_dir, task, server, db, token)
+        return
     try:
         agent = load(results).agent  # the same checks the board makes, before anything is sent
     except ResultsError as error:
@@ -166,6 +229,48 @@ def submit(results, server, db, token, curves_path, encoder_path):
             raise click.ClickException(f"stored as submission {stored['id']}, but its {what} was refused "
                                        f"({attached.status_code}): {_reason(attached)}")
     click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
+
+
+def _agent_archive(agent_path: Path, files_dir: Path | None) -> tuple[bytes, str]:
+    """A zip of the agent file (and the directory it loads) and the agent file's path inside it."""
+    import io
+    import zipfile
+
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.write(agent_path, agent_path.name)
+        for path in sorted(files_dir.rglob("*")) if files_dir else []:
+            if path.is_file() and not path.is_symlink():
+                archive.write(path, f"{files_dir.name}/{path.relative_to(files_dir)}")
+    return buffer.getvalue(), agent_path.name
+
+
+def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, server, db, token) -> None:
+    if task is None:
+        raise click.UsageError("--agent needs --task: the task the server evaluates the agent on")
+    archive, entry = _agent_archive(agent_path, files_dir)
+    if db is not None:
+        from midbench.leaderboard.queue import JobQueue
+        from midbench.leaderboard.store import SubmissionError
+
+        try:
+            job_id = JobQueue(_store(db)).submit_agent(token, task, archive, entry)
+        except SubmissionError as error:
+            raise click.ClickException(str(error)) from None
+        click.echo(f"queued as job {job_id} in {db}")
+        return
+    import httpx
+
+    try:
+        response = httpx.post(server.rstrip("/") + "/api/agents", params={"task": task, "entry": entry},
+                              content=archive, timeout=300,
+                              headers={"Authorization": f"Bearer {token}", "Content-Type": "application/zip"})
+    except httpx.HTTPError as error:
+        raise click.ClickException(f"cannot reach {server}: {error}") from None
+    if response.status_code != 201:
+        raise click.ClickException(f"refused ({response.status_code}): {_reason(response)}")
+    queued = response.json()
+    click.echo(f"queued as job {queued['job']} ({len(archive)} bytes): {server.rstrip('/')}{queued['url']}")
 
 
 def _encoder_card(path: Path, agent: str) -> bytes:

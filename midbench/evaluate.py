@@ -28,6 +28,8 @@ import numpy as np
 from tqdm import tqdm
 
 from midbench.envs import splits
+from midbench.envs.buildings import CHALLENGE
+from midbench.envs.challenge import ChallengeData
 from midbench.envs.tasks import TASKS
 
 from .agents import AgentError, AgentSource, load_agent_file, results_name
@@ -51,14 +53,16 @@ class StepTimeout(BaseException):
 
 
 def plan_chunks(task: str, split: str, seeds: list[int], buildings: list[str] | None = None,
-                episodes_per_building: int | None = None) -> list[Chunk]:
-    """The jobs of an evaluation, in a fixed order (results come out in this order)."""
-    names = splits.buildings(task, split)
+                episodes_per_building: int | None = None, challenge: ChallengeData | None = None) -> list[Chunk]:
+    """The jobs of an evaluation, in a fixed order (results come out in this order). ``challenge``:
+    the challenge split's data, for ``split="challenge"``."""
+    names = challenge.buildings(task) if challenge else splits.buildings(task, split)
     chosen = names if buildings is None else buildings
     unknown = [b for b in chosen if b not in names]
     if unknown:
         raise ValueError(f"buildings {unknown} are not in the {task} {split} split; allowed: {', '.join(names)}")
-    counts = {b: len(splits.load_episodes(task, b)) for b in chosen}
+    load_episodes = challenge.load_episodes if challenge else splits.load_episodes
+    counts = {b: len(load_episodes(task, b)) for b in chosen}
     if episodes_per_building is not None and episodes_per_building > max(counts.values()):
         raise ValueError(f"episodes {episodes_per_building} is more than any chosen building of {task} {split} has "
                          f"(at most {max(counts.values())}); allowed: 1 to {max(counts.values())}, or leave it out "
@@ -104,8 +108,8 @@ class ChunkRunner:
     building closes them): :meth:`close` closes the last ones."""
 
     def __init__(self, agent_file: AgentSource, task: str, split: str, batch: int, step_limit: float, bank_dir=None,
-                 render: bool = False):
-        self.file, self.task, self.split = agent_file, task, split
+                 render: bool = False, challenge: ChallengeData | None = None):
+        self.file, self.task, self.split, self.challenge = agent_file, task, split, challenge
         self.batch, self.step_limit = batch, step_limit
         self.render = render
         self.pictures: dict[tuple[int, str, str], np.ndarray] = {}  # (seed, building, episode id) -> last frame
@@ -120,8 +124,9 @@ class ChunkRunner:
         self._building, self._envs = None, []
 
     def _env(self, building: str):
+        where = {"challenge": self.challenge} if self.challenge else {}
         return gym.make(TASKS[self.task].env_id, split=self.split, building=building, resolution=self.file.resolution,
-                        render_mode="rgb_array" if self.render else None)
+                        render_mode="rgb_array" if self.render else None, **where)
 
     def _seen(self, observations: dict) -> dict:
         """What the agent is given: for agents with FEATURES, ``rgb`` replaced by ``features``,
@@ -324,6 +329,26 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
         bar.close()
     episodes = [record for chunk in chunks for record in done[chunk]]
     return Results(task, split, results_name(agent_file.name, agent_file.resolution), episodes, seeds)
+
+
+def evaluate_challenge(source: AgentSource, task: str, challenge: ChallengeData, seeds: list[int] | None = None,
+                       batch: int = 8, step_limit: float = DEFAULT_STEP_LIMIT, bank_dir=None,
+                       episodes_per_building: int | None = None, progress: bool = False) -> Results:
+    """Run an agent source (a :class:`~midbench.sandbox.SandboxedAgentFile` on a server) on every
+    episode of the challenge split (or the first ``episodes_per_building`` of each: a partial
+    evaluation), in this process; the Results of split ``challenge``."""
+    seeds = source.seeds if seeds is None else list(seeds)
+    chunks = plan_chunks(task, CHALLENGE, seeds, episodes_per_building=episodes_per_building, challenge=challenge)
+    runner = ChunkRunner(source, task, CHALLENGE, batch, step_limit, bank_dir, challenge=challenge)
+    try:
+        done = {chunk: runner.run(chunk) for chunk in tqdm(sorted(chunks, key=lambda c: c.building), unit="chunk",
+                                                           desc=f"{source.name} on {task} challenge",
+                                                           disable=not progress)}
+    finally:
+        runner.close()
+    episodes = [record for chunk in chunks for record in done[chunk]]  # the plan's order, as evaluate() gives
+    return Results(task, CHALLENGE, results_name(source.name, source.resolution), episodes, seeds,
+                   split_hash=challenge.split_hashes[task])
 
 
 def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar) -> dict:

@@ -58,6 +58,9 @@ class Limits:
     start_seconds: float = 120.0  # to import the agent file and answer
 
 
+DEFAULT_LIMITS = Limits()
+
+
 # --- the wire: a JSON header, then raw numeric arrays (no pickles) ----------------------------------
 ARRAY_KINDS = "biuf"  # bool, integers, floats: what observations and actions are made of
 
@@ -130,6 +133,11 @@ def _python_directories() -> list[Path]:
     return sorted(p.resolve() for p in found)
 
 
+def mounted_directories() -> list[Path]:
+    """Every host directory the sandbox shows an agent (besides its own directory and the system's)."""
+    return sorted({*_python_directories(), *_source_directories()})
+
+
 def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable) -> list[str]:
     """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent."""
     command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv",
@@ -138,7 +146,7 @@ def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable)
         command += ["--ro-bind-try", directory, directory]
     for file in SYSTEM_FILES:
         command += ["--ro-bind-try", file, file]
-    for directory in {*_python_directories(), *_source_directories()}:
+    for directory in mounted_directories():
         command += ["--ro-bind", str(directory), str(directory)]
     command += ["--ro-bind", str(agent_dir), AGENT_MOUNT, "--chdir", "/tmp"]
     environment = {"HOME": "/tmp", "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -200,7 +208,7 @@ class SandboxedAgentFile:
     """An agent file run in a sandbox, as the harness's AgentSource. Use as a context manager (or
     call :meth:`close`): the sandbox is killed on close, and after any call that fails."""
 
-    def __init__(self, agent_file: str | Path, limits: Limits = Limits()):
+    def __init__(self, agent_file: str | Path, limits: Limits = DEFAULT_LIMITS):
         self.path = Path(agent_file).resolve()
         if not self.path.is_file() or self.path.suffix != ".py":
             raise AgentError(f"agent file {self.path} does not exist or is not a Python file (.py)")

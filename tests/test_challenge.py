@@ -2,6 +2,7 @@
 sharing no file with any shipped split, pinned, and playable by the three envs."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -128,3 +129,17 @@ def test_the_challenge_split_needs_its_directory_and_a_real_secret(tmp_path):
         make_texture("challenge_brick_00")
     with pytest.raises(ValueError, match="only for them"):
         make_texture("test_brick_00", 5)
+
+
+@pytest.mark.slow
+def test_an_agent_is_scored_on_the_challenge_episodes_in_the_plan_s_order(challenge):
+    from midbench.agents import load_agent_file
+    from midbench.evaluate import evaluate_challenge
+
+    data = ChallengeData(*challenge)
+    source = load_agent_file(Path(__file__).resolve().parents[1] / "examples" / "random_agent.py")
+    results = evaluate_challenge(source, "MidNav", data, seeds=[0, 1], episodes_per_building=2)
+    assert results.split == "challenge" and results.split_hash == data.split_hashes["MidNav"]
+    assert [(e["seed"], e["episode_id"]) for e in results.episodes] == [
+        (seed, f"{b}/{k:03d}") for seed in (0, 1) for b in data.buildings("MidNav") for k in range(2)]
+    assert all(0 < e["length"] <= 400 and e["success"] in (True, False) for e in results.episodes)

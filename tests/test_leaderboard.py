@@ -5,7 +5,6 @@ its own process), Debian's chromium through selenium, concurrent and hostile sub
 import json
 import os
 import signal
-import socket
 import sqlite3
 import subprocess
 import sys
@@ -25,44 +24,11 @@ from midbench.leaderboard.export import export_site
 from midbench.leaderboard.store import Store, SubmissionError, database_url
 from midbench.results import checksum, expected_episodes, parse, save
 
+from leaderboard_server import Server, free_port
 from postgres_cluster import Cluster, server_binaries
 from scoring_helpers import made_up_results
 
 HOSTILE_NAME = '<img src=x onerror="document.title=\'pwned\'"><script>document.title="pwned"</script>'
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Server:
-    def __init__(self, db: str | Path, daily_cap: int = 5):
-        self.db, self.port = db, _free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db", str(db), "--port", str(self.port),
-             "--daily-cap", str(daily_cap)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-            start_new_session=True)
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            try:
-                if httpx.get(self.url + "/index.html", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                time.sleep(0.2)
-        self.kill()
-        raise RuntimeError("the leaderboard server did not start: " + self.process.stderr.read().decode())
-
-    def submit(self, body: bytes, token: str | None):
-        headers = {"Authorization": f"Bearer {token}"} if token else {}
-        return httpx.post(self.url + "/api/submissions", content=body, headers=headers, timeout=120)
-
-    def kill(self):
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait()
 
 
 def _body(task, agent, seeds=(0, 1, 2), mean=-5.0, split="val", rng_seed=0) -> bytes:
@@ -434,7 +400,7 @@ def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
 
 
 def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):
-    port, log = _free_port(), tmp_path / "serve.log"
+    port, log = free_port(), tmp_path / "serve.log"
     with log.open("w") as out:
         process = subprocess.Popen([sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db",
                                     str(tmp_path / "board.sqlite"), "--port", str(port)], stdout=out,
@@ -530,19 +496,21 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
 
 
-def test_a_schema_1_store_gains_the_curves_and_encoders_tables_when_opened(tmp_path):
+def test_a_schema_1_store_gains_the_curves_encoders_and_jobs_tables_when_opened(tmp_path):
     db = tmp_path / "old.sqlite"
     store = Store(str(db))
     submission = store.submit(store.add_user("dave"), _body("MidPlan", "old_entry"))
     with sqlite3.connect(db) as connection:  # what a MidBench of schema 1 left behind
         connection.execute("DROP TABLE curves")
         connection.execute("DROP TABLE encoders")
+        connection.execute("DROP TABLE jobs")
         connection.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     reopened = Store(str(db))
     assert reopened.curves(submission) is None and reopened.submission(submission)["agent"] == "old_entry"
     assert reopened.encoder(submission) is None
     with sqlite3.connect(db) as connection:
-        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("3",)
+        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("4",)
+        assert connection.execute("SELECT count(*) FROM jobs").fetchone() == (0,)
 
 
 EXAMPLE_ENCODER = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "small_cnn.py"

@@ -1,0 +1,208 @@
+"""Verified evaluations (issue 17) with real parts: a SQLite store, a challenge split made from a
+secret, the bubblewrap sandbox, and a worker process killed mid-job. Agents are queued as zip
+archives; the worker runs them on the challenge split, their results become challenge entries."""
+
+import io
+import multiprocessing
+import time
+import zipfile
+from datetime import timedelta
+from pathlib import Path
+
+import httpx
+import pytest
+from click.testing import CliRunner
+
+from midbench.cli import main
+from midbench.envs.challenge import ChallengeData, make_challenge
+from midbench.leaderboard.queue import JobQueue, check_archive
+from midbench.leaderboard.store import Store, SubmissionError, _utc
+from midbench.leaderboard.worker import check_hidden, run_job, work
+from midbench.sandbox import Limits, bwrap_available
+
+from leaderboard_server import Server
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+LIMITS = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, processes=64, start_seconds=60)
+needs_bwrap = pytest.mark.skipif(not bwrap_available(), reason="bubblewrap (bwrap) is not installed or cannot run")
+
+
+def _zip(files: dict[str, str]) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, text in files.items():
+            archive.writestr(name, text)
+    return buffer.getvalue()
+
+
+RANDOM_AGENT = _zip({"agent/random_agent.py": (EXAMPLES / "random_agent.py").read_text()})
+BROKEN_AGENT = _zip({"broken.py": "class A:\n    def act(self, observation):\n        raise RuntimeError('nope')\n"
+                                  "agent = A()\n"})
+SLOW_AGENT = _zip({"slow.py": "import time\nclass A:\n    def act(self, observation):\n        time.sleep(0.5)\n"
+                              "        return 0\nagent = A()\n"})
+
+
+@pytest.fixture(scope="module")
+def challenge(tmp_path_factory):
+    root = tmp_path_factory.mktemp("server") / "challenge"
+    return ChallengeData(root, make_challenge(root, "verified tests' secret, not a real one", log=lambda line: None))
+
+
+@pytest.fixture
+def queue(tmp_path):
+    store = Store(str(tmp_path / "board.sqlite"))
+    return JobQueue(store, daily_cap=3), store.add_user("alice")
+
+
+@pytest.mark.parametrize("archive, entry, message, status", [
+    (b"not a zip", "a.py", "not a zip file", 422),
+    (_zip({"../escape.py": "x"}), "../escape.py", "only relative paths", 422),
+    (_zip({"/etc/agent.py": "x"}), "/etc/agent.py", "only relative paths", 422),
+    (_zip({"agent.py": "x"}), "other.py", "is not a .py file of the archive", 422),
+    (_zip({"weights.bin": "x"}), "weights.bin", "is not a .py file", 422),
+])
+def test_bad_archives_are_refused_with_the_reason(archive, entry, message, status):
+    with pytest.raises(SubmissionError, match=message) as refused:
+        check_archive(archive, entry)
+    assert refused.value.status == status
+
+
+def test_the_queue_checks_the_user_the_task_the_cap_and_duplicates(queue):
+    jobs, token = queue
+    with pytest.raises(SubmissionError, match="token") as refused:
+        jobs.submit_agent("wrong", "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert refused.value.status == 401
+    with pytest.raises(SubmissionError, match="task 'MidFly'"):
+        jobs.submit_agent(token, "MidFly", RANDOM_AGENT, "agent/random_agent.py")
+    first = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert jobs.job(first)["state"] == "queued"
+    with pytest.raises(SubmissionError, match=f"job {first}") as refused:
+        jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert refused.value.status == 409
+    jobs.submit_agent(token, "MidPlan", RANDOM_AGENT, "agent/random_agent.py")
+    jobs.submit_agent(token, "MidNav", BROKEN_AGENT, "broken.py")
+    with pytest.raises(SubmissionError, match="daily cap") as refused:
+        jobs.submit_agent(token, "MidExplore", RANDOM_AGENT, "agent/random_agent.py")
+    assert refused.value.status == 429
+    tomorrow = _utc() + timedelta(days=1)
+    assert jobs.submit_agent(token, "MidExplore", RANDOM_AGENT, "agent/random_agent.py", now=tomorrow)
+
+
+def test_a_dead_worker_s_job_is_requeued_and_its_late_answer_ignored(queue):
+    jobs, token = queue
+    job_id = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    now = _utc()
+    assert jobs.claim("w1", now)["id"] == job_id
+    assert jobs.claim("w2", now + timedelta(minutes=5)) is None  # w1 is within its heartbeat
+    again = jobs.claim("w2", now + timedelta(minutes=11))
+    assert again["id"] == job_id and jobs.job(job_id)["attempts"] == 2
+    assert not jobs.heartbeat(job_id, "w1") and not jobs.finish(job_id, "w1", error="late")
+    assert jobs.finish(job_id, "w2", error="a reason")
+    assert jobs.job(job_id)["state"] == "failed" and jobs.job(job_id)["error"] == "a reason"
+
+
+def test_the_challenge_directory_must_be_hidden_from_the_sandbox(tmp_path):
+    import midbench.envs
+
+    inside = ChallengeData.__new__(ChallengeData)
+    inside.root = Path(midbench.envs.__file__).parent / "data"
+    with pytest.raises(ValueError, match="which the sandbox mounts"):
+        check_hidden(inside)
+
+
+@needs_bwrap
+@pytest.mark.slow
+def test_a_worker_runs_queued_agents_to_challenge_entries_and_failures(queue, challenge):
+    jobs, token = queue
+    good = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    broken = jobs.submit_agent(token, "MidNav", BROKEN_AGENT, "broken.py")
+    assert work(jobs, challenge, "w1", LIMITS, once=True, log=lambda line: None, episodes_per_building=1) == 2
+    done, failed = jobs.job(good), jobs.job(broken)
+    assert done["state"] == "done" and done["error"] is None
+    assert failed["state"] == "failed" and "broken.py:3: act(observation)" in failed["error"]
+    assert "raised RuntimeError: nope" in failed["error"]
+    entry = jobs.store.submission(done["submission_id"])
+    assert entry["split"] == "challenge" and entry["agent"] == "uniform_random" and entry["user"] == "alice"
+    assert entry["seeds"] == [0, 1, 2] and entry["episodes"] == 3 * 10  # one episode a building, a seed
+    board = jobs.store.board("MidNav", "challenge")
+    assert [e["agent"] for e in board["entries"]] == ["uniform_random"]
+
+
+def _work_in_a_process(db, root, pinned):
+    store = Store(db)
+    work(JobQueue(store), ChallengeData(root, pinned), "doomed", LIMITS, once=True, log=lambda line: None)
+
+
+@needs_bwrap
+@pytest.mark.slow
+def test_a_worker_killed_mid_job_loses_nothing(queue, challenge, tmp_path):
+    jobs, token = queue
+    job_id = jobs.submit_agent(token, "MidNav", SLOW_AGENT, "slow.py")
+    db = str(jobs.store.engine.url.database)
+    process = multiprocessing.get_context("spawn").Process(target=_work_in_a_process,
+                                                           args=(db, challenge.root, challenge.sha256))
+    process.start()
+    deadline = time.time() + 120
+    while jobs.job(job_id)["state"] != "running" and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(2)  # inside the evaluation
+    process.kill()
+    process.join()
+    assert jobs.job(job_id)["state"] == "running"  # nobody answered for it
+    claimed = jobs.claim("rescuer", _utc() + timedelta(minutes=11))
+    assert claimed["id"] == job_id and claimed["archive"] == SLOW_AGENT
+    fast = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, processes=64, start_seconds=60)
+    assert run_job(jobs, claimed, "rescuer", challenge, fast, step_limit=0.2, episodes_per_building=1) == "failed"
+    assert "longer than the limit" in jobs.job(job_id)["error"] and jobs.job(job_id)["attempts"] == 2
+
+
+ONE_SEED_AGENT = '''"""Turns left for ever: a one-seed agent that never succeeds (every episode runs its 400 steps)."""
+NAME = "always_left"
+SEEDS = [0]
+
+
+class Agent:
+    def act_batch(self, observations, episode_starts):
+        return [1] * len(episode_starts)
+
+
+agent = Agent()
+'''
+
+
+@needs_bwrap
+@pytest.mark.slow
+def test_an_agent_submitted_to_a_real_server_becomes_a_verified_challenge_entry(tmp_path):
+    db, secret = tmp_path / "board.sqlite", tmp_path / "secret.txt"
+    secret.write_text("an end-to-end test's secret, not a real one")
+    runner = CliRunner()
+    made = runner.invoke(main, ["leaderboard", "challenge-init", "--db", str(db), "--dir", str(tmp_path / "hidden"),
+                                "--secret-file", str(secret)])
+    assert made.exit_code == 0, made.output
+    token = Store(str(db)).add_user("bob")
+    agent = tmp_path / "mine" / "always_left.py"
+    agent.parent.mkdir()
+    agent.write_text(ONE_SEED_AGENT)
+    server = Server(db)
+    try:
+        queued = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidNav", "--server", server.url,
+                                      "--token", token])
+        assert queued.exit_code == 0 and "queued as job 1" in queued.output, queued.output
+        refused = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidNav", "--server", server.url,
+                                       "--token", "not-a-token"])
+        assert refused.exit_code == 1 and "refused (401)" in refused.output
+        assert httpx.get(server.url + "/api/jobs/1").json()["state"] == "queued"
+        started = time.perf_counter()
+        ran = runner.invoke(main, ["leaderboard", "worker", "--db", str(db), "--once"])
+        assert ran.exit_code == 0 and "job 1: done" in ran.output, ran.output
+        seconds = time.perf_counter() - started
+        job = httpx.get(server.url + "/api/jobs/1").json()
+        assert job["state"] == "done" and job["attempts"] == 1
+        entry = httpx.get(f"{server.url}/api/submissions/{job['submission_id']}").json()
+        assert entry["split"] == "challenge" and entry["agent"] == "always_left" and entry["episodes"] == 375
+        board = httpx.get(server.url + "/api/boards/MidNav/challenge").json()
+        assert [e["agent"] for e in board["entries"]] == ["always_left"]
+        assert httpx.get(server.url + "/boards/MidNav-challenge.html").status_code == 200
+        print(f"a complete verified MidNav evaluation of a one-seed agent: {seconds:.0f} s")
+    finally:
+        server.kill()
