@@ -212,22 +212,13 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
             raise click.ClickException(str(error)) from None
         click.echo(f"stored as submission {submission_id} in {db}{with_what}")
         return
-    import httpx
-
-    try:
-        response = httpx.post(server.rstrip("/") + "/api/submissions", content=body, timeout=120,
-                              headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"})
-    except httpx.HTTPError as error:
-        raise click.ClickException(f"cannot reach {server}: {error}") from None
-    if response.status_code != 201:
-        raise click.ClickException(f"refused ({response.status_code}): {_reason(response)}")
-    stored = response.json()
+    stored = _post(server, "/api/submissions", body, token, "application/json")
     for what, route, content_type, content in attachments:
-        attached = httpx.post(f"{server.rstrip('/')}/api/submissions/{stored['id']}/{route}", content=content,
-                              timeout=120, headers={"Authorization": f"Bearer {token}", "Content-Type": content_type})
-        if attached.status_code != 201:
-            raise click.ClickException(f"stored as submission {stored['id']}, but its {what} was refused "
-                                       f"({attached.status_code}): {_reason(attached)}")
+        try:
+            _post(server, f"/api/submissions/{stored['id']}/{route}", content, token, content_type)
+        except click.ClickException as error:
+            raise click.ClickException(f"stored as submission {stored['id']}, but its {what} was "
+                                       f"{error.message}") from None
     click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
 
 
@@ -259,18 +250,23 @@ def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, se
             raise click.ClickException(str(error)) from None
         click.echo(f"queued as job {job_id} in {db}")
         return
+    queued = _post(server, "/api/agents", archive, token, "application/zip", {"task": task, "entry": entry})
+    click.echo(f"queued as job {queued['job']} ({len(archive)} bytes): {server.rstrip('/')}{queued['url']}")
+
+
+def _post(server: str, route: str, body: bytes, token: str, content_type: str, params: dict | None = None) -> dict:
+    """POST ``body`` to the server's ``route`` with the token; the 201 answer's JSON, or a
+    ClickException with the server's reason."""
     import httpx
 
     try:
-        response = httpx.post(server.rstrip("/") + "/api/agents", params={"task": task, "entry": entry},
-                              content=archive, timeout=300,
-                              headers={"Authorization": f"Bearer {token}", "Content-Type": "application/zip"})
+        response = httpx.post(server.rstrip("/") + route, params=params, content=body, timeout=300,
+                              headers={"Authorization": f"Bearer {token}", "Content-Type": content_type})
     except httpx.HTTPError as error:
         raise click.ClickException(f"cannot reach {server}: {error}") from None
     if response.status_code != 201:
         raise click.ClickException(f"refused ({response.status_code}): {_reason(response)}")
-    queued = response.json()
-    click.echo(f"queued as job {queued['job']} ({len(archive)} bytes): {server.rstrip('/')}{queued['url']}")
+    return response.json()
 
 
 def _encoder_card(path: Path, agent: str) -> bytes:
