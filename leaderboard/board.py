@@ -18,10 +18,13 @@ import math
 import numpy as np
 
 from midbench import compare
+from midbench.envs.buildings import CHALLENGE  # the split the server evaluates agents on itself (verified)
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 4  # of the board data (4: an entry's encoder card); a store recomputes boards of another format on opening
+FORMAT = 5  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap); a
+# store recomputes boards of another format on opening
+COUNTERPART = {"test": CHALLENGE, CHALLENGE: "test"}  # the split an entry's gap is measured against
 METRICS = ("success", "spl", "coverage_m2")
 
 
@@ -47,8 +50,11 @@ def _mean(episodes: dict[int, list[dict]], metric: str) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def compute_board(task: str, split: str, rows: list[dict], reference_user: str) -> dict:
-    """The board of ``task``/``split`` as plain data (what the page and the JSON API show)."""
+def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
+                  counterparts: dict[tuple[str, str], float] | None = None) -> dict:
+    """The board of ``task``/``split`` as plain data (what the page and the JSON API show).
+    ``counterparts``: the mean return of each (submitter, agent) on the other split of
+    :data:`COUNTERPART` (test for a challenge board, challenge for a test board), for the gap."""
     entries = {entry_key(r): _episodes(json.loads(r["metrics"])) for r in rows}
     by_key = {entry_key(r): r for r in rows}
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
@@ -73,10 +79,21 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str) 
     for rank, row in enumerate(table, 1):
         row["rank"] = rank
         row["reference"] = row["user"] == reference_user  # the benchmark's own entry; the others are self-reported
+        row["verified"] = split == CHALLENGE  # the server ran the agent itself
+        _add_gap(row, split, (counterparts or {}).get((row["user"], row["agent"])))
         _finite_or_none(row)
     return {"format": FORMAT, "task": task, "split": split, "q": Q,
             "control": entry_key(control) if control else None,
             "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes}
+
+
+def _add_gap(row: dict, split: str, other: float | None) -> None:
+    """The entry's mean return on the counterpart split and the gap test - challenge (positive: the
+    agent does better on the test buildings it could tune to than on buildings nobody has seen)."""
+    row["counterpart_return"], row["gap"] = other, None
+    if other is not None:
+        test, challenge = (row["mean_return"], other) if split == "test" else (other, row["mean_return"])
+        row["gap"] = test - challenge
 
 
 def _finite_or_none(row: dict) -> None:

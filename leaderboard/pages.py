@@ -11,10 +11,11 @@ import io
 from jinja2 import DictLoader, Environment, select_autoescape
 
 from midbench.envs import splits
+from midbench.envs.buildings import CHALLENGE
 from midbench.envs.tasks import TASKS
 from midbench.results import EVALUATED_SPLITS
 
-from .board import REFERENCE_USER
+from .board import COUNTERPART, REFERENCE_USER
 
 STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:80em;line-height:1.4}
 table{border-collapse:collapse}
@@ -59,18 +60,21 @@ alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
 <table id="board" class="sortable"><thead><tr><th>rank</th><th class="l">agent</th><th class="l">submitter</th>
 <th>RR_blind</th><th>95% interval</th>{% if explore %}<th>coverage m²</th>{% else %}<th>success</th><th>SPL</th>
 {% endif %}<th>mean return</th><th>p vs scratch</th><th>q</th><th>significant</th><th>seeds</th><th>episodes</th>
+{% if gaps %}<th>{{ other }} return</th><th>gap test - challenge</th>{% endif %}
 <th class="l">submitted (UTC)</th><th class="l">curves</th><th class="l">note</th></tr></thead><tbody>
 {% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
 <td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a>{% if e.encoder %}
 <small class="encoder">{{ "{:,}".format(e.encoder.parameters) }} parameters</small>{% endif %}</td>
-<td class="l">{{ e.user }} <small>({{ "reference" if e.reference else "self-reported" }})</small></td>
+<td class="l">{{ e.user }} <small>({{ "reference" if e.reference else ("verified" if e.verified
+else "self-reported") }})</small></td>
 {{ cell(e.rr_blind) }}<td data-value="{{ num(e.rr_low) }}">{% if e.rr_low is not none %}[{{ fmt(e.rr_low) }},
 {{ fmt(e.rr_high) }}]{% else %}-{% endif %}</td>
 {% if explore %}{{ cell(e.coverage_m2) }}{% else %}{{ cell(e.success) }}{{ cell(e.spl) }}{% endif %}
 {{ cell(e.mean_return) }}{{ cell(e.p_value) }}{{ cell(e.q_value) }}
 <td>{{ "yes" if e.significant else ("control" if e.key == board.control else "") }}</td>
-<td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td><td class="l date">{{ e.created }}</td>
+<td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td>
+{% if gaps %}{{ cell(e.counterpart_return) }}{{ cell(e.gap) }}{% endif %}<td class="l date">{{ e.created }}</td>
 <td class="l">{% if e.curves %}<a href="../submissions/{{ e.id }}.html#curves">curves</a>{% endif %}</td>
 <td class="l note">{{ e.note }}</td></tr>{% endfor %}
 </tbody></table>{% for n in board.notes %}<p class="note">{{ n }}</p>{% endfor %}
@@ -84,9 +88,15 @@ rank test on the seed means (the seed is the unit, because episodes of one polic
 independent). <b>q</b> is the Benjamini-Hochberg adjusted p across the board; "significant" means q &le; {{ board.q }}:
 among the entries marked, at most {{ (board.q * 100) | round | int }} % are expected to be false discoveries.
 Click a column's header to sort by it.</p>
-<p>Entries are <b>self-reported</b>: a results file's checksum catches edits after it was written, not
-a forger; the benchmark's own entries (from <code>baselines/reference</code>) are marked <b>reference</b>,
-and only they set the calibration (blind) and the control (scratch).</p></div>
+{% if board.split == "challenge" %}<p>Entries here are <b>verified</b>: the server ran each agent itself,
+sandboxed, on challenge buildings made from a secret with the test split's recipe, which no one outside
+it has seen (<code>midbench submit --agent</code>).</p>{% else %}<p>Entries are <b>self-reported</b>: a
+results file's checksum catches edits after it was written, not a forger; the benchmark's own entries
+(from <code>baselines/reference</code>) are marked <b>reference</b>, and only they set the calibration
+(blind) and the control (scratch).</p>{% endif %}{% if gaps %}<p>The <b>gap</b> is an agent's mean return on
+the test buildings (self-reported, shipped with the package, so one can tune to them) minus its verified
+mean return on the challenge buildings, for the same submitter and agent name: a large positive gap
+is what overfitting to the test buildings looks like.</p>{% endif %}</div>
 <p>JSON: <code>/api/boards/{{ board.task }}/{{ board.split }}</code></p>""" + SORT_SCRIPT + """
 {% endblock %}"""
 
@@ -120,8 +130,9 @@ _templates = {name: _environment.get_template(name) for name in ("index", "board
 
 def index_page(boards: list[dict]) -> str:
     by_name = {(b["task"], b["split"]): b for b in boards}
+    shown = EVALUATED_SPLITS + ((CHALLENGE,) if any(split == CHALLENGE for _, split in by_name) else ())
     return _templates["index"].render(title="MidBench leaderboard", style=STYLE, root="", boards=by_name,
-                                      tasks=splits.TASKS, splits=EVALUATED_SPLITS, version=splits.benchmark_version())
+                                      tasks=splits.TASKS, splits=shown, version=splits.benchmark_version())
 
 
 def has_chart(board: dict) -> bool:
@@ -130,9 +141,11 @@ def has_chart(board: dict) -> bool:
 
 def board_page(board: dict, version: str) -> str:
     spec = TASKS[board["task"]]
+    gaps = any(e.get("gap") is not None for e in board["entries"])
+    other = COUNTERPART.get(board["split"], "")
     return _templates["board"].render(title=f"{board['task']} ({board['split']})", style=STYLE, root="../",
                                       board=board, version=version, explore=not spec.goal_reaching,
-                                      has_chart=has_chart(board), r_min=spec.r_min)
+                                      has_chart=has_chart(board), r_min=spec.r_min, gaps=gaps, other=other)
 
 
 def board_chart(board: dict) -> bytes:

@@ -42,8 +42,8 @@ from sqlalchemy.exc import IntegrityError
 from midbench.envs import splits
 from midbench.results import Results, ResultsError, parse
 
+from .board import COUNTERPART, REFERENCE_USER, compute_board
 from .board import FORMAT as BOARD_FORMAT
-from .board import REFERENCE_USER, compute_board
 from .curves import CurvesError, parse_curves
 from .encoders import EncoderCardError, parse_encoder_card
 
@@ -355,10 +355,14 @@ class Store:
         except IntegrityError:
             raise SubmissionError("this results file was submitted already", 409) from None
         self._recompute(connection, results.task, results.split, now)
+        other = COUNTERPART.get(results.split)
+        if other and connection.execute(select(boards.c.task).where(boards.c.task == results.task,
+                                                                    boards.c.split == other)).first():
+            self._recompute(connection, results.task, other, now)  # its gaps changed too
         return int(submission_id)
 
-    def _recompute(self, connection, task: str, split: str, now: datetime) -> None:
-        rows = connection.execute(
+    def _entries(self, connection, task: str, split: str) -> list[dict]:
+        return [dict(r) for r in connection.execute(
             select(submissions.c.id, submissions.c.agent, submissions.c.seeds, submissions.c.created,
                    submissions.c.metrics, users.c.name.label("user"),
                    (curves.c.submission_id.is_not(None)).label("has_curves"), encoders.c.data.label("encoder"))
@@ -367,8 +371,16 @@ class Store:
             .outerjoin(encoders, encoders.c.submission_id == submissions.c.id)
             .where(submissions.c.task == task, submissions.c.split == split,
                    submissions.c.benchmark_version == splits.benchmark_version())
-            .order_by(submissions.c.id)).mappings().all()
-        data = json.dumps(compute_board(task, split, [dict(r) for r in rows], REFERENCE_USER))
+            .order_by(submissions.c.id)).mappings().all()]
+
+    def _recompute(self, connection, task: str, split: str, now: datetime) -> None:
+        rows = self._entries(connection, task, split)
+        counterparts = {}
+        if split in COUNTERPART:  # each submitter's latest entry of an agent on the other split
+            for row in self._entries(connection, task, COUNTERPART[split]):
+                returns = [v for seed in json.loads(row["metrics"]).values() for v in seed["return"]]
+                counterparts[(row["user"], row["agent"])] = sum(returns) / len(returns)
+        data = json.dumps(compute_board(task, split, rows, REFERENCE_USER, counterparts))
         connection.execute(boards.delete().where(boards.c.task == task, boards.c.split == split))
         connection.execute(boards.insert().values(task=task, split=split, computed=now, data=data))
 

@@ -3,6 +3,7 @@ secret, the bubblewrap sandbox, and a worker process killed mid-job. Agents are 
 archives; the worker runs them on the challenge split, their results become challenge entries."""
 
 import io
+import json
 import multiprocessing
 import time
 import zipfile
@@ -15,12 +16,14 @@ from click.testing import CliRunner
 
 from midbench.cli import main
 from midbench.envs.challenge import ChallengeData, make_challenge
+from midbench.leaderboard.pages import board_page
 from midbench.leaderboard.queue import JobQueue, check_archive
 from midbench.leaderboard.store import Store, SubmissionError, _utc
 from midbench.leaderboard.worker import check_hidden, run_job, work
 from midbench.sandbox import Limits, bwrap_available
 
 from leaderboard_server import Server
+from scoring_helpers import made_up_results
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 LIMITS = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, processes=64, start_seconds=60)
@@ -125,7 +128,18 @@ def test_a_worker_runs_queued_agents_to_challenge_entries_and_failures(queue, ch
     assert entry["split"] == "challenge" and entry["agent"] == "uniform_random" and entry["user"] == "alice"
     assert entry["seeds"] == [0, 1, 2] and entry["episodes"] == 3 * 10  # one episode a building, a seed
     board = jobs.store.board("MidNav", "challenge")
-    assert [e["agent"] for e in board["entries"]] == ["uniform_random"]
+    assert [e["agent"] for e in board["entries"]] == ["uniform_random"] and board["entries"][0]["verified"]
+    assert board["entries"][0]["gap"] is None  # no self-reported test entry of it yet
+    # the same agent name, self-reported on test by the same user: both boards show the gap
+    test_entry = made_up_results("MidNav", "uniform_random", [0, 1, 2], mean=2.0, split="test")
+    jobs.store.submit(token, json.dumps(test_entry.to_document()).encode())
+    verified, reported = jobs.store.board("MidNav", "challenge")["entries"][0], jobs.store.board("MidNav", "test")
+    reported = reported["entries"][0]
+    assert not reported["verified"] and reported["counterpart_return"] == pytest.approx(verified["mean_return"])
+    assert reported["gap"] == pytest.approx(reported["mean_return"] - verified["mean_return"]) == verified["gap"]
+    page = board_page(jobs.store.board("MidNav", "test"), "2.0")
+    assert "gap test - challenge" in page and "challenge return" in page
+    assert "(verified)" in board_page(jobs.store.board("MidNav", "challenge"), "2.0")
 
 
 def _work_in_a_process(db, root, pinned):
