@@ -1,6 +1,8 @@
 """The verified-evaluation worker: takes queued agents (:mod:`.queue`) and runs each one in the
 sandbox (:mod:`midbench.sandbox`) on every episode of its task's challenge split; the results
-become the submitter's challenge entry, or the job fails with the reason.
+become the submitter's challenge entry, or the job fails with the reason. With ``backend="ray"``
+each seed of a job is a Ray task (one CPU), in its own sandbox, on any node of the cluster that
+sees the challenge directory at the same path.
 
 The challenge split's directory (and the secret it was made from) must lie outside everything the
 sandbox mounts (the Python installation, MidBench's source), which :func:`check_hidden` checks
@@ -13,11 +15,13 @@ from __future__ import annotations
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from midbench.agents import AgentError
 from midbench.envs.challenge import ChallengeData
 from midbench.evaluate import DEFAULT_STEP_LIMIT, evaluate_challenge
+from midbench.results import Results
 from midbench.sandbox import DEFAULT_LIMITS, Limits, SandboxedAgentFile, mounted_directories
 
 from .queue import JobQueue, unpack
@@ -47,23 +51,58 @@ def _beating(queue: JobQueue, job_id: int, worker: str, seconds: float) -> threa
     return stop
 
 
+def _sandboxed(archive: bytes, entry: str, limits: Limits, scratch: str) -> SandboxedAgentFile:
+    directory = Path(scratch) / "agent"
+    unpack(archive, directory)
+    return SandboxedAgentFile(directory / entry, limits)
+
+
+def _evaluate(job: dict, challenge: ChallengeData, limits: Limits, seeds: list[int] | None = None,
+              **options) -> Results:
+    """The job's agent (unpacked into a scratch directory, sandboxed) on its challenge split, here."""
+    with tempfile.TemporaryDirectory(prefix="midbench-job-") as scratch:
+        with _sandboxed(job["archive"], job["entry"], limits, scratch) as source:
+            return evaluate_challenge(source, job["task"], challenge, seeds, **options)
+
+
+def _evaluate_seed_on_ray(job: dict, root: str, pinned: str, limits: Limits, seed: int, options: dict):
+    """A Ray task: one seed of the job on a node that sees the challenge directory (a shared disk)."""
+    try:
+        return _evaluate(job, ChallengeData(root, pinned), limits, [seed], **options)
+    except AgentError as error:
+        return str(error)
+
+
+def _evaluate_on_ray(job: dict, challenge: ChallengeData, limits: Limits, **options) -> Results:
+    """The job with each of the agent's seeds a Ray task (one CPU each); AgentError if any fails."""
+    import ray
+
+    with tempfile.TemporaryDirectory(prefix="midbench-job-") as scratch:
+        with _sandboxed(job["archive"], job["entry"], limits, scratch) as probe:
+            seeds = probe.seeds  # read from the agent file, inside the sandbox
+    remote = ray.remote(num_cpus=1)(_evaluate_seed_on_ray)
+    parts = ray.get([remote.remote(job, str(challenge.root.resolve()), challenge.sha256, limits, seed, options)
+                     for seed in seeds])
+    failed = [p for p in parts if isinstance(p, str)]
+    if failed:
+        raise AgentError(failed[0])
+    return replace(parts[0], seeds=seeds, episodes=[e for part in parts for e in part.episodes])
+
+
 def run_job(queue: JobQueue, job: dict, worker: str, challenge: ChallengeData, limits: Limits = DEFAULT_LIMITS,
             step_limit: float = DEFAULT_STEP_LIMIT, bank_dir=None, episodes_per_building: int | None = None,
-            heartbeat_seconds: float = HEARTBEAT_SECONDS) -> str:
-    """Evaluate one claimed job and record its outcome; its final state (``done`` or ``failed``).
-    ``episodes_per_building`` makes a partial evaluation, for tests only."""
+            heartbeat_seconds: float = HEARTBEAT_SECONDS, backend: str = "local") -> str:
+    """Evaluate one claimed job (``backend`` ray: its seeds as Ray tasks) and record its outcome; its
+    final state (``done`` or ``failed``). ``episodes_per_building`` makes a partial evaluation, for
+    tests only."""
+    options = {"step_limit": step_limit, "bank_dir": bank_dir, "episodes_per_building": episodes_per_building}
     stop = _beating(queue, job["id"], worker, heartbeat_seconds)
     try:
-        with tempfile.TemporaryDirectory(prefix="midbench-job-") as scratch:
-            directory = Path(scratch) / "agent"
-            unpack(job["archive"], directory)
-            try:
-                with SandboxedAgentFile(directory / job["entry"], limits) as source:
-                    results = evaluate_challenge(source, job["task"], challenge, step_limit=step_limit,
-                                                 bank_dir=bank_dir, episodes_per_building=episodes_per_building)
-            except AgentError as error:
-                queue.finish(job["id"], worker, error=str(error))
-                return "failed"
+        evaluate = _evaluate_on_ray if backend == "ray" else _evaluate
+        results = evaluate(job, challenge, limits, **options)
+    except AgentError as error:
+        queue.finish(job["id"], worker, error=str(error))
+        return "failed"
     finally:
         stop.set()
     queue.finish(job["id"], worker, results=results)

@@ -129,7 +129,10 @@ def challenge_init(db, directory, secret_file):
 @click.option("--once", is_flag=True, help="Stop when the queue is empty.")
 @click.option("--cpu-seconds", type=click.IntRange(1), default=3600, show_default=True, help="Per job.")
 @click.option("--memory-mb", type=click.IntRange(64), default=4096, show_default=True, help="Per job.")
-def worker(db, name, once, cpu_seconds, memory_mb):
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True,
+              help="ray: each seed of a job is a Ray task (nodes must see the challenge directory at its path).")
+@click.option("--address", help="Ray cluster address (default: start a local Ray instance).")
+def worker(db, name, once, cpu_seconds, memory_mb, backend, address):
     """Run queued agents, sandboxed, on the challenge split; their results become challenge entries."""
     import os
     import socket
@@ -141,11 +144,17 @@ def worker(db, name, once, cpu_seconds, memory_mb):
     if not bwrap_available():
         raise click.ClickException("bubblewrap (bwrap) is not installed or cannot run here: apt-get install bubblewrap")
     queue = JobQueue(_store(db))
+    if backend == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise click.ClickException('the ray backend needs Ray: pip install -e ".[ray]"') from None
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
     try:
         challenge = queue.challenge()
         limits = Limits(cpu_seconds=cpu_seconds, memory_bytes=memory_mb << 20)
         ran = work(queue, challenge, name or f"{socket.gethostname()}-{os.getpid()}", limits, once=once,
-                   log=click.echo)
+                   log=click.echo, backend=backend)
     except ValueError as error:
         raise click.ClickException(str(error)) from None
     click.echo(f"{ran} job(s) run")

@@ -220,3 +220,27 @@ def test_an_agent_submitted_to_a_real_server_becomes_a_verified_challenge_entry(
         print(f"a complete verified MidNav evaluation of a one-seed agent: {seconds:.0f} s")
     finally:
         server.kill()
+
+
+@needs_bwrap
+@pytest.mark.slow
+def test_a_job_s_seeds_run_as_ray_tasks_give_the_same_records(queue, challenge):
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed")
+    jobs, token = queue
+    one_seed = _zip({"always_left.py": ONE_SEED_AGENT})
+    local = jobs.submit_agent(token, "MidNav", one_seed, "always_left.py")
+    work(jobs, challenge, "local", LIMITS, once=True, log=lambda line: None, episodes_per_building=1)
+    on_ray = jobs.submit_agent(token, "MidPlan", one_seed, "always_left.py")
+    broken = jobs.submit_agent(token, "MidPlan", BROKEN_AGENT, "broken.py")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        for job_id, state in ((on_ray, "done"), (broken, "failed")):
+            claimed = jobs.claim("ray-worker")
+            assert claimed["id"] == job_id
+            assert run_job(jobs, claimed, "ray-worker", challenge, LIMITS, episodes_per_building=1,
+                           backend="ray") == state
+    finally:
+        ray.shutdown()
+    assert "raised RuntimeError: nope" in jobs.job(broken)["error"]
+    entries = [jobs.store.submission(jobs.job(i)["submission_id"]) for i in (local, on_ray)]
+    assert [(e["task"], e["seeds"], e["episodes"]) for e in entries] == [("MidNav", [0], 10), ("MidPlan", [0], 10)]
