@@ -100,9 +100,19 @@ is what overfitting to the test buildings looks like.</p>{% endif %}</div>
 <p>JSON: <code>/api/boards/{{ board.task }}/{{ board.split }}</code></p>""" + SORT_SCRIPT + """
 {% endblock %}"""
 
+JOB = """{% extends "base" %}{% block body %}
+<table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
+</tbody></table>{% if job.state == "done" %}<p>Its verified entry:
+<a href="../submissions/{{ job.submission_id }}.html">submission {{ job.submission_id }}</a> on the <a href="../boards/{{ job.task }}-challenge.html">{{ job.task }}
+challenge board</a>.</p>{% elif job.state == "failed" %}<h2>Why it failed</h2><pre>{{ job.error }}</pre>
+{% else %}<p>The server evaluates queued agents one at a time, sandboxed, on every episode of the task's
+challenge split; reload this page to follow it.</p>{% endif %}
+<p>JSON: <code>/api/jobs/{{ job.id }}</code></p>{% endblock %}"""
+
 SUBMISSION = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
-</tbody></table><p>{% if reference %}A reference entry of the benchmark (baselines/reference).{% else %}
+</tbody></table><p>{% if reference %}A reference entry of the benchmark (baselines/reference).{% elif verified %}
+Verified: the server ran this agent itself, sandboxed, on its challenge buildings.{% else %}
 Self-reported: the file's checksum catches edits, not forgers.{% endif %}</p>
 {% if encoder %}<h2 id="encoder">Encoder (described by the submitter)</h2>
 <table><tbody><tr><th class="l">name</th><td class="l">{{ encoder.name }}</td></tr>
@@ -117,7 +127,8 @@ Self-reported: the file's checksum catches edits, not forgers.{% endif %}</p>
 <tbody>{% for seed, value in per_seed %}<tr><td>{{ seed }}</td><td>{{ fmt(value) }}</td></tr>{% endfor %}
 </tbody></table>{% endblock %}"""
 
-_environment = Environment(loader=DictLoader({"base": BASE, "index": INDEX, "board": BOARD, "submission": SUBMISSION}),
+_environment = Environment(loader=DictLoader({"base": BASE, "index": INDEX, "board": BOARD, "submission": SUBMISSION,
+                                              "job": JOB}),
                            autoescape=select_autoescape(default=True, default_for_string=True))
 _environment.globals.update(
     fmt=lambda v: "-" if v is None else ("yes" if v is True else "no" if v is False else
@@ -125,7 +136,7 @@ _environment.globals.update(
                                          f"{v:.3f}" if isinstance(v, float) else str(v)),
     num=lambda v: "-1e308" if v is None else repr(float(v)),  # sort keys: a missing value sorts lowest
     plural=lambda n, one, many: f"{n} {one if n == 1 else many}")
-_templates = {name: _environment.get_template(name) for name in ("index", "board", "submission")}
+_templates = {name: _environment.get_template(name) for name in ("index", "board", "submission", "job")}
 
 
 def index_page(boards: list[dict]) -> str:
@@ -173,4 +184,13 @@ def submission_page(submission: dict) -> str:
                                            style=STYLE, root="../", fields=fields, per_seed=per_seed,
                                            reference=submission["user"] == REFERENCE_USER,
                                            curves=submission.get("has_curves", False), id=submission["id"],
-                                           encoder=submission.get("encoder"))
+                                           encoder=submission.get("encoder"),
+                                           verified=submission["split"] == CHALLENGE)
+
+
+def job_page(job: dict) -> str:
+    """A verified-evaluation job's page: its state, and its entry or the reason it failed."""
+    fields = [(k, job[k] if job[k] is not None else "-") for k in ("id", "task", "entry", "state", "attempts",
+                                                                     "created", "started", "finished")]
+    return _templates["job"].render(title=f"Job {job['id']}: {job['entry']} on {job['task']}", style=STYLE,
+                                    root="../", fields=fields, job=job)

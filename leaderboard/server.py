@@ -9,8 +9,9 @@
   large, 422 not a complete, valid results file of this benchmark version, 429 daily cap).
 - ``POST /api/agents?task=<task>&entry=<agent file in the archive>`` with a bearer token and a zip
   of the agent as the body: queues a verified evaluation on the challenge split (:mod:`.queue`);
-  201 and the job's id, or a 4xx as above. ``GET /api/jobs/<id>``: the job's state (queued,
-  running, done with its submission's id, failed with the reason).
+  201 and the job's id, or a 4xx as above. ``GET /api/jobs/<id>`` (and the page
+  ``/jobs/<id>.html``): the job's state (queued, running, done with its submission's id, failed
+  with the reason).
 
 Run it with ``midbench leaderboard serve``.
 """
@@ -24,7 +25,7 @@ from starlette.concurrency import run_in_threadpool
 from midbench.envs import splits
 
 from .curves import curves_png
-from .pages import board_chart, board_page, has_chart, index_page, submission_page
+from .pages import board_chart, board_page, has_chart, index_page, job_page, submission_page
 from .queue import MAX_ARCHIVE_BYTES, JobQueue
 from .store import MAX_ID, MAX_SUBMISSION_BYTES, Store, SubmissionError
 
@@ -124,7 +125,14 @@ def create_app(store: Store) -> FastAPI:
             job_id = await run_in_threadpool(queue.submit_agent, _bearer(request), task, body, entry)
         except SubmissionError as error:
             return _error(error.status, str(error))
-        return JSONResponse({"job": job_id, "url": f"/api/jobs/{job_id}"}, status_code=201)
+        return JSONResponse({"job": job_id, "url": f"/jobs/{job_id}.html"}, status_code=201)
+
+    @app.get("/jobs/{job_id}.html", response_class=HTMLResponse)
+    async def job_html(job_id: int):
+        job = await run_in_threadpool(queue.job, job_id) if 1 <= job_id <= MAX_ID else None
+        if job is None:
+            return HTMLResponse("<!doctype html><title>not found</title><p>No such job.</p>", status_code=404)
+        return job_page(job)
 
     @app.get("/api/jobs/{job_id}")
     async def job_json(job_id: int):

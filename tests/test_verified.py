@@ -212,6 +212,10 @@ def test_an_agent_submitted_to_a_real_server_becomes_a_verified_challenge_entry(
         seconds = time.perf_counter() - started
         job = httpx.get(server.url + "/api/jobs/1").json()
         assert job["state"] == "done" and job["attempts"] == 1
+        page = httpx.get(server.url + "/jobs/1.html").text
+        assert "always_left.py" in page and f"submission {job['submission_id']}" in page
+        assert "Verified" in httpx.get(f"{server.url}/submissions/{job['submission_id']}.html").text
+        assert httpx.get(server.url + "/jobs/99.html").status_code == 404
         entry = httpx.get(f"{server.url}/api/submissions/{job['submission_id']}").json()
         assert entry["split"] == "challenge" and entry["agent"] == "always_left" and entry["episodes"] == 375
         board = httpx.get(server.url + "/api/boards/MidNav/challenge").json()
