@@ -103,8 +103,9 @@ is what overfitting to the test buildings looks like.</p>{% endif %}</div>
 JOB = """{% extends "base" %}{% block body %}
 <table><tbody>{% for k, v in fields %}<tr><th class="l">{{ k }}</th><td class="l">{{ v }}</td></tr>{% endfor %}
 </tbody></table>{% if job.state == "done" %}<p>Its verified entry:
-<a href="../submissions/{{ job.submission_id }}.html">submission {{ job.submission_id }}</a> on the <a href="../boards/{{ job.task }}-challenge.html">{{ job.task }}
-challenge board</a>.</p>{% elif job.state == "failed" %}<h2>Why it failed</h2><pre>{{ job.error }}</pre>
+<a href="../submissions/{{ job.submission_id }}.html">submission {{ job.submission_id }}</a> on the
+<a href="../boards/{{ job.task }}-challenge.html">{{ job.task }} challenge board</a>.</p>
+{% elif job.state == "failed" %}<h2>Why it failed</h2><pre>{{ job.error }}</pre>
 {% else %}<p>The server evaluates queued agents one at a time, sandboxed, on every episode of the task's
 challenge split; reload this page to follow it.</p>{% endif %}
 <p>JSON: <code>/api/jobs/{{ job.id }}</code></p>{% endblock %}"""
