@@ -17,14 +17,17 @@ import json
 import zipfile
 from datetime import datetime, timedelta
 from pathlib import Path, PurePosixPath
+from typing import TYPE_CHECKING
 
 from sqlalchemy import func, select
 
-from midbench.envs.challenge import ChallengeData
 from midbench.envs.tasks import TASKS
 from midbench.results import Results
 
 from .store import Store, SubmissionError, _utc, jobs, meta
+
+if TYPE_CHECKING:  # the simulator's modules: the web server never loads them
+    from midbench.envs.challenge import ChallengeData
 
 MAX_ARCHIVE_BYTES = 64 << 20  # compressed, as uploaded
 MAX_UNPACKED_BYTES = 256 << 20
@@ -98,6 +101,7 @@ class JobQueue:
 
     def challenge(self) -> ChallengeData:
         """The pinned challenge split; ValueError when the server has none yet."""
+        from midbench.envs.challenge import ChallengeData
         with self.store.engine.connect() as connection:
             values = dict(connection.execute(select(meta.c.key, meta.c.value).where(
                 meta.c.key.in_(("challenge_dir", "challenge_sha256")))).all())

@@ -105,7 +105,7 @@ def export(directory, db):
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 @click.option("--dir", "directory", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="A new directory for the challenge split (outside the Python installation and MidBench's source).")
-@click.option("--secret-file", type=click.Path(dir_okay=False, exists=True, path_type=Path), required=True,
+@click.option("--secret-file", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="A file holding the secret the buildings are made from (keep it on the server only).")
 def challenge_init(db, directory, secret_file):
     """Make this server's challenge split from a secret and pin it in the store."""
@@ -114,7 +114,11 @@ def challenge_init(db, directory, secret_file):
     from midbench.leaderboard.worker import check_hidden
 
     try:
-        pinned = make_challenge(directory, secret_file.read_text(), log=click.echo)
+        secret = secret_file.read_text()
+    except OSError as error:
+        raise click.ClickException(f"cannot read the secret file {secret_file}: {error.strerror}") from None
+    try:
+        pinned = make_challenge(directory, secret, log=click.echo)
         challenge = ChallengeData(directory, pinned)
         check_hidden(challenge)
         JobQueue(_store(db)).set_challenge(challenge)
@@ -139,7 +143,8 @@ def worker(db, name, once, cpu_seconds, memory_mb, backend, address):
 
     from midbench.leaderboard.queue import JobQueue
     from midbench.leaderboard.worker import work
-    from midbench.sandbox import Limits, bwrap_available
+
+    from .sandbox import Limits, bwrap_available
 
     if not bwrap_available():
         raise click.ClickException("bubblewrap (bwrap) is not installed or cannot run here: apt-get install bubblewrap")
@@ -167,9 +172,9 @@ def worker(db, name, once, cpu_seconds, memory_mb, backend, address):
 @click.option("--token", required=True, help="Your token (`midbench leaderboard add-user`).")
 @click.option("--curves", "curves_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also attach these learning curves to the entry (a run directory's curves.csv).")
-@click.option("--agent", "agent_path", type=click.Path(dir_okay=False, exists=True, path_type=Path),
+@click.option("--agent", "agent_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Instead of a results file: an agent file for the server to evaluate on its challenge split.")
-@click.option("--files", "files_dir", type=click.Path(file_okay=False, exists=True, path_type=Path),
+@click.option("--files", "files_dir", type=click.Path(file_okay=False, path_type=Path),
               help="With --agent: a directory the agent loads (weights, a zoo run); sent with it.")
 @click.option("--task", type=TASK_CHOICE, help="With --agent: the task.")
 @click.option("--encoder", "encoder_path", type=click.Path(dir_okay=False, path_type=Path),
@@ -248,6 +253,10 @@ def _agent_archive(agent_path: Path, files_dir: Path | None) -> tuple[bytes, str
 def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, server, db, token) -> None:
     if task is None:
         raise click.UsageError("--agent needs --task: the task the server evaluates the agent on")
+    if not agent_path.is_file() or agent_path.suffix != ".py":
+        raise click.ClickException(f"the agent file {agent_path} does not exist or is not a Python file (.py)")
+    if files_dir is not None and not files_dir.is_dir():
+        raise click.ClickException(f"--files {files_dir} is not a directory")
     archive, entry = _agent_archive(agent_path, files_dir)
     if db is not None:
         from midbench.leaderboard.queue import JobQueue
