@@ -19,6 +19,7 @@ stops the agent, the evaluation ends with an :class:`~midbench.agents.AgentError
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import os
@@ -194,9 +195,14 @@ class _Cgroups:
         return False
 
     def remove(self) -> None:
+        """Kill whatever is left in the cgroups (an agent's children in a session of their own), then
+        remove them."""
         for path in reversed(self.paths):
-            for _ in range(50):
+            for _ in range(250):
                 try:
+                    for pid in (path / "cgroup.procs").read_text().split():
+                        with contextlib.suppress(ProcessLookupError):
+                            os.kill(int(pid), signal.SIGKILL)
                     path.rmdir()
                     break
                 except OSError:
