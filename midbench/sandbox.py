@@ -157,11 +157,31 @@ def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable)
     return command + ["--", python, "-m", "midbench.sandbox_host"]
 
 
+CGROUP_PREFIX = "midbench-sandbox-"  # + the process that made it + an id
+
+
+def _left_behind(name: str) -> bool:
+    """Whether a sandbox cgroup's maker (the pid in its name) is gone."""
+    maker = name[len(CGROUP_PREFIX):].split("-")[0]
+    if not maker.isdigit():
+        return False
+    try:
+        os.kill(int(maker), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
 class _Cgroups:
-    """A memory and a pids cgroup (v1 or v2) for one sandbox, where the host lets us make them."""
+    """A memory and a pids cgroup (v1 or v2) for one sandbox, where the host lets us make them;
+    making them first removes those a killed process left behind."""
 
     def __init__(self, name: str, limits: Limits):
-        self.paths: list[Path] = []
+        self.paths = [p for root in (CGROUP_ROOT / "memory", CGROUP_ROOT / "pids", CGROUP_ROOT)
+                      for p in root.glob(CGROUP_PREFIX + "*") if _left_behind(p.name)]
+        self.remove()
         v1 = [(CGROUP_ROOT / "memory", "memory.limit_in_bytes", limits.memory_bytes),
               (CGROUP_ROOT / "pids", "pids.max", limits.processes)]
         v2 = [(CGROUP_ROOT, "memory.max", limits.memory_bytes), (CGROUP_ROOT, "pids.max", limits.processes)]
@@ -219,7 +239,7 @@ class SandboxedAgentFile:
         if not self.path.is_file() or self.path.suffix != ".py":
             raise AgentError(f"agent file {self.path} does not exist or is not a Python file (.py)")
         self.limits = limits
-        self._cgroups = _Cgroups(f"midbench-sandbox-{os.getpid()}-{id(self)}", limits)
+        self._cgroups = _Cgroups(f"{CGROUP_PREFIX}{os.getpid()}-{id(self)}", limits)
         self._stderr = bytearray()
         self._what: str | None = None  # the call in progress, as the harness names it
         self._started = time.monotonic()

@@ -168,6 +168,8 @@ def test_a_worker_killed_mid_job_loses_nothing(queue, challenge, tmp_path):
     fast = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, processes=64, start_seconds=60)
     assert run_job(jobs, claimed, "rescuer", challenge, fast, step_limit=0.2, episodes_per_building=1) == "failed"
     assert "longer than the limit" in jobs.job(job_id)["error"] and jobs.job(job_id)["attempts"] == 2
+    # the dead worker's sandbox cgroups were removed when the rescuer made its own
+    assert not list(Path("/sys/fs/cgroup/pids").glob(f"midbench-sandbox-{process.pid}-*"))
 
 
 ONE_SEED_AGENT = '''"""Turns left for ever: a one-seed agent that never succeeds (every episode runs its 400 steps)."""
