@@ -26,8 +26,11 @@ from importlib import resources
 from pathlib import Path
 
 
-def files_digest(files: dict[str, str], relevant) -> str:
-    """One SHA-256 over the manifest entries (path: SHA-256) of the ``relevant`` files it lists."""
+def split_digest(files: dict[str, str], task: str, names: list[str], textures: set[str]) -> str:
+    """One SHA-256 over the manifest entries (path: SHA-256) of every file that defines a task's
+    split: its buildings' specs and episode lists, their textures and the crate's."""
+    relevant = ([f"buildings/{n}.json" for n in names] + [f"episodes/{task}/{n}.json" for n in names]
+                + [f"textures/{t}.png" for t in textures | {"crate"}])
     digest = hashlib.sha256()
     for relative in sorted(r for r in set(relevant) if r in files):
         digest.update(f"{relative}:{files[relative]}\n".encode())

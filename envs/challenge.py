@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .buildings import CHALLENGE, BuildingSpec, files_digest, sha256_file
+from .buildings import CHALLENGE, BuildingSpec, sha256_file, split_digest
 from .episode import Episode
 from .freeze import (
     BENCHMARK_VERSION,
@@ -147,8 +147,6 @@ class ChallengeData:
         hashes = {}
         for task in self.manifest["tasks"]:
             names = self.buildings(task)
-            textures = set().union(*(self.load_spec(n).textures() for n in names)) | {"crate"}
-            relevant = ([f"buildings/{n}.json" for n in names] + [f"episodes/{task}/{n}.json" for n in names]
-                        + [f"textures/{t}.png" for t in textures])
-            hashes[task] = files_digest(self.manifest["files"], relevant)
+            textures = set().union(*(self.load_spec(n).textures() for n in names))
+            hashes[task] = split_digest(self.manifest["files"], task, names, textures)
         return hashes

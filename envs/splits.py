@@ -14,7 +14,7 @@ import json
 from functools import lru_cache
 from pathlib import Path
 
-from .buildings import RL_SPLITS, BuildingSpec, data_path, files_digest, sha256_file
+from .buildings import RL_SPLITS, BuildingSpec, data_path, sha256_file, split_digest
 from .episode import Episode
 from .tasks import TASKS as TASK_TABLE
 
@@ -93,11 +93,6 @@ def load_episodes(task: str, name: str) -> list[Episode]:
 
 def split_hash(task: str, split: str) -> str:
     """One SHA-256 over every file that defines ``task``'s ``split`` (specs, textures, episodes)."""
-    files = manifest()["files"]
     names = buildings(task, split)
-    relevant = [f"buildings/{n}.json" for n in names] + [f"episodes/{task}/{n}.json" for n in names]
-    textures = set()
-    for n in names:
-        textures |= BuildingSpec.load(data_path(f"buildings/{n}.json")).textures()
-    relevant += [f"textures/{t}.png" for t in sorted(textures | {"crate"})]
-    return files_digest(files, relevant)
+    textures = set().union(*(BuildingSpec.load(data_path(f"buildings/{n}.json")).textures() for n in names))
+    return split_digest(manifest()["files"], task, names, textures)

@@ -24,7 +24,7 @@ from sqlalchemy import func, select
 from midbench.envs.tasks import TASKS
 from midbench.results import Results
 
-from .store import Store, SubmissionError, _utc, jobs, meta
+from .store import MAX_ID, Store, SubmissionError, _utc, jobs, meta
 
 if TYPE_CHECKING:  # the simulator's modules: the web server never loads them
     from midbench.envs.challenge import ChallengeData
@@ -169,12 +169,10 @@ class JobQueue:
                 return False
             values = {"state": "failed", "finished": now, "error": (error or "")[:MAX_ERROR_CHARACTERS]}
             if results is not None:
-                document = results.to_document()
-                results.benchmark_version = document["benchmark_version"]  # what the board selects entries by
+                body = json.dumps(results.to_document()).encode()
                 try:
                     with connection.begin_nested():
-                        submission_id = self.store._insert(connection, job.user_id, results,
-                                                           json.dumps(document).encode(), now)
+                        submission_id = self.store._insert(connection, job.user_id, results, body, now)
                     values = {"state": "done", "finished": now, "error": None, "submission_id": submission_id}
                 except SubmissionError as refused:
                     values["error"] = f"the results were not stored: {refused}"
@@ -182,7 +180,9 @@ class JobQueue:
             return True
 
     def job(self, job_id: int) -> dict | None:
-        """A job as its submitter sees it (no archive), or None."""
+        """A job as its submitter sees it (no archive), or None (an unknown id)."""
+        if not 1 <= job_id <= MAX_ID:
+            return None
         with self.store.engine.connect() as connection:
             row = connection.execute(select(
                 jobs.c.id, jobs.c.task, jobs.c.entry, jobs.c.state, jobs.c.attempts, jobs.c.created, jobs.c.started,

@@ -27,7 +27,7 @@ from midbench.envs import splits
 from .curves import curves_png
 from .pages import board_chart, board_page, has_chart, index_page, job_page, submission_page
 from .queue import MAX_ARCHIVE_BYTES, JobQueue
-from .store import MAX_ID, MAX_SUBMISSION_BYTES, Store, SubmissionError
+from .store import MAX_SUBMISSION_BYTES, Store, SubmissionError
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -129,14 +129,14 @@ def create_app(store: Store) -> FastAPI:
 
     @app.get("/jobs/{job_id}.html", response_class=HTMLResponse)
     async def job_html(job_id: int):
-        job = await run_in_threadpool(queue.job, job_id) if 1 <= job_id <= MAX_ID else None
+        job = await run_in_threadpool(queue.job, job_id)
         if job is None:
             return HTMLResponse("<!doctype html><title>not found</title><p>No such job.</p>", status_code=404)
         return job_page(job)
 
     @app.get("/api/jobs/{job_id}")
     async def job_json(job_id: int):
-        job = await run_in_threadpool(queue.job, job_id) if 1 <= job_id <= MAX_ID else None
+        job = await run_in_threadpool(queue.job, job_id)
         return job if job is not None else _error(404, f"no job {job_id}")
 
     @app.get("/api/boards/{task}/{split}")

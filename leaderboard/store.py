@@ -335,7 +335,8 @@ class Store:
                                   "val submissions are not capped", 429)
 
     def _insert(self, connection, user_id: int, results: Results, body: bytes, now: datetime) -> int:
-        checksum = json.loads(body)["checksum"]
+        document = json.loads(body)
+        checksum = document["checksum"]
         if connection.execute(select(submissions.c.id).where(submissions.c.checksum == checksum)).first():
             raise SubmissionError("this results file was submitted already", 409)
         metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
@@ -350,7 +351,7 @@ class Store:
             with connection.begin_nested():  # a lost race on the unique checksum is a duplicate, not an error
                 submission_id = connection.execute(submissions.insert().values(
                     user_id=user_id, task=results.task, split=results.split, agent=results.agent,
-                    seeds=json.dumps(results.seeds), benchmark_version=results.benchmark_version, checksum=checksum,
+                    seeds=json.dumps(results.seeds), benchmark_version=document["benchmark_version"], checksum=checksum,
                     created=now, metrics=json.dumps(metrics), document=body.decode())).inserted_primary_key[0]
         except IntegrityError:
             raise SubmissionError("this results file was submitted already", 409) from None

@@ -273,3 +273,57 @@ def env_lifecycle(env_ids, count: int, pool: bool = True) -> list[dict]:
         sim_pool.IDLE_LIMIT = limit
         sim_pool.clear()
     return rows
+
+
+def sandbox_overhead(agent_file, task: str, episodes: int, repeats: int) -> dict:
+    """Milliseconds an episode of the agent's first seed takes in this process and in the sandbox
+    (:mod:`midbench.sandbox`), on the first ``episodes`` frozen episodes of the task's first val
+    building: medians over ``repeats``, the two alternating, envs made (and the agent loaded) before
+    each timing."""
+    from .agents import load_agent_file
+    from .evaluate import ChunkRunner, plan_chunks
+    from .sandbox import SandboxedAgentFile
+
+    def per_episode(source) -> float:
+        chunk = plan_chunks(task, "val", [source.seeds[0]], episodes_per_building=episodes)[0]
+        runner = ChunkRunner(source, task, "val", 8, 60.0)
+        try:
+            runner.run(chunk)  # the envs are made and warm
+            start = time.perf_counter()
+            runner.run(chunk)
+            return (time.perf_counter() - start) / len(chunk.indices)
+        finally:
+            runner.close()
+
+    local, sandboxed = [], []
+    for _ in range(repeats):
+        local.append(per_episode(load_agent_file(agent_file)))
+        with SandboxedAgentFile(agent_file) as source:
+            sandboxed.append(per_episode(source))
+    ms_local, ms_sandboxed = 1000 * statistics.median(local), 1000 * statistics.median(sandboxed)
+    return {"in_process_ms": ms_local, "sandboxed_ms": ms_sandboxed, "ratio": ms_sandboxed / ms_local}
+
+
+def verified_evaluation(agent_file, task: str) -> dict:
+    """Seconds to make a challenge split from a fresh random secret, and seconds and env steps of
+    a complete sandboxed evaluation of the agent's first seed on it (what one worker does a job)."""
+    import secrets
+    import tempfile
+    from pathlib import Path
+
+    from midbench.envs.challenge import ChallengeData, make_challenge
+
+    from .evaluate import evaluate_challenge
+    from .sandbox import SandboxedAgentFile
+
+    with tempfile.TemporaryDirectory(prefix="midbench-bench-") as scratch:
+        start = time.perf_counter()
+        root = Path(scratch) / "challenge"
+        challenge = ChallengeData(root, make_challenge(root, secrets.token_hex(16), log=lambda line: None))
+        made = time.perf_counter() - start
+        start = time.perf_counter()
+        with SandboxedAgentFile(agent_file) as source:
+            results = evaluate_challenge(source, task, challenge, [source.seeds[0]], progress=True)
+        seconds = time.perf_counter() - start
+    steps = sum(e["length"] for e in results.episodes)
+    return {"make_seconds": made, "seconds": seconds, "episodes": len(results.episodes), "steps": steps}

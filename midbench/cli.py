@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
-from .cli_options import SPLIT_CHOICE, option_group
+from .cli_options import SPLIT_CHOICE, TASK_CHOICE, option_group
 from .features.recipe import Recipe
 from .precision import PRECISIONS
 
@@ -336,6 +336,37 @@ def bench_env_lifecycle(env_ids, count, pool):
     for row in env_lifecycle([e.strip() for e in env_ids.split(",") if e.strip()], count, pool):
         click.echo(f"{row['env']:14s} pool {'on ' if row['pool'] else 'off'}: {row['seconds_per_env'] * 1000:7.1f} ms "
                    f"and {row['mib_per_env']:+.3f} MiB resident per env over {count} envs")
+
+
+@main.command("bench-sandbox")
+@click.option("--agent", "agent_file", type=click.Path(dir_okay=False, path_type=Path),
+              default="examples/random_agent.py", show_default=True)
+@click.option("--task", type=TASK_CHOICE, default="MidNav", show_default=True)
+@click.option("--episodes", type=click.IntRange(1), default=25, show_default=True,
+              help="Frozen episodes of the first val building per timing.")
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True)
+@click.option("--full", is_flag=True, help="Also a complete verified evaluation of the first seed on a fresh "
+                                           "challenge split (what one worker does a job).")
+def bench_sandbox(agent_file, task, episodes, repeats, full):
+    """The sandbox's cost: an episode in process against in the sandbox; with --full, a whole verified evaluation."""
+    from .agents import AgentError
+    from .bench import sandbox_overhead, verified_evaluation
+    from .sandbox import bwrap_available
+
+    if not bwrap_available():
+        raise click.ClickException("bubblewrap (bwrap) is not installed or cannot run here: apt-get install bubblewrap")
+    try:
+        row = sandbox_overhead(agent_file, task, episodes, repeats)
+        click.echo(f"{agent_file} on {task} val, {episodes} episodes, median of {repeats}: in process "
+                   f"{row['in_process_ms']:.0f} ms an episode, sandboxed {row['sandboxed_ms']:.0f} ms "
+                   f"({row['ratio']:.2f} x)")
+        if full:
+            done = verified_evaluation(agent_file, task)
+            click.echo(f"challenge split made in {done['make_seconds']:.0f} s; a complete verified {task} evaluation "
+                       f"of one seed: {done['episodes']} episodes, {done['steps']:,} steps in {done['seconds']:.0f} s "
+                       f"({done['steps'] / done['seconds']:,.0f} steps/s)")
+    except AgentError as error:
+        raise click.ClickException(str(error)) from None
 
 
 @main.command("select-features")

@@ -339,24 +339,24 @@ def evaluate_challenge(source: AgentSource, task: str, challenge: ChallengeData,
     evaluation), in this process; the Results of split ``challenge``."""
     seeds = source.seeds if seeds is None else list(seeds)
     chunks = plan_chunks(task, CHALLENGE, seeds, episodes_per_building=episodes_per_building, challenge=challenge)
-    runner = ChunkRunner(source, task, CHALLENGE, batch, step_limit, bank_dir, challenge=challenge)
+    bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{source.name} on {task} challenge", unit="episode",
+               disable=not progress)
     try:
-        done = {chunk: runner.run(chunk) for chunk in tqdm(sorted(chunks, key=lambda c: c.building), unit="chunk",
-                                                           desc=f"{source.name} on {task} challenge",
-                                                           disable=not progress)}
+        done = _run_chunks(source, task, CHALLENGE, chunks, 1, batch, step_limit, bank_dir, bar, challenge)
     finally:
-        runner.close()
-    episodes = [record for chunk in chunks for record in done[chunk]]  # the plan's order, as evaluate() gives
+        bar.close()
+    episodes = [record for chunk in chunks for record in done[chunk]]
     return Results(task, CHALLENGE, results_name(source.name, source.resolution), episodes, seeds,
                    split_hash=challenge.split_hashes[task])
 
 
-def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar) -> dict:
-    """Each chunk's episode records, in this process or in ``workers`` processes."""
+def _run_chunks(agent_file, task, split, chunks, workers, batch, step_limit, bank_dir, bar, challenge=None) -> dict:
+    """Each chunk's episode records, in this process or in ``workers`` processes (the challenge
+    split's only in this process: its agent source is a sandbox held here)."""
     by_building = sorted(chunks, key=lambda c: c.building)  # run order: a worker's envs serve a building's chunks
     done: dict[Chunk, list[dict]] = {}
     if workers <= 1:
-        runner = ChunkRunner(agent_file, task, split, batch, step_limit, bank_dir)
+        runner = ChunkRunner(agent_file, task, split, batch, step_limit, bank_dir, challenge=challenge)
         try:
             for chunk in by_building:
                 done[chunk] = runner.run(chunk)

@@ -166,11 +166,11 @@ def _left_behind(name: str) -> bool:
     if not maker.isdigit():
         return False
     try:
-        os.kill(int(maker), 0)
+        os.kill(int(maker), 0)  # PermissionError: alive, another user's
     except ProcessLookupError:
         return True
     except PermissionError:
-        return False
+        pass
     return False
 
 

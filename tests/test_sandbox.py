@@ -130,3 +130,11 @@ def test_an_agent_error_names_the_agent_file_and_line(tmp_path):
     named = r"/agent/evil_agent.py:\d+: act\(observation\) in episode .* raised ValueError: no policy"
     with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match=named):
         _records(source)
+
+
+def test_the_sandbox_benchmark_times_both_ways():
+    from midbench.bench import sandbox_overhead
+
+    row = sandbox_overhead(EXAMPLES / "random_agent.py", "MidNav", episodes=1, repeats=1)
+    assert row["in_process_ms"] > 0 and row["sandboxed_ms"] > 0
+    assert row["ratio"] == pytest.approx(row["sandboxed_ms"] / row["in_process_ms"])

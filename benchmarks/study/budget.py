@@ -70,10 +70,8 @@ def unit_costs(measured) -> dict[str, dict[str, float]]:
 def run_cost(config, costs: dict) -> dict[str, float]:
     """Projected core-seconds of one run of the zoo, by phase."""
     unit = costs[config.task]
-    episodes = sum(len(c.indices) for split in config.final_splits for c in plan_chunks(config.task, split, [0]))
-    if config.final_episodes is not None:
-        episodes = sum(min(config.final_episodes, len(c.indices))
-                       for split in config.final_splits for c in plan_chunks(config.task, split, [0]))
+    episodes = sum(len(c.indices) for split in config.final_splits
+                   for c in plan_chunks(config.task, split, [0], episodes_per_building=config.final_episodes))
     trains = config.agent != "random_actions"
     return {"training": trains * config.frames * unit["frame"],
             "test_curves": trains * (config.frames // config.eval_every + 1) * unit["curve_point"],
