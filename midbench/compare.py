@@ -93,8 +93,9 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     (``reps`` resamples of seed means, calibrated by ``calibrate`` and the task's r_min), success and
     SPL or coverage, and a one-sided ``test`` (:data:`~midbench.scoring.TESTS`) of each agent against
     the control with Benjamini-Hochberg at ``q`` over the agents. ``agents`` maps an agent name to
-    its seeds' episode records (``{seed: [record, ...]}``). Rows are sorted by RR_blind, partial
-    results last; CompareError when the control or the calibration agent is missing."""
+    its seeds' episode records (``{seed: [record, ...]}``). Rows are sorted by mean return (so by
+    RR_blind where it is stable), partial results last; CompareError when the control or the
+    calibration agent is missing."""
     for role, name in (("control", control), ("calibration", calibrate)):
         if name not in agents:
             raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}")
@@ -119,7 +120,9 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     adjusted, rejected = scoring.benjamini_hochberg(p, q)
     for row, p_value, q_value, significant in zip(tested, p, adjusted, rejected, strict=True):
         row.p_value, row.q_value, row.significant = float(p_value), float(q_value), bool(significant)
-    rows.sort(key=lambda row: (row.partial, -row.rr_blind))
+    # By return: the order of RR_blind where blind is above r_min (it is monotone in the return), and
+    # still the right order where it is not (RR_blind's denominator is then negative).
+    rows.sort(key=lambda row: (row.partial, -row.mean_return))
     return TaskComparison(task, split, control, calibrate, test, q, rows, warnings)
 
 
@@ -130,6 +133,7 @@ def _test_warnings(test: str, task: str, agents, control: str, q: float) -> list
         warnings.append("pooled Mann-Whitney U on episodes (the paper's test) ignores that episodes of one seed are "
                         "correlated: its false-positive rate can be far above its level; use the default for claims")
     n_control = len(agents[control])
+    weak: dict[float, list[str]] = {}  # the smallest possible p -> agents that reach it
     for name, seeds in sorted(agents.items()):
         if name == control:
             continue
@@ -139,11 +143,14 @@ def _test_warnings(test: str, task: str, agents, control: str, q: float) -> list
                 warnings.append(f"{task}: {name} ({len(seeds)} seeds) vs {control} ({n_control} seeds): the smallest "
                                 f"possible p is {floor:.3g} > Q = {q:g}, so it can never be significant; add seeds")
             elif floor > q / m:
-                warnings.append(f"{task}: {name} vs {control}: the smallest possible p is {floor:.3g} > Q/m = "
-                                f"{q / m:.3g}: significant only if many agents are")
+                weak.setdefault(floor, []).append(name)
         elif test == "datta-satten" and len(seeds) + n_control < 10:
             warnings.append(f"{task}: {name} vs {control}: {len(seeds) + n_control} seeds in all; the Datta-Satten "
                             "test is asymptotic and wants about ten or more")
+    for floor, names in sorted(weak.items()):  # one line for many agents (a study has dozens)
+        who = names[0] if len(names) == 1 else f"{len(names)} agents ({', '.join(names)})"
+        warnings.append(f"{task}: {who} vs {control}: the smallest possible p is {floor:.3g} > Q/m = "
+                        f"{q / m:.3g}: significant only if many agents are")
     return warnings
 
 
@@ -187,19 +194,25 @@ class Reversal:
 
 
 def rank_reversals(board: Board, task_a: str, task_b: str, split: str, top: int = 3, alpha: float = 0.05,
-                   test: str = "seeds", exclude: tuple[str, ...] = ()) -> list[Reversal]:
+                   test: str = "seeds", exclude: tuple[str, ...] = (),
+                   chosen: tuple[list[str], list[str]] | None = None) -> list[Reversal]:
     """Rank reversal (paper, Hypothesis III): for each of the ``top`` agents of task A and of task B
     (by mean return, among agents on both tasks), test that A's agent beats B's on A and B's beats
     A's on B, one-sided each. A reversal is significant when both tests are at ``alpha``. (Picking
-    the top agents on the same data makes these tests optimistic, as they were in the paper.)"""
+    the top agents on the same data makes these tests optimistic, as they were in the paper;
+    ``chosen`` gives the two lists instead, e.g. the top agents on another split.)"""
     agents_a, agents_b = board.get((task_a, split)), board.get((task_b, split))
     if agents_a is None or agents_b is None:
         raise CompareError(f"rank reversal needs results of both {task_a} and {task_b} on {split}")
     common = sorted((set(agents_a) & set(agents_b)) - set(exclude))
+    if chosen is not None and not set(chosen[0]) | set(chosen[1]) <= set(common):
+        raise CompareError(f"rank reversal: {sorted(set(chosen[0]) | set(chosen[1]) - set(common))} lack results "
+                           f"of both {task_a} and {task_b} on {split}")
     ra = {a: _per_seed(agents_a[a], "return") for a in common}
     rb = {a: _per_seed(agents_b[a], "return") for a in common}
-    best_a = sorted(common, key=lambda a: -np.mean([v.mean() for v in ra[a].values()]))[:top]
-    best_b = sorted(common, key=lambda a: -np.mean([v.mean() for v in rb[a].values()]))[:top]
+    best_a, best_b = chosen or (
+        sorted(common, key=lambda a: -np.mean([v.mean() for v in ra[a].values()]))[:top],
+        sorted(common, key=lambda a: -np.mean([v.mean() for v in rb[a].values()]))[:top])
     out = []
     for a in best_a:
         for b in best_b:

@@ -1,5 +1,6 @@
 """The harness's pictures (PNG, matplotlib): RR_blind bars, learning curves, the rank scatter of
-two tasks, and top-down trajectories of an agent's episodes.
+two tasks, returns on the main test building against the others, and top-down trajectories of an
+agent's episodes.
 
 Learning curves are read from run directories: ``config.json`` (with at least ``agent``,
 ``task`` and ``seed``) and ``curves.csv`` with columns ``frames,split,mean_return`` (split is
@@ -62,9 +63,11 @@ def read_curves(run_dir: str | Path) -> tuple[dict, dict[str, tuple[np.ndarray, 
     return config, {s: tuple(np.array(c).T) for s, c in curves.items()}
 
 
-def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda config: config["agent"]) -> Path:
+def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda config: config["agent"],
+                    splits: tuple[str, ...] = ("train", "test"), levels: dict[str, float] | None = None) -> Path:
     """Train (solid) and test (dashed) return against frames, one colour per agent (or per
-    ``label(config)``: e.g. agent and precision), averaged over its runs (seeds) at the frames they share."""
+    ``label(config)``: e.g. agent and precision), averaged over its runs (seeds) at the frames they share;
+    ``splits`` picks the curves, ``levels`` draws named horizontal lines (e.g. a threshold)."""
     by_agent: dict[str, list] = {}
     task = None
     for run_dir in run_dirs:
@@ -75,19 +78,25 @@ def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda c
     for k, (agent, runs) in enumerate(sorted(by_agent.items())):
         colour = f"C{k % 10}"
         for split, style in (("train", "-"), ("test", "--")):
-            frames, mean = _mean_curve([r[split] for r in runs if split in r])
+            if split not in splits:
+                continue
+            frames, mean = mean_curve([r[split] for r in runs if split in r])
             if frames is not None:
                 ax.plot(frames, mean, style, color=colour, label=f"{agent} {split} ({len(runs)} seeds)")
     if task in TASKS and TASKS[task].goal_reaching:  # where a policy that never reaches the goal ends
         ax.axhline(TASKS[task].r_min, color="0.6", lw=0.8, ls=":", label=f"r_min ({TASKS[task].r_min:g})")
+    for k, (name, value) in enumerate((levels or {}).items()):
+        ax.axhline(value, color="black", lw=0.8, ls=(0, (4, 2 + k)), label=name)
     ax.set_xlabel("environment frames")
     ax.set_ylabel("mean episode return")
-    ax.set_title(f"{task or ''}: train (solid) vs test buildings (dashed)")
+    ax.set_title(f"{task or ''}: " + " vs ".join({"train": "train (solid)", "test": "test buildings (dashed)"}[s]
+                                                 for s in splits))
     ax.legend(fontsize=7)
     return _save(fig, path)
 
 
-def _mean_curve(curves):
+def mean_curve(curves):
+    """The mean of curves ((frames, returns) pairs) at the frames they all have; (None, None) if none."""
     if not curves:
         return None, None
     shared = sorted(set.intersection(*(set(frames.tolist()) for frames, _ in curves)))
@@ -112,6 +121,21 @@ def rank_scatter(ranks_a: dict[str, int], ranks_b: dict[str, int], task_a: str, 
     ax.invert_xaxis()
     ax.invert_yaxis()
     ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def building_scatter(returns: dict[str, dict[str, tuple[float, float]]], path: str | Path) -> Path:
+    """One panel a task: each agent's mean return on the main test building (x) against its mean over
+    the other test buildings (y); ``returns`` maps task -> agent -> (main, others)."""
+    fig, axes = plt.subplots(1, len(returns), figsize=(5 * len(returns), 4.5), squeeze=False)
+    for ax, (task, by_agent) in zip(axes[0], returns.items(), strict=True):
+        for agent, (main, others) in by_agent.items():
+            ax.scatter(main, others, color=CONTROL, s=12)
+            ax.annotate(_shortened(agent.removeprefix("feature:")), (main, others), fontsize=6, xytext=(2, 2),
+                        textcoords="offset points")
+        ax.set_xlabel("mean return, main test building")
+        ax.set_ylabel("mean return, the other test buildings")
+        ax.set_title(task)
     return _save(fig, path)
 
 

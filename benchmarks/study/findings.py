@@ -1,0 +1,472 @@
+"""The reference study's findings (issue 12): ``benchmarks/study/README.md`` and its pictures, from
+the study's runs, by one command.
+
+    python3 benchmarks/study/findings.py [--runs benchmarks/study/runs] [--zoo benchmarks/study/study.yaml]
+                                         [--out benchmarks/study]
+
+It reads every finished run of the zoo file (config, curves, compute, and the results on the complete
+test split and on val), so it can be run while the study goes on: the runs still missing are listed
+first, and a finding whose runs have not landed says so instead of giving a number. Sections:
+
+- **H1, sample efficiency**: frames each agent needs for its test curve (the main test building's
+  first episodes, every F/10 frames) to reach 90 % of the way from scratch's untrained level to
+  scratch's best (the paper's measure, "90 % of scratch's best", made well defined for negative
+  returns); per seed, against scratch's seeds with the exact seed rank test, BH at Q = 0.2.
+- **H2, generalization**: ``midbench compare --control scratch --calibrate blind --q 0.2`` on the
+  complete test split; the gap between the train buildings' return and the test split's.
+- **H3, no universal feature**: rank reversals between MidNav and MidExplore among each task's top
+  three single features (chosen on val, tested on test; the paper chose and tested on test), and
+  the rank-vs-rank scatter.
+- **Max-coverage**: k = 2, 3, 4 against the best single feature (chosen on val), random sets of
+  the same size and scratch.
+- **Universality across buildings**: Spearman's rho between the features' returns on the main test
+  building and on the other nine.
+- **The paper side by side**, and **compute spent**.
+
+Every test is one-sided on seed means (:func:`midbench.scoring.seed_rank_test`), the study's unit of
+replication; a family of tests is Benjamini-Hochberg-adjusted at Q = 0.2, as ``midbench compare``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from midbench import compare as cmp
+from midbench import plots
+from midbench.baselines.config import RunConfig, run_directory
+from midbench.baselines.sweep import is_finished, load_zoo
+from midbench.envs import splits
+from midbench.envs.tasks import TASKS
+from midbench.results import load
+from midbench.scoring import benjamini_hochberg, seed_rank_test
+
+sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
+from budget import BUDGET_CORE_HOURS, SPENT, spent_seconds  # noqa: E402
+
+HERE = Path(__file__).parent
+Q = 0.2  # the paper's FDR level
+ALPHA = 0.05  # a rank-reversal test's level (the paper's figure)
+TOP = 3
+H1_FRACTION = 0.9
+NAV, EXPLORE = "MidNav", "MidExplore"
+# What the paper reports (its main text and supplement), for the side-by-side table.
+PAPER = {
+    "significant": {"MidNav": "17 of 22", "MidExplore": "4 of 22", "MidPlan": "19 of 22"},
+    "best": {"MidNav": "class_object", "MidExplore": "depth_euclidean"},
+    "rho": {"MidNav": 0.93, "MidExplore": 0.85},
+}
+
+
+# --- the runs -------------------------------------------------------------------------------------
+@dataclass
+class Run:
+    config: RunConfig
+    directory: Path
+    curves: dict[str, tuple[np.ndarray, np.ndarray]]
+    seconds: dict[str, float]
+    features: tuple[str, ...]
+
+
+@dataclass
+class Study:
+    expected: list[RunConfig]
+    runs: list[Run]
+    board: cmp.Board  # (task, split) -> agent -> seed -> episodes
+
+    def tasks(self) -> list[str]:
+        return list(dict.fromkeys(c.task for c in self.expected))
+
+    def agents(self, task: str, split: str = "test") -> dict[str, dict[int, list[dict]]]:
+        return self.board.get((task, split), {})
+
+    def runs_of(self, task: str, agent: str) -> list[Run]:
+        return [r for r in self.runs if r.config.task == task and r.config.agent == agent]
+
+
+def read_study(zoo: Path, runs: Path) -> Study:
+    expected = load_zoo(zoo)
+    found, results = [], []
+    for config in expected:
+        if not is_finished(config, runs):
+            continue
+        directory = run_directory(runs, config.task, config.agent, config.seed, config.variant)
+        recorded, curves = plots.read_curves(directory)
+        seconds = json.loads((directory / "compute.json").read_text())["wall_seconds"]
+        found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ())))
+        results += [load(directory / f"results_{split}.json") for split in config.final_splits]
+    return Study(expected, found, cmp.collect(results))
+
+
+def seed_means(seeds: dict[int, list[dict]], key=lambda e: True) -> np.ndarray:
+    """Each seed's mean return (over its episodes for which ``key`` holds), in seed order."""
+    return np.array([np.mean([e["return"] for e in seeds[s] if key(e)]) for s in sorted(seeds)])
+
+
+def mean_return(study: Study, task: str, split: str, agent: str) -> float:
+    return float(seed_means(study.agents(task, split)[agent]).mean())
+
+
+def single_features(agents) -> list[str]:
+    return sorted(a for a in agents if a.startswith("feature:"))
+
+
+def top_on_val(study: Study, task: str, count: int = TOP) -> list[str]:
+    """The ``count`` single features with the highest mean val return (chosen on val, never on test)."""
+    val = study.agents(task, "val")
+    return sorted(single_features(val), key=lambda a: -mean_return(study, task, "val", a))[:count]
+
+
+def _fmt(value, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if isinstance(value, float) and math.isinf(value):
+        return "never"
+    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+
+def _p(value: float) -> str:
+    return f"{value:.3f}"
+
+
+# --- status ---------------------------------------------------------------------------------------
+def status(study: Study) -> list[str]:
+    lines = ["## Status", "", "| task | runs finished | of | still to run |", "|---|---:|---:|---|"]
+    for task in study.tasks():
+        expected = [c for c in study.expected if c.task == task]
+        done = {(r.config.agent, r.config.seed) for r in study.runs if r.config.task == task}
+        missing: dict[str, list[int]] = {}
+        for c in expected:
+            if (c.agent, c.seed) not in done:
+                missing.setdefault(c.agent, []).append(c.seed)
+        todo = "; ".join(f"{a} ({', '.join(map(str, s))})" for a, s in missing.items()) or "nothing"
+        lines.append(f"| {task} | {len(done)} | {len(expected)} | {cmp._markdown_escape(todo)} |")
+    return lines + [""]
+
+
+# --- H1: sample efficiency ------------------------------------------------------------------------
+def frames_to_reach(frames: np.ndarray, returns: np.ndarray, level: float) -> float:
+    """The first curve point's frames at which the return is at least ``level``; inf if none is."""
+    reached = np.nonzero(np.asarray(returns) >= level)[0]
+    return float(np.asarray(frames)[reached[0]]) if len(reached) else math.inf
+
+
+def h1_level(scratch_curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float, float]:
+    """(level, start, best): ``H1_FRACTION`` of the way from scratch's mean test curve at its first
+    point (the untrained policy) to that curve's best point."""
+    frames, mean = plots.mean_curve(scratch_curves)
+    start, best = float(mean[0]), float(mean.max())
+    return start + H1_FRACTION * (best - start), start, best
+
+
+@dataclass
+class Speed:
+    agent: str
+    frames: list[float]  # per seed, to the level (inf: never within the run)
+    p_value: float  # one-sided: fewer frames than scratch
+    q_value: float = 1.0
+    significant: bool = False
+
+
+def sample_efficiency(study: Study, task: str) -> tuple[float, float, float, list[Speed]] | None:
+    """The level, scratch's start and best, and each trained agent's frames to the level with its
+    test against scratch (BH over the agents); None without scratch's runs."""
+    scratch = study.runs_of(task, "scratch")
+    if not scratch:
+        return None
+    level, start, best = h1_level([r.curves["test"] for r in scratch])
+    agents = dict.fromkeys(r.config.agent for r in study.runs if r.config.task == task and "test" in r.curves)
+    needed = {a: [frames_to_reach(*r.curves["test"], level) for r in study.runs_of(task, a)] for a in agents}
+    speeds = [Speed(a, f, seed_rank_test(-np.array(f), -np.array(needed["scratch"])))
+              for a, f in needed.items() if a != "scratch"]
+    adjusted, rejected = benjamini_hochberg([s.p_value for s in speeds], Q)
+    for speed, q_value, significant in zip(speeds, adjusted, rejected, strict=True):
+        speed.q_value, speed.significant = float(q_value), bool(significant)
+    speeds.append(Speed("scratch", needed["scratch"], math.nan, math.nan))
+    return level, start, best, sorted(speeds, key=lambda s: (np.median(s.frames), s.agent))
+
+
+def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
+    lines = ["## H1: sample efficiency", "",
+             f"Frames each agent's test curve (the main test building's first episodes, every F/10 frames) "
+             f"needs to reach {H1_FRACTION:.0%} of the way from scratch's untrained level to scratch's best "
+             "(mean over scratch's seeds); per seed, \"never\" if not within the run. p: one-sided seed rank "
+             f"test that the agent needs fewer frames than scratch; BH at Q = {Q:g} over the agents. "
+             "The test curve has few episodes a point, so a single point can cross the level by luck.", ""]
+    facts = {}
+    for task in study.tasks():
+        found = sample_efficiency(study, task)
+        if found is None:
+            lines += [f"### {task}", "", "Not yet: no finished scratch run.", ""]
+            continue
+        level, start, best, speeds = found
+        faster = [s.agent for s in speeds if s.significant]
+        facts[task] = {"faster": len(faster), "tested": len(speeds) - 1}
+        picture = _h1_curves(study, task, level, out / "figures" / f"h1_{task}.png")
+        lines += [f"### {task}", "", f"Scratch: {start:.2f} untrained, best {best:.2f}; the level: **{level:.2f}**. "
+                  f"Faster than scratch at Q = {Q:g}: {len(faster)} of {len(speeds) - 1} "
+                  f"({', '.join(faster) or 'none'}).", "", f"![{task} test curves]({picture.relative_to(out)})", "",
+                  "| agent | seeds | median frames | per seed | p | q |", "|---|---:|---:|---|---:|---:|"]
+        for s in speeds:
+            name = f"**{s.agent}**" if s.significant else s.agent
+            lines.append(f"| {cmp._markdown_escape(name)} | {len(s.frames)} | {_fmt(float(np.median(s.frames)), 0)} | "
+                         f"{', '.join(_fmt(f, 0) for f in s.frames)} | {_fmt(s.p_value, 3)} | {_fmt(s.q_value, 3)} |")
+        lines.append("")
+    return lines, facts
+
+
+def _h1_curves(study: Study, task: str, level: float, path: Path) -> Path:
+    shown = ["scratch", "blind", *top_on_val(study, task), "max_coverage:k4"]
+    run_dirs = [r.directory for a in shown for r in study.runs_of(task, a)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return plots.learning_curves(run_dirs, path, splits=("test",), levels={f"H1 level ({level:.2f})": level})
+
+
+# --- H2: generalization ---------------------------------------------------------------------------
+def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
+    lines = ["## H2: generalization", "",
+             f"`midbench compare --control scratch --calibrate blind --q {Q:g}` on the complete test split "
+             "(the default seed test: each seed's mean over the split's episodes). Train vs test: the "
+             "training rollouts' return at the run's last curve point against the test split's mean return.", ""]
+    facts = {}
+    for task in study.tasks():
+        agents = study.agents(task)
+        if not {"scratch", "blind"} <= set(agents):
+            lines += [f"### {task} (test)", "", "Not yet: needs finished scratch and blind runs.", ""]
+            continue
+        comparison = cmp.compare_task(agents, task, "test", control="scratch", calibrate="blind", q=Q)
+        unstable = any(r.agent == "blind" and r.note.startswith("unstable") for r in comparison.rows)
+        significant = [r.agent for r in comparison.rows if r.significant]
+        facts[task] = {"significant": len(significant), "compared": len(comparison.rows) - 1,
+                       "best": max(single_features(agents), key=lambda a: mean_return(study, task, "test", a),
+                                   default=None), "unstable": unstable}
+        lines.append(cmp.to_markdown([comparison]))
+        if unstable:
+            lines += [f"Blind is at or below r_min ({TASKS[task].r_min:g}) on {task}, so RR_blind is not a usable "
+                      "scale here (PROTOCOL.md): read the return, success and SPL columns; the rows are ordered by "
+                      "return.", ""]
+        else:
+            picture = plots.rr_bars(comparison, out / "figures" / f"h2_{task}.png")
+            lines += [f"![{task} RR_blind]({picture.relative_to(out)})", ""]
+        lines += _gap_table(study, task)
+    return lines, facts
+
+
+def _gap_table(study: Study, task: str) -> list[str]:
+    lines = ["| agent | train return (last curve point) | test return (test split) | gap |", "|---|---:|---:|---:|"]
+    for agent in dict.fromkeys(["scratch", "blind", *top_on_val(study, task), "max_coverage:k4"]):
+        runs = [r for r in study.runs_of(task, agent) if "train" in r.curves]
+        if not runs:
+            continue
+        train = float(np.mean([r.curves["train"][1][-1] for r in runs]))
+        test = mean_return(study, task, "test", agent)
+        lines.append(f"| {agent} | {train:.2f} | {test:.2f} | {train - test:.2f} |")
+    return lines + [""]
+
+
+# --- H3: rank reversal ----------------------------------------------------------------------------
+def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
+    lines = ["## H3: no universal feature", ""]
+    nav, explore = study.agents(NAV), study.agents(EXPLORE)
+    features = sorted(set(single_features(nav)) & set(single_features(explore)))
+    tops = (top_on_val(study, NAV), top_on_val(study, EXPLORE))
+    if len(features) < 2 * TOP or not all(set(t) <= set(features) for t in tops):
+        return lines + ["Not yet: needs the single features' runs on both MidNav and MidExplore.", ""], {}
+    reversals = cmp.rank_reversals(study.board, NAV, EXPLORE, "test", chosen=tops)
+    tests = [p for r in reversals for p in (r.p_a, r.p_b)]
+    both = [r for r in reversals if r.significant]
+    ranks = {task: cmp.rank_positions({(task, "test"): {a: study.agents(task)[a] for a in features}}, task, "test")
+             for task in (NAV, EXPLORE)}
+    universal = [f for f in features if ranks[NAV][f] <= TOP and ranks[EXPLORE][f] <= TOP]
+    picture = plots.rank_scatter(ranks[NAV], ranks[EXPLORE], NAV, EXPLORE, out / "figures" / "h3_ranks.png")
+    lines += [f"Top three single features on val: MidNav {', '.join(tops[0])}; MidExplore {', '.join(tops[1])}. "
+              f"For each pair (a from MidNav's, b from MidExplore's), two one-sided seed tests on the test split: "
+              f"a beats b on MidNav, b beats a on MidExplore. {sum(p <= ALPHA for p in tests)} of {len(tests)} tests "
+              f"at {ALPHA:g}; {len(both)} of {len(reversals)} pairs reversed in both directions. Single features in "
+              f"the top three of both tasks on test: {', '.join(universal) or 'none'}.", "",
+              f"![ranks]({picture.relative_to(out)})", "",
+              "| MidNav's | MidExplore's | p (better on MidNav) | p (better on MidExplore) | reversed |",
+              "|---|---|---:|---:|---|"]
+    lines += [f"| {r.agent_a} | {r.agent_b} | {_p(r.p_a)} | {_p(r.p_b)} | {'yes' if r.significant else ''} |"
+              for r in reversals]
+    return lines + [""], {"tests": len(tests), "at_alpha": sum(p <= ALPHA for p in tests), "pairs": len(reversals),
+                          "reversed": len(both), "universal": universal}
+
+
+# --- max-coverage ---------------------------------------------------------------------------------
+def coverage_section(study: Study) -> tuple[list[str], dict]:
+    lines = ["## Max-coverage feature sets", "",
+             "Each max-coverage set of k features against the best single feature (chosen on val), random sets of "
+             "the same size (each seed of `random_set:k<k>` draws its own set) and scratch: mean test return (seed "
+             f"standard deviation) and one-sided seed tests that the set is better, BH at Q = {Q:g} over a "
+             "task's tests.", ""]
+    facts = {}
+    for task in study.tasks():
+        agents = study.agents(task)
+        sets = [a for a in ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4") if a in agents]
+        best = top_on_val(study, task, 1)
+        if not sets or not best or "scratch" not in agents:
+            lines += [f"### {task}", "", "Not yet: needs the max-coverage, single-feature and scratch runs.", ""]
+            continue
+        tests = []
+        for agent in sets:
+            k = agent.split(":k")[1]
+            for other in (best[0], f"random_set:k{k}", "scratch"):
+                if other in agents:
+                    tests.append((agent, other, seed_rank_test(seed_means(agents[agent]), seed_means(agents[other]))))
+        adjusted, rejected = benjamini_hochberg([p for *_, p in tests], Q)
+        verdict = {(a, o): (p, q, s) for (a, o, p), q, s in zip(tests, adjusted, rejected, strict=True)}
+        lines += [f"### {task}", "", "| agent | features | seeds | test return (SD) | p, q vs best single | "
+                  "p, q vs random set | p, q vs scratch |", "|---|---|---:|---:|---|---|---|"]
+        for agent in [*sets, *(f"random_set:k{a.split(':k')[1]}" for a in sets), best[0], "scratch"]:
+            if agent not in agents:
+                continue
+            means = seed_means(agents[agent])
+            used = sorted({", ".join(r.features) for r in study.runs_of(task, agent)})
+            cells = []
+            for other in (best[0], f"random_set:k{agent.split(':k')[-1]}", "scratch"):
+                found = verdict.get((agent, other))
+                cells.append(f"{_p(found[0])}, {_p(found[1])}{' *' if found[2] else ''}" if found else "")
+            lines.append(f"| {agent} | {cmp._markdown_escape(' / '.join(used))} | {len(means)} | "
+                         f"{means.mean():.2f} ({means.std(ddof=1) if len(means) > 1 else math.nan:.2f}) | "
+                         + " | ".join(cells) + " |")
+        lines.append("")
+        k4 = "max_coverage:k4"
+        facts[task] = {"best": best[0], "k4": mean_return(study, task, "test", k4) if k4 in agents else None,
+                       "best_return": mean_return(study, task, "test", best[0]),
+                       "k4_below_best_p": (seed_rank_test(seed_means(agents[best[0]]), seed_means(agents[k4]))
+                                           if k4 in agents else None)}
+    return lines, facts
+
+
+# --- universality across buildings ---------------------------------------------------------------
+def building_returns(agents: dict[str, dict[int, list[dict]]], task: str) -> dict[str, tuple[float, float]]:
+    """Per agent: (mean return on the main test building, mean of its per-building means on the other nine)."""
+    main, *others = splits.buildings(task, "test")
+    out = {}
+    for agent, seeds in agents.items():
+        episodes = [e for s in seeds.values() for e in s]
+        per_building = {b: np.mean([e["return"] for e in episodes if e["building"] == b]) for b in [main, *others]}
+        out[agent] = (float(per_building[main]), float(np.mean([per_building[b] for b in others])))
+    return out
+
+
+def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
+    lines = ["## Universality across test buildings", "",
+             "Spearman's rho between the single features' mean returns on the main test building and on the other "
+             "nine test buildings (the paper: 0.93 navigation, 0.85 exploration).", "",
+             "| task | features | rho | p |", "|---|---:|---:|---:|"]
+    facts, found = {}, {}
+    for task in study.tasks():
+        agents = {a: s for a, s in study.agents(task).items() if a.startswith("feature:")}
+        if len(agents) < 3:
+            lines.append(f"| {task} | {len(agents)} | not yet | |")
+            continue
+        found[task] = building_returns(agents, task)
+        rho, p = stats.spearmanr([m for m, _ in found[task].values()], [o for _, o in found[task].values()])
+        facts[task] = float(rho)
+        lines.append(f"| {task} | {len(agents)} | {rho:.2f} | {p:.3g} |")
+    if found:
+        picture = plots.building_scatter(found, out / "figures" / "universality.png")
+        lines += ["", f"![universality]({picture.relative_to(out)})"]
+    return lines + [""], facts
+
+
+# --- the paper side by side, compute --------------------------------------------------------------
+def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
+    def verdict(value, yes: bool) -> str:
+        return "not yet" if value is None else ("reproduced" if yes else "not reproduced")
+
+    rows = []
+    for task, paper in PAPER["significant"].items():
+        got = h2.get(task)
+        rows.append((f"{task}: agents better than scratch (test, Q = 0.2)", paper,
+                     f"{got['significant']} of {got['compared']}" if got else None,
+                     bool(got) and got["significant"] > 0))
+    for task in (NAV, EXPLORE):
+        got = h1.get(task)
+        rows.append((f"{task}: agents faster than scratch (H1)", "several",
+                     f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0))
+    for task, paper in PAPER["best"].items():
+        got = (h2.get(task) or {}).get("best")
+        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}"))
+    got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
+           f"{', '.join(h3['universal']) or 'none'}") if h3 else None
+    rows.append(("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
+                 bool(h3) and h3["reversed"] > 0 and not h3["universal"]))
+    for task, found in coverage.items():
+        if found["k4"] is None:
+            continue
+        p = found["k4_below_best_p"]
+        rows.append((f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
+                     f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} (p best > k4: {p:.3f})",
+                     p > ALPHA))
+    for task, paper in PAPER["rho"].items():
+        got = rho.get(task)
+        rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
+                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7))
+    lines = ["## The paper side by side", "",
+             "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
+             "measured. \"Reproduced\" is read literally: at least one agent for \"several\", rho of 0.7 or more for "
+             f"universality, k4 not significantly below the best single feature at {ALPHA:g}.", "",
+             "| finding | paper | MidBench | |", "|---|---|---|---|"]
+    lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes)} |" for name, paper, got, yes in rows]
+    return lines + [""]
+
+
+def compute_section(study: Study) -> list[str]:
+    by_phase: dict[str, float] = {}
+    for run in study.runs:
+        for phase, seconds in run.seconds.items():
+            by_phase[phase] = by_phase.get(phase, 0.0) + seconds
+    spent = sum(by_phase.values()) / 3600
+    before = spent_seconds(SPENT) / 3600
+    left = len(study.expected) - len(study.runs)
+    lines = ["## Compute", "",
+             "Wall seconds of one torch thread a run, two runs at a time (`compute.json`), so core-seconds.", "",
+             f"The study's {len(study.runs)} finished runs: {spent:.1f} core-hours ("
+             + ", ".join(f"{phase.replace('_', ' ')} {s / 3600:.1f}" for phase, s in sorted(by_phase.items()))
+             + f"). Search and pilot before it: {before:.1f}. Together {spent + before:.1f} of the "
+             f"{BUDGET_CORE_HOURS:g} budgeted."]
+    if left and study.runs:
+        lines.append(f"{left} runs still to go; at the finished runs' mean that is about "
+                     f"{left * spent / len(study.runs):.1f} core-hours more (`python3 benchmarks/study/budget.py` "
+                     "projects it per task).")
+    return lines + [""]
+
+
+def report(study: Study, out: Path) -> str:
+    h1_lines, h1 = h1_section(study, out)
+    h2_lines, h2 = h2_section(study, out)
+    h3_lines, h3 = h3_section(study, out)
+    coverage_lines, coverage = coverage_section(study)
+    rho_lines, rho = universality_section(study, out)
+    head = ["# The reference study: findings", "",
+            "Generated by `python3 benchmarks/study/findings.py` from the study's committed runs "
+            "(`benchmarks/study/runs/`; protocol: `PROTOCOL.md`). Do not edit by hand.", ""]
+    body = (status(study) + side_by_side(h1, h2, h3, coverage, rho) + h1_lines + h2_lines + h3_lines
+            + coverage_lines + rho_lines + compute_section(study))
+    return "\n".join(head + body).rstrip() + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=Path, default=HERE / "runs", help="the study's runs (<task>/<agent>/seed<k>)")
+    parser.add_argument("--zoo", type=Path, default=HERE / "study.yaml")
+    parser.add_argument("--out", type=Path, default=HERE, help="where README.md and figures/ go")
+    args = parser.parse_args()
+    study = read_study(args.zoo, args.runs)
+    text = report(study, args.out)
+    (args.out / "README.md").write_text(text)
+    print(f"wrote {args.out / 'README.md'} ({len(study.runs)} of {len(study.expected)} runs)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""The study's findings report (benchmarks/study/findings.py) on a made-up study whose answers are
+known: semantic features lead on MidNav and geometric ones on MidExplore, the features learn faster
+than scratch, and every agent ranks the same on every test building."""
+
+import functools
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from midbench.results import save
+from scoring_helpers import made_up_results
+
+STUDY = Path(__file__).resolve().parents[1] / "benchmarks" / "study"
+SEMANTIC = ("class_object", "segment_semantic", "class_scene")
+GEOMETRIC = ("depth_euclidean", "reshading", "room_layout")
+# (MidNav mean return, MidExplore mean return, frames scale of the test curve's rise)
+AGENTS = {"scratch": (-6.0, 2.0, 40_000), "blind": (-7.0, 1.8, 40_000),
+          **{f"feature:{f}": (2.0 - k, 2.6 + 0.3 * k, 8_000) for k, f in enumerate(SEMANTIC)},
+          **{f"feature:{f}": (-1.0 - k, 4.5 - 0.3 * k, 8_000) for k, f in enumerate(GEOMETRIC)},
+          "max_coverage:k2": (0.5, 3.5, 10_000), "random_set:k2": (-3.0, 2.5, 20_000)}
+SEEDS = (0, 1, 2)
+
+
+@functools.cache
+def _findings():
+    spec = importlib.util.spec_from_file_location("study_findings", STUDY / "findings.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale: float) -> None:
+    run_dir = root / task / agent.replace(":", "-") / f"seed{seed}"
+    run_dir.mkdir(parents=True)
+    for split in ("test", "val"):
+        results = made_up_results(task, agent, [seed], mean, seed_sd=0.1, episode_sd=0.5, split=split,
+                                  rng_seed=seed)
+        save(results, run_dir / f"results_{split}.json")
+    start = -8.0 if task == "MidNav" else 1.0
+    rows = ["frames,split,mean_return,episodes", f"0,test,{start},8"]
+    for frames in range(6144, 61441, 6144):
+        level = start + (mean - start) * (1 - math.exp(-frames / scale))
+        rows += [f"{frames},train,{level + 1.0},30", f"{frames},test,{level},8"]
+    (run_dir / "curves.csv").write_text("\n".join(rows) + "\n")
+    (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "seed": seed, "features": []}))
+    (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {"training": 360.0, "final_evaluation": 90.0}}))
+
+
+@pytest.fixture(scope="module")
+def made_up_study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    zoo = root / "zoo.yaml"
+    zoo.write_text(json.dumps({"frames": 61440, "tasks": ["MidNav", "MidExplore"], "agents": list(AGENTS),
+                               "seeds": list(SEEDS), "run": {"eval_every": 6144, "final_split": "both"}}))
+    for agent, (nav, explore, scale) in AGENTS.items():
+        for seed in SEEDS:
+            if agent == "random_set:k2" and seed == 2:
+                continue  # one run still to go
+            _write_run(root / "runs", "MidNav", agent, seed, nav, scale)
+            _write_run(root / "runs", "MidExplore", agent, seed, explore, scale)
+    findings = _findings()
+    study = findings.read_study(zoo, root / "runs")
+    text = findings.report(study, root / "out")
+    return findings, study, text, root / "out"
+
+
+def test_frames_to_reach_is_the_first_point_at_the_level():
+    findings = _findings()
+    frames, returns = np.array([0, 10, 20, 30]), np.array([-5.0, -2.0, 1.0, 0.0])
+    assert findings.frames_to_reach(frames, returns, 0.5) == 20
+    assert findings.frames_to_reach(frames, returns, -5.0) == 0
+    assert findings.frames_to_reach(frames, returns, 2.0) == math.inf
+    # 90 % of the way from the untrained level to the best point, also for negative returns
+    level, start, best = findings.h1_level([(frames, np.array([-10.0, -6.0, -4.0, -5.0]))])
+    assert (start, best) == (-10.0, -4.0) and level == pytest.approx(-4.6)
+
+
+def test_the_report_lists_what_is_missing(made_up_study):
+    _, study, text, _ = made_up_study
+    assert len(study.runs) == len(study.expected) - 2
+    assert "| MidNav | 29 | 30 | random_set:k2 (2) |" in text
+
+
+def test_h1_finds_the_fast_learners(made_up_study):
+    findings, study, text, _ = made_up_study
+    _, _, _, speeds = findings.sample_efficiency(study, "MidNav")
+    by_agent = {s.agent: s for s in speeds}
+    assert all(by_agent[f"feature:{f}"].significant for f in SEMANTIC + GEOMETRIC)
+    assert not by_agent["blind"].significant
+    assert max(np.median(by_agent[f"feature:{f}"].frames) for f in SEMANTIC) < np.median(by_agent["scratch"].frames)
+
+
+def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
+    _, _, text, out = made_up_study
+    assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced |" in text
+    assert "| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced |" in text
+    assert "9 of 9 pairs reversed in both directions" in text
+    assert "Single features in the top three of both tasks on test: none." in text
+    for picture in ("h1_MidNav.png", "h2_MidNav.png", "h3_ranks.png", "universality.png"):
+        assert (out / "figures" / picture).stat().st_size > 10_000
+
+
+def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):
+    findings, study, _, _ = made_up_study
+    returns = findings.building_returns({a: s for a, s in study.agents("MidNav").items()
+                                         if a.startswith("feature:")}, "MidNav")
+    assert len(returns) == 6
+    _, rho = findings.universality_section(study, tmp_path)
+    assert rho["MidNav"] > 0.9 and rho["MidExplore"] > 0.9
+    assert (tmp_path / "figures" / "universality.png").is_file()
