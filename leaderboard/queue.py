@@ -32,7 +32,6 @@ if TYPE_CHECKING:  # the simulator's modules: the web server never loads them
 MAX_ARCHIVE_BYTES = 64 << 20  # compressed, as uploaded
 MAX_UNPACKED_BYTES = 256 << 20
 MAX_ARCHIVE_FILES = 2000
-DEFAULT_VERIFIED_CAP = 2  # verified jobs per user per UTC day: they cost the server CPU hours
 STALE_AFTER = timedelta(minutes=10)
 MAX_ERROR_CHARACTERS = 4000
 MAX_PATH = 200  # the agent file's path in its archive, the challenge directory's (the store's columns)
@@ -85,8 +84,8 @@ def _day(now: datetime) -> tuple[datetime, datetime]:
 class JobQueue:
     """The jobs of a :class:`~.store.Store`."""
 
-    def __init__(self, store: Store, daily_cap: int = DEFAULT_VERIFIED_CAP):
-        self.store, self.daily_cap = store, daily_cap
+    def __init__(self, store: Store):
+        self.store = store
 
     def set_challenge(self, challenge: ChallengeData) -> None:
         """Make ``challenge`` the split this server's verified evaluations run on (its directory and
@@ -122,7 +121,7 @@ class JobQueue:
             start, end = _day(now)
             today = connection.execute(select(func.count()).select_from(jobs).where(
                 jobs.c.user_id == user.id, jobs.c.created >= start, jobs.c.created < end)).scalar()
-            if today >= self.daily_cap:
+            if today >= self.store._cap(connection, "verified_daily_cap"):
                 raise SubmissionError(f"user {user.name!r} has queued {today} verified evaluations today (UTC), the "
                                       "daily cap", 429)
             same = connection.execute(select(jobs.c.id).where(

@@ -49,7 +49,9 @@ from .encoders import EncoderCardError, parse_encoder_card
 
 SCHEMA_VERSION = 4  # 2: curves; 3: encoders; 4: jobs (an older store gains the tables when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
-DEFAULT_DAILY_CAP = 5  # test submissions per user per UTC day; val is free
+# Per user per UTC day; kept in the store, so every process that opens it applies the same caps.
+DEFAULT_CAPS = {"daily_cap": 5,  # test submissions (val is free)
+                "verified_daily_cap": 2}  # verified evaluations: each costs the server CPU hours
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
 MAX_USER_NAME = 40
 USER_NAME = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_USER_NAME}}}")
@@ -288,15 +290,24 @@ class Store:
     def daily_cap(self) -> int:
         """Test submissions a user may send per UTC day (val is free); kept in the store, so every
         process that opens it (the server, `midbench submit --db`) applies the same cap."""
-        with self.engine.connect() as connection:
-            return self._cap(connection)
+        return self.cap("daily_cap")
 
     def set_daily_cap(self, cap: int) -> None:
+        self.set_cap("daily_cap", cap)
+
+    def cap(self, name: str) -> int:
+        """The store's cap ``name`` (a key of :data:`DEFAULT_CAPS`)."""
+        with self.engine.connect() as connection:
+            return self._cap(connection, name)
+
+    def set_cap(self, name: str, cap: int) -> None:
+        if name not in DEFAULT_CAPS:
+            raise ValueError(f"cap {name!r} is not allowed; allowed: {', '.join(DEFAULT_CAPS)}")
         if not isinstance(cap, int) or isinstance(cap, bool) or cap < 0:
-            raise ValueError(f"daily cap {cap!r} is not allowed; allowed: an integer of at least 0")
+            raise ValueError(f"{name.replace('_', ' ')} {cap!r} is not allowed; allowed: an integer of at least 0")
         with self._writing() as connection:
-            connection.execute(meta.delete().where(meta.c.key == "daily_cap"))
-            connection.execute(meta.insert().values(key="daily_cap", value=str(cap)))
+            connection.execute(meta.delete().where(meta.c.key == name))
+            connection.execute(meta.insert().values(key=name, value=str(cap)))
 
     # --- submissions ------------------------------------------------------------------------------
     def submit(self, token: str | None, body: bytes, now: datetime | None = None) -> int:
@@ -307,13 +318,13 @@ class Store:
         with self._writing() as connection:
             user = self._user(connection, token)
             results = self._checked(body)
-            self._check_cap(connection, user, results, self._cap(connection), now)
+            self._check_cap(connection, user, results, self._cap(connection, "daily_cap"), now)
             return self._insert(connection, user.id, results, body, now)
 
     @staticmethod
-    def _cap(connection) -> int:
-        value = connection.execute(select(meta.c.value).where(meta.c.key == "daily_cap")).scalar()
-        return DEFAULT_DAILY_CAP if value is None else int(value)
+    def _cap(connection, name: str) -> int:
+        value = connection.execute(select(meta.c.value).where(meta.c.key == name)).scalar()
+        return DEFAULT_CAPS[name] if value is None else int(value)
 
     @staticmethod
     def _checked(body: bytes) -> Results:

@@ -40,19 +40,22 @@ def leaderboard():
 @click.option("--daily-cap", type=click.IntRange(0),
               help="Set the store's cap of test submissions per user per UTC day (val is free; default: keep "
                    "the store's, 5 in a new store). The cap is kept in the store: `submit --db` applies it too.")
-def serve(db, host, port, daily_cap):
+@click.option("--verified-cap", type=click.IntRange(0),
+              help="Set the store's cap of verified evaluations (agents sent with `midbench submit --agent`) per "
+                   "user per UTC day (default: keep the store's, 2 in a new store); kept in the store.")
+def serve(db, host, port, daily_cap, verified_cap):
     """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
     from midbench.leaderboard.server import create_app
 
     store = _store(db)
-    if daily_cap is not None:
-        store.set_daily_cap(daily_cap)
-    daily_cap = store.daily_cap
+    for name, cap in (("daily_cap", daily_cap), ("verified_daily_cap", verified_cap)):
+        if cap is not None:
+            store.set_cap(name, cap)
     app = create_app(store)
-    click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {daily_cap} test submissions a user a "
-               "day); Ctrl+C stops it")
+    click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {store.daily_cap} test submissions and "
+               f"{store.cap('verified_daily_cap')} verified evaluations a user a day); Ctrl+C stops it")
     sys.stdout.flush()  # before uvicorn's own lines, also when stdout is a file
     uvicorn.run(app, host=host, port=port, log_level="info", access_log=True)
 

@@ -19,13 +19,13 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, db: str | Path, daily_cap: int = 5):
+    def __init__(self, db: str | Path, daily_cap: int = 5, verified_cap: int = 2):
         self.db, self.port = db, free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
             [sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db", str(db), "--port", str(self.port),
-             "--daily-cap", str(daily_cap)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-            start_new_session=True)
+             "--daily-cap", str(daily_cap), "--verified-cap", str(verified_cap)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         deadline = time.time() + 60
         while time.time() < deadline:
             try:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from midbench.results import save
+
 from scoring_helpers import made_up_results
 
 STUDY = Path(__file__).resolve().parents[1] / "benchmarks" / "study"

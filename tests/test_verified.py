@@ -54,7 +54,8 @@ def challenge(tmp_path_factory):
 @pytest.fixture
 def queue(tmp_path):
     store = Store(str(tmp_path / "board.sqlite"))
-    return JobQueue(store, daily_cap=3), store.add_user("alice")
+    store.set_cap("verified_daily_cap", 3)
+    return JobQueue(store), store.add_user("alice")
 
 
 @pytest.mark.parametrize("archive, entry, message, status", [
@@ -199,11 +200,14 @@ def test_an_agent_submitted_to_a_real_server_becomes_a_verified_challenge_entry(
     agent = tmp_path / "mine" / "always_left.py"
     agent.parent.mkdir()
     agent.write_text(ONE_SEED_AGENT)
-    server = Server(db)
+    server = Server(db, verified_cap=1)
     try:
         queued = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidNav", "--server", server.url,
                                       "--token", token])
         assert queued.exit_code == 0 and "queued as job 1" in queued.output, queued.output
+        capped = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidPlan", "--server", server.url,
+                                      "--token", token])
+        assert capped.exit_code == 1 and "refused (429)" in capped.output, capped.output  # serve --verified-cap 1
         refused = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidNav", "--server", server.url,
                                        "--token", "not-a-token"])
         assert refused.exit_code == 1 and "refused (401)" in refused.output
