@@ -112,3 +112,51 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
                          f"{str(trained_with)[:12]} then, {encoder.encoder_file.sha256[:12]} now)")
     numerics.frozen(model.policy.features_extractor, run_precision(config))  # evaluation only: weights fixed
     return ZooAgent(model, spec, encoder, deterministic)
+
+
+SHIPPED_FILES = ("config.json", "curves.csv", "compute.json")
+
+
+def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
+    """A run directory to ship: its small files, and its ``model.zip`` without the optimizer's state
+    (Adam's moments are two thirds of the file and only training reads them). A run trained in bf16
+    keeps its extractor's weights in bf16: that extractor only ever computes with bf16 copies of them
+    (autocast; its layers are convolutions and linear maps), so the exported policy acts exactly as
+    the run's (the heads run in float32 and stay so; so does every weight of an fp32 run). Weights
+    shared between modules stay shared. :func:`load_run` reads the directory. Returns it."""
+    import io
+    import shutil
+    import zipfile
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    if not (run_dir / "model.zip").is_file():
+        raise ValueError(f"{run_dir} has no trained model (model.zip) to export")
+    bf16 = json.loads((run_dir / "config.json").read_text())["compute"]["precision"] == "bf16"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for path in [run_dir / name for name in SHIPPED_FILES] + sorted(run_dir.glob("results_*.json")):
+        if path.is_file():
+            shutil.copy2(path, out_dir / path.name)
+    with zipfile.ZipFile(run_dir / "model.zip") as source, \
+            zipfile.ZipFile(out_dir / "model.zip", "w", zipfile.ZIP_DEFLATED) as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "policy.pth" and bf16:
+                data = _saved(_bf16_extractor(torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)))
+            elif item.filename == "policy.optimizer.pth":
+                state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+                data = _saved({"state": {}, "param_groups": state["param_groups"]})
+            target.writestr(item.filename, data)
+    return out_dir
+
+
+def _bf16_extractor(state: dict) -> dict:
+    cast: dict[int, torch.Tensor] = {}  # by storage: weights shared between modules stay one tensor
+    return {name: cast.setdefault(t.data_ptr(), t.bfloat16())
+            if "features_extractor." in name and t.is_floating_point() else t for name, t in state.items()}
+
+
+def _saved(obj) -> bytes:
+    import io
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return buffer.getvalue()

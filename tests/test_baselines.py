@@ -355,3 +355,23 @@ def test_a_run_another_process_is_training_is_refused_and_a_sweep_leaves_it_to_t
         holder.kill()
         holder.wait()
     assert train_run(config, tmp_path, progress=False) == run_dir / "results_val.json"  # free again
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task, agent", [("MidPlan", "scratch"), ("MidNav", "feature:normal")])
+def test_an_exported_run_is_small_and_acts_exactly_as_the_run(tmp_path, bank_dir, task, agent):
+    from midbench.baselines.train import evaluate_policy, policy_runner
+    from midbench.baselines.zoo_agent import export_run, load_run
+
+    config = _tiny_run(tmp_path, agent=agent, task=task, bank=str(bank_dir) if agent != "scratch" else None)
+    run_dir = train_run(config, tmp_path / "runs", progress=False).parent
+    shipped = export_run(run_dir, tmp_path / "shipped")
+    assert (shipped / "model.zip").stat().st_size < 0.5 * (run_dir / "model.zip").stat().st_size
+    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "compute.json", "model.zip",
+                                                   "results_val.json"}
+    records = []
+    for directory in (run_dir, shipped):
+        runner = policy_runner(load_run(directory, bank_dir=bank_dir), agent, task, "val")
+        records.append(evaluate_policy(runner, config.seed, episodes_per_building=1))
+        runner.close()
+    assert records[0] == records[1]
