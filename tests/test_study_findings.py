@@ -28,12 +28,16 @@ SEEDS = (0, 1, 2)
 
 
 @functools.cache
-def _findings():
-    spec = importlib.util.spec_from_file_location("study_findings", STUDY / "findings.py")
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDY / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
+
+
+def _findings():
+    return _script("findings")
 
 
 def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale: float) -> None:
@@ -68,7 +72,7 @@ def made_up_study(tmp_path_factory):
     findings = _findings()
     study = findings.read_study(zoo, root / "runs")
     text = findings.report(study, root / "out")
-    return findings, study, text, root / "out"
+    return findings, study, text, root / "out", zoo
 
 
 def test_frames_to_reach_is_the_first_point_at_the_level():
@@ -83,13 +87,13 @@ def test_frames_to_reach_is_the_first_point_at_the_level():
 
 
 def test_the_report_lists_what_is_missing(made_up_study):
-    _, study, text, _ = made_up_study
+    _, study, text, *_ = made_up_study
     assert len(study.runs) == len(study.expected) - 2
     assert "| MidNav | 29 | 30 | random_set:k2 (2) |" in text
 
 
 def test_h1_finds_the_fast_learners(made_up_study):
-    findings, study, text, _ = made_up_study
+    findings, study, text, *_ = made_up_study
     _, _, _, speeds = findings.sample_efficiency(study, "MidNav")
     by_agent = {s.agent: s for s in speeds}
     assert all(by_agent[f"feature:{f}"].significant for f in SEMANTIC + GEOMETRIC)
@@ -98,7 +102,7 @@ def test_h1_finds_the_fast_learners(made_up_study):
 
 
 def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
-    _, _, text, out = made_up_study
+    _, _, text, out, _ = made_up_study
     assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced |" in text
     assert "| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced |" in text
     assert "9 of 9 pairs reversed in both directions" in text
@@ -108,10 +112,28 @@ def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
 
 
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):
-    findings, study, _, _ = made_up_study
+    findings, study, *_ = made_up_study
     returns = findings.building_returns({a: s for a, s in study.agents("MidNav").items()
                                          if a.startswith("feature:")}, "MidNav")
     assert len(returns) == 6
     _, rho = findings.universality_section(study, tmp_path)
     assert rho["MidNav"] > 0.9 and rho["MidExplore"] > 0.9
     assert (tmp_path / "figures" / "universality.png").is_file()
+
+
+def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path):
+    reference = _script("reference")
+    _, study, _, _, zoo = made_up_study
+    runs = study.runs[0].directory.parents[2]
+    expected = reference.load_zoo(zoo)
+    complete = reference.complete_agents(expected, runs)
+    assert ("MidNav", "random_set:k2") not in complete and ("MidNav", "scratch") in complete
+    written = reference.write_results(complete, runs, tmp_path)
+    assert len(written) == 2 * 2 * 9  # two tasks, two splits, the nine whole agents
+    merged = reference.load(tmp_path / "MidNav_feature-class_object_test.json")
+    assert merged.seeds == [0, 1, 2] and merged.agent == "feature:class_object"
+    assert reference.write_results(complete, runs, tmp_path) == []  # nothing gained seeds
+    assert reference.top_features(complete, runs, "MidExplore", expected) == [
+        "feature:depth_euclidean", "feature:reshading", "feature:room_layout"]
+    notes = reference.export_policies(complete, runs, expected, tmp_path / "policies")
+    assert len(notes) == 2 * 5 and all("has no model.zip" in n for n in notes)  # made-up runs have no policy

@@ -1,0 +1,113 @@
+"""The study's reference entries and policies, into ``baselines/reference/`` (the leaderboard's boards
+start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
+
+    python3 benchmarks/study/reference.py [--runs runs/study] [--zoo benchmarks/study/study.yaml]
+
+- Results: for every task and agent of the zoo file whose seeds have all finished, one results file a
+  split (``<task>_<agent>_<split>.json``, all its seeds), so an entry on the board is never a partial
+  agent. A file is rewritten only when its agent gained seeds (the store adds a changed file as a new
+  entry).
+- Policies: seed 0 of scratch, blind and the task's top three single features (chosen on val, once
+  every single feature of the task has finished), exported by
+  :func:`midbench.baselines.zoo_agent.export_run` (no optimizer state; acts exactly as the run) to
+  ``baselines/reference/policies/<task>/<agent>/seed0``, the layout ``examples/zoo_agent.py`` reads:
+
+      MIDBENCH_RUNS=baselines/reference/policies MIDBENCH_TASK=MidNav MIDBENCH_AGENT=scratch \\
+          midbench evaluate examples/zoo_agent.py --task MidNav --split val
+
+  Exporting needs the runs' checkpoints (``model.zip``), so it runs on the machine that trained them;
+  a run without one is reported and left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from midbench.baselines.agents import directory_name
+from midbench.baselines.config import RunConfig, run_directory
+from midbench.baselines.sweep import is_finished, load_zoo
+from midbench.baselines.zoo_agent import export_run
+from midbench.results import Results, load, save
+
+HERE = Path(__file__).parent
+REFERENCE = HERE.parents[1] / "baselines" / "reference"
+POLICY_AGENTS = ("scratch", "blind")  # and each task's top three single features
+TOP = 3
+
+
+def complete_agents(expected: list[RunConfig], runs: Path) -> dict[tuple[str, str], list[RunConfig]]:
+    """(task, agent) -> its runs, for the agents whose every run of the zoo has finished."""
+    by_agent: dict[tuple[str, str], list[RunConfig]] = {}
+    for config in expected:
+        by_agent.setdefault((config.task, config.agent), []).append(config)
+    return {key: configs for key, configs in by_agent.items() if all(is_finished(c, runs) for c in configs)}
+
+
+def merged_results(configs: list[RunConfig], runs: Path, split: str) -> Results:
+    """One results file of an agent's runs on ``split``: every seed's episodes."""
+    parts = [load(run_directory(runs, c.task, c.agent, c.seed) / f"results_{split}.json") for c in configs]
+    return Results(parts[0].task, split, parts[0].agent, [e for p in parts for e in p.episodes],
+                   sorted(s for p in parts for s in p.seeds))
+
+
+def write_results(complete: dict, runs: Path, target: Path) -> list[Path]:
+    written = []
+    for (task, agent), configs in complete.items():
+        for split in configs[0].final_splits:
+            results = merged_results(configs, runs, split)
+            path = target / f"{task}_{directory_name(agent)}_{split}.json"
+            if path.is_file() and sorted(load(path).seeds) == results.seeds:
+                continue
+            save(results, path)
+            written.append(path)
+    return written
+
+
+def top_features(complete: dict, runs: Path, task: str, expected: list[RunConfig]) -> list[str]:
+    """The task's top single features by mean val return over seeds; [] until all of them finished."""
+    features = {c.agent for c in expected if c.task == task and c.agent.startswith("feature:")}
+    if not features or any((task, f) not in complete for f in features):
+        return []
+
+    def val_return(agent: str) -> float:
+        episodes = merged_results(complete[task, agent], runs, "val").episodes
+        return sum(e["return"] for e in episodes) / len(episodes)
+
+    return sorted(features, key=val_return, reverse=True)[:TOP]
+
+
+def export_policies(complete: dict, runs: Path, expected: list[RunConfig], target: Path) -> list[str]:
+    notes = []
+    for task in dict.fromkeys(c.task for c in expected):
+        for agent in [*POLICY_AGENTS, *top_features(complete, runs, task, expected)]:
+            if (task, agent) not in complete:
+                continue
+            source = run_directory(runs, task, agent, 0)
+            destination = run_directory(target, task, agent, 0)
+            if (destination / "model.zip").is_file():
+                continue
+            if not (source / "model.zip").is_file():
+                notes.append(f"{task} {agent}: {source} has no model.zip (exported on the machine that trained it)")
+                continue
+            export_run(source, destination)
+            notes.append(f"{task} {agent}: exported to {destination}")
+    return notes
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=Path, default=Path("runs/study"), help="the study sweep's --out directory")
+    parser.add_argument("--zoo", type=Path, default=HERE / "study.yaml")
+    parser.add_argument("--target", type=Path, default=REFERENCE)
+    args = parser.parse_args()
+    expected = load_zoo(args.zoo)
+    complete = complete_agents(expected, args.runs)
+    written = write_results(complete, args.runs, args.target)
+    print(f"{len(complete)} complete agents; {len(written)} results files written under {args.target}")
+    for note in export_policies(complete, args.runs, expected, args.target / "policies"):
+        print(note)
+
+
+if __name__ == "__main__":
+    main()
