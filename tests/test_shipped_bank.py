@@ -40,11 +40,11 @@ def test_the_cards_record_data_architecture_and_controls():
         assert card["val_error"] < card["random_projection_val_error"]  # below the controls' mean, every feature
 
 
-def test_nearly_every_feature_beats_its_controls_outside_their_spread():
-    """The bar of benchmark 2.0 is all 20; the shipped bank clears it for 19 (class_scene's margin is
-    inside the controls' spread, benchmarks/feature_bank_2.0/README.md). Guards against a regression."""
+def test_every_feature_beats_its_controls_outside_their_spread():
+    """Benchmark 2.0's bar, met by the bank trained at 6,000 steps (at 2,000, class_scene's margin was
+    inside the controls' spread: benchmarks/feature_bank_2.0/steps2000/README.md)."""
     beaten = [name for name, card in _cards().items() if card["beats_random_projection"]]
-    assert len(beaten) >= 19, sorted(set(FEATURES) - set(beaten))
+    assert len(beaten) == len(FEATURES), sorted(set(FEATURES) - set(beaten))
 
 
 def test_the_shipped_transfer_matrix_covers_the_bank():

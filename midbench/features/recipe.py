@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 @dataclass
 class Recipe:
-    steps: int = 2000
+    steps: int = 6000  # benchmark 2.0 (at 2,000, 17 of 20 features were still improving: benchmarks/feature_bank_2.0/)
     batch: int = 64
     learning_rate: float = 1e-3  # peak; cosine decay to 0 over the steps
     weight_decay: float = 1e-3
