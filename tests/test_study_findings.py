@@ -23,7 +23,8 @@ GEOMETRIC = ("depth_euclidean", "reshading", "room_layout")
 AGENTS = {"scratch": (-6.0, 2.0, 40_000), "blind": (-7.0, 1.8, 40_000),
           **{f"feature:{f}": (2.0 - k, 2.6 + 0.3 * k, 8_000) for k, f in enumerate(SEMANTIC)},
           **{f"feature:{f}": (-1.0 - k, 4.5 - 0.3 * k, 8_000) for k, f in enumerate(GEOMETRIC)},
-          "max_coverage:k2": (0.5, 3.5, 10_000), "random_set:k2": (-3.0, 2.5, 20_000)}
+          "max_coverage:k2": (0.5, 3.5, 10_000), "random_set:k2": (-3.0, 2.5, 20_000),
+          "random_actions": (-9.0, 1.0, 1)}
 SEEDS = (0, 1, 2)
 
 
@@ -52,7 +53,8 @@ def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale:
     for frames in range(6144, 61441, 6144):
         level = start + (mean - start) * (1 - math.exp(-frames / scale))
         rows += [f"{frames},train,{level + 1.0},30", f"{frames},test,{level},8"]
-    (run_dir / "curves.csv").write_text("\n".join(rows) + "\n")
+    if agent != "random_actions":  # it trains nothing, so it has no curves
+        (run_dir / "curves.csv").write_text("\n".join(rows) + "\n")
     (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "seed": seed, "features": []}))
     (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {"training": 360.0, "final_evaluation": 90.0}}))
 
@@ -89,7 +91,7 @@ def test_frames_to_reach_is_the_first_point_at_the_level():
 def test_the_report_lists_what_is_missing(made_up_study):
     _, study, text, *_ = made_up_study
     assert len(study.runs) == len(study.expected) - 2
-    assert "| MidNav | 29 | 30 | random_set:k2 (2) |" in text
+    assert "| MidNav | 32 | 33 | random_set:k2 (2) |" in text
 
 
 def test_h1_finds_the_fast_learners(made_up_study):
@@ -129,7 +131,7 @@ def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path
     complete = reference.complete_agents(expected, runs)
     assert ("MidNav", "random_set:k2") not in complete and ("MidNav", "scratch") in complete
     written = reference.write_results(complete, runs, tmp_path)
-    assert len(written) == 2 * 2 * 9  # two tasks, two splits, the nine whole agents
+    assert len(written) == 2 * 2 * 10  # two tasks, two splits, the ten whole agents
     merged = reference.load(tmp_path / "MidNav_feature-class_object_test.json")
     assert merged.seeds == [0, 1, 2] and merged.agent == "feature:class_object"
     assert reference.write_results(complete, runs, tmp_path) == []  # nothing gained seeds

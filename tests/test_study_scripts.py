@@ -47,6 +47,10 @@ def test_collect_keeps_finished_runs_small_files_and_restores_them(tmp_path):
     fresh = tmp_path / "fresh"
     assert len(collect.copy_runs(kept, fresh)) == 2
     assert collect.finished_runs(fresh) == [fresh / "MidNav" / agent / "seed0" for agent in ("blind", "scratch")]
+    no_curves = _run(runs, "random_actions", 0)  # it trains nothing: no curves.csv
+    (no_curves / "curves.csv").unlink()
+    assert collect.copy_runs(runs, kept) == [Path("MidNav/random_actions/seed0")]
+    assert not (kept / "MidNav" / "random_actions" / "seed0" / "curves.csv").exists()
 
 
 def test_the_budget_projection_counts_every_run_of_the_study():

@@ -36,7 +36,8 @@ def finished_runs(runs: Path) -> list[Path]:
 
 
 def _small_files(run_dir: Path) -> list[Path]:
-    return [run_dir / name for name in SMALL] + sorted(run_dir.glob("results_*.json"))
+    """The run's small outputs that exist (random_actions trains nothing, so it has no curves.csv)."""
+    return [p for p in (run_dir / name for name in SMALL) if p.is_file()] + sorted(run_dir.glob("results_*.json"))
 
 
 def copy_runs(source: Path, target: Path) -> list[Path]:

@@ -98,7 +98,9 @@ def read_study(zoo: Path, runs: Path) -> Study:
         if not is_finished(config, runs):
             continue
         directory = run_directory(runs, config.task, config.agent, config.seed, config.variant)
-        recorded, curves = plots.read_curves(directory)
+        # random_actions trains nothing: no curves
+        recorded, curves = (plots.read_curves(directory) if (directory / "curves.csv").is_file()
+                            else (json.loads((directory / "config.json").read_text()), {}))
         seconds = json.loads((directory / "compute.json").read_text())["wall_seconds"]
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ())))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
