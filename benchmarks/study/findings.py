@@ -144,11 +144,17 @@ def status(study: Study) -> list[str]:
     for task in study.tasks():
         expected = [c for c in study.expected if c.task == task]
         done = {(r.config.agent, r.config.seed) for r in study.runs if r.config.task == task}
-        missing: dict[str, list[int]] = {}
+        seeds: dict[str, list[int]] = {}
         for c in expected:
-            if (c.agent, c.seed) not in done:
-                missing.setdefault(c.agent, []).append(c.seed)
-        todo = "; ".join(f"{a} ({', '.join(map(str, s))})" for a, s in missing.items()) or "nothing"
+            seeds.setdefault(c.agent, []).append(c.seed)
+        partly = [f"{a} ({', '.join(str(s) for s in ss if (a, s) not in done)})" for a, ss in seeds.items()
+                  if any((a, s) in done for s in ss) and not all((a, s) in done for s in ss)]
+        untouched = [a for a, ss in seeds.items() if not any((a, s) in done for s in ss)]
+        if len(untouched) == len(seeds):
+            untouched = [f"not started ({len(seeds)} agents)"]
+        elif untouched:
+            untouched = [f"{len(untouched)} agents not started: {', '.join(untouched)}"]
+        todo = "; ".join(partly + untouched) or "nothing"
         lines.append(f"| {task} | {len(done)} | {len(expected)} | {cmp._markdown_escape(todo)} |")
     return lines + [""]
 
@@ -210,7 +216,8 @@ def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
             continue
         level, start, best, speeds = found
         faster = [s.agent for s in speeds if s.significant]
-        facts[task] = {"faster": len(faster), "tested": len(speeds) - 1}
+        if len(speeds) > 1:
+            facts[task] = {"faster": len(faster), "tested": len(speeds) - 1}
         picture = _h1_curves(study, task, level, out / "figures" / f"h1_{task}.png")
         lines += [f"### {task}", "", f"Scratch: {start:.2f} untrained, best {best:.2f}; the level: **{level:.2f}**. "
                   f"Faster than scratch at Q = {Q:g}: {len(faster)} of {len(speeds) - 1} "
