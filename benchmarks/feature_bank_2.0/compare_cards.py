@@ -1,7 +1,7 @@
 """The cards of two banks side by side (the features both hold): kept step, val error, the
 random-projection controls' mean and range, whether the feature beats them, and the change.
 
-    python3 benchmarks/feature_bank_2.0/compare_cards.py midbench/data/bank benchmarks/feature_bank_2.0/steps6000
+    cd benchmarks/feature_bank_2.0 && python3 compare_cards.py steps2000 .
 """
 
 from __future__ import annotations
