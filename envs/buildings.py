@@ -45,6 +45,7 @@ SPEC_FORMAT = 2  # 2: rooms have a light level
 RL_SPLITS = ("train", "val", "test")  # the splits tasks have episodes in
 DATA_SPLITS = RL_SPLITS + ("vision",)  # every split of the frozen data (vision: frames for the feature bank)
 CHALLENGE = "challenge"  # made on a leaderboard server from a secret seed (envs/challenge.py); never shipped
+CHALLENGE_LIKE = "test"  # the split whose recipe (buildings, episode counts) a challenge split follows
 
 ROOM_TYPES = ("kitchen", "bedroom", "office", "living_room", "bathroom", "dining_room", "corridor")
 FURNITURE_CATEGORIES = (

@@ -22,6 +22,7 @@ import numpy as np
 from PIL import Image
 
 from .buildings import CHALLENGE, BuildingSpec, sha256_file, split_digest
+from .buildings import CHALLENGE_LIKE as LIKE
 from .episode import Episode
 from .freeze import (
     BENCHMARK_VERSION,
@@ -36,7 +37,6 @@ from .freeze import (
 from .meshes import Scene, scene_from_spec
 from .textures import make_crate_texture, make_texture, texture_names
 
-LIKE = "test"  # the split whose recipe a challenge split follows
 MANIFEST = "challenge.json"
 MIN_SECRET_CHARACTERS = 16
 

@@ -24,7 +24,8 @@ from sqlalchemy import func, select
 from midbench.envs.tasks import TASKS
 from midbench.results import Results
 
-from .store import MAX_ID, Store, SubmissionError, _utc, jobs, meta
+from .board import REFERENCE_USER
+from .store import MAX_ID, Store, SubmissionError, _utc, jobs, meta, users
 
 if TYPE_CHECKING:  # the simulator's modules: the web server never loads them
     from midbench.envs.challenge import ChallengeData
@@ -62,6 +63,18 @@ def check_archive(archive: bytes, entry: str) -> list[str]:
     if len(entry) > MAX_PATH or not entry.endswith(".py") or entry not in names:
         raise SubmissionError(f"the agent file {entry!r} is not a .py file of the archive", 422)
     return names
+
+
+def agent_archive(agent_path: Path, files_dir: Path | None = None) -> tuple[bytes, str]:
+    """A zip of the agent file (at the top) and the directory it loads (under the directory's name),
+    and the agent file's path inside it."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.write(agent_path, agent_path.name)
+        for path in sorted(files_dir.rglob("*")) if files_dir else []:
+            if path.is_file() and not path.is_symlink():
+                archive.write(path, f"{files_dir.name}/{path.relative_to(files_dir)}")
+    return buffer.getvalue(), agent_path.name
 
 
 def unpack(archive: bytes, directory: Path) -> None:
@@ -112,10 +125,6 @@ class JobQueue:
                      now: datetime | None = None) -> int:
         """Queue an agent for a verified evaluation on ``task``'s challenge split; the job's id."""
         now = _utc(now)
-        if task not in TASKS:
-            raise SubmissionError(f"task {task!r} is not allowed; allowed: {', '.join(TASKS)}", 422)
-        check_archive(archive, entry)
-        digest = hashlib.sha256(archive).hexdigest()
         with self.store._writing() as connection:
             user = self.store._user(connection, token)
             start, end = _day(now)
@@ -124,14 +133,32 @@ class JobQueue:
             if today >= self.store._cap(connection, "verified_daily_cap"):
                 raise SubmissionError(f"user {user.name!r} has queued {today} verified evaluations today (UTC), the "
                                       "daily cap", 429)
-            same = connection.execute(select(jobs.c.id).where(
-                jobs.c.user_id == user.id, jobs.c.task == task, jobs.c.archive_sha256 == digest,
-                jobs.c.entry == entry, jobs.c.state != "failed")).first()
-            if same:
-                raise SubmissionError(f"this agent is queued or evaluated already (job {same.id})", 409)
-            return int(connection.execute(jobs.insert().values(
-                user_id=user.id, task=task, entry=entry, archive=archive, archive_sha256=digest, state="queued",
-                attempts=0, created=now)).inserted_primary_key[0])
+            return self._queue(connection, user.id, task, archive, entry, now)
+
+    def submit_reference(self, task: str, archive: bytes, entry: str, now: datetime | None = None) -> int:
+        """Queue a reference agent (the benchmark's own, ``baselines/reference/policies``) as the
+        store's reference user, outside the daily cap: its challenge entry is a reference entry, so
+        the challenge boards get their own control and calibration."""
+        with self.store._writing() as connection:
+            user_id = connection.execute(select(users.c.id).where(users.c.name == REFERENCE_USER)).scalar()
+            if user_id is None:
+                raise SubmissionError("this store has no reference user yet: open it with the reference results", 422)
+            return self._queue(connection, user_id, task, archive, entry, _utc(now))
+
+    @staticmethod
+    def _queue(connection, user_id: int, task: str, archive: bytes, entry: str, now: datetime) -> int:
+        if task not in TASKS:
+            raise SubmissionError(f"task {task!r} is not allowed; allowed: {', '.join(TASKS)}", 422)
+        check_archive(archive, entry)
+        digest = hashlib.sha256(archive).hexdigest()
+        same = connection.execute(select(jobs.c.id).where(
+            jobs.c.user_id == user_id, jobs.c.task == task, jobs.c.archive_sha256 == digest,
+            jobs.c.entry == entry, jobs.c.state != "failed")).first()
+        if same:
+            raise SubmissionError(f"this agent is queued or evaluated already (job {same.id})", 409)
+        return int(connection.execute(jobs.insert().values(
+            user_id=user_id, task=task, entry=entry, archive=archive, archive_sha256=digest, state="queued",
+            attempts=0, created=now)).inserted_primary_key[0])
 
     def claim(self, worker: str, now: datetime | None = None, stale_after: timedelta = STALE_AFTER) -> dict | None:
         """The oldest queued job, now running for ``worker`` (jobs of dead workers requeued first), or None."""

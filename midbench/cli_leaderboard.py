@@ -130,6 +130,32 @@ def challenge_init(db, directory, secret_file):
     click.echo(f"challenge split in {directory}, pinned to {pinned}, set for {db}")
 
 
+@leaderboard.command("verify-reference")
+@click.option("--db", default=DEFAULT_DB, show_default=True)
+@click.option("--policies", type=click.Path(file_okay=False, exists=True, path_type=Path),
+              help="Exported reference runs, <task>/<agent>/seed<k>/ (default: baselines/reference/policies).")
+def verify_reference(db, policies):
+    """Queue the benchmark's reference policies for verified evaluations on this server's challenge
+    split (as the store's reference user, outside the daily cap): their entries are the challenge
+    boards' reference scratch and blind. Run the worker afterwards."""
+    from midbench.leaderboard.queue import JobQueue, agent_archive
+    from midbench.leaderboard.store import SubmissionError
+
+    policies = policies or reference_results() / "policies"
+    agent_file = Path(str(resources.files("midbench.baselines"))) / "reference_agent.py"
+    found = sorted(p for p in policies.glob("*/*") if p.is_dir() and any(p.glob("seed*/config.json")))
+    if not found:
+        raise click.ClickException(f"no exported reference runs under {policies} (<task>/<agent>/seed<k>/)")
+    queue = JobQueue(_store(db))
+    for agent_dir in found:
+        task = agent_dir.parent.name
+        archive, entry = agent_archive(agent_file, agent_dir)
+        try:
+            click.echo(f"{task} {agent_dir.name}: queued as job {queue.submit_reference(task, archive, entry)}")
+        except SubmissionError as error:
+            click.echo(f"{task} {agent_dir.name}: {error}")
+
+
 @leaderboard.command()
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 @click.option("--name", default=None, help="This worker's name in the store (default: host and process id).")
@@ -239,20 +265,6 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
     click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
 
 
-def _agent_archive(agent_path: Path, files_dir: Path | None) -> tuple[bytes, str]:
-    """A zip of the agent file (and the directory it loads) and the agent file's path inside it."""
-    import io
-    import zipfile
-
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.write(agent_path, agent_path.name)
-        for path in sorted(files_dir.rglob("*")) if files_dir else []:
-            if path.is_file() and not path.is_symlink():
-                archive.write(path, f"{files_dir.name}/{path.relative_to(files_dir)}")
-    return buffer.getvalue(), agent_path.name
-
-
 def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, server, db, token) -> None:
     if task is None:
         raise click.UsageError("--agent needs --task: the task the server evaluates the agent on")
@@ -260,7 +272,9 @@ def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, se
         raise click.ClickException(f"the agent file {agent_path} does not exist or is not a Python file (.py)")
     if files_dir is not None and not files_dir.is_dir():
         raise click.ClickException(f"--files {files_dir} is not a directory")
-    archive, entry = _agent_archive(agent_path, files_dir)
+    from midbench.leaderboard.queue import agent_archive
+
+    archive, entry = agent_archive(agent_path, files_dir)
     if db is not None:
         from midbench.leaderboard.queue import JobQueue
         from midbench.leaderboard.store import SubmissionError

@@ -19,7 +19,7 @@ import numpy as np
 from midbench.envs.tasks import TASKS
 
 from . import scoring
-from .results import Results, expected_episodes
+from .results import Results, frozen_episode_count
 
 UNSTABLE = "unstable: blind is close to r_min"
 R_MIN = {name: spec.r_min for name, spec in TASKS.items()}
@@ -105,7 +105,7 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     returns = {a: _per_seed(seeds, "return") for a, seeds in agents.items()}
     blind_means = np.array([v.mean() for v in returns[calibrate].values()])
     rows, warnings = [], _test_warnings(test, task, agents, control, q)
-    frozen = len(expected_episodes(task, split))
+    frozen = frozen_episode_count(task, split)
     for k, (name, seeds) in enumerate(sorted(agents.items())):
         agent_means = np.array([v.mean() for v in returns[name].values()])
         rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, seed + k)

@@ -37,6 +37,7 @@ import orjson
 
 import midbench
 from midbench.envs import splits
+from midbench.envs.buildings import CHALLENGE, CHALLENGE_LIKE
 from midbench.envs.tasks import TASKS, TaskSpec
 
 SCHEMA = "midbench.results/1"
@@ -107,6 +108,12 @@ def checksum(document: dict) -> str:
 def expected_episodes(task: str, split: str) -> tuple[tuple[str, str], ...]:
     """(building, episode_id) of every frozen episode of ``task``'s ``split``, in order."""
     return tuple((b, e.episode_id) for b in splits.buildings(task, split) for e in splits.load_episodes(task, b))
+
+
+def frozen_episode_count(task: str, split: str) -> int:
+    """The episodes one seed scores on ``split``; a server's challenge split has test's (it follows
+    test's recipe, and its episode lists are the server's own)."""
+    return len(expected_episodes(task, CHALLENGE_LIKE if split == CHALLENGE else split))
 
 
 @lru_cache(maxsize=16)

@@ -254,3 +254,47 @@ def test_a_job_s_seeds_run_as_ray_tasks_give_the_same_records(queue, challenge):
     assert "raised RuntimeError: nope" in jobs.job(broken)["error"]
     entries = [jobs.store.submission(jobs.job(i)["submission_id"]) for i in (local, on_ray)]
     assert [(e["task"], e["seeds"], e["episodes"]) for e in entries] == [("MidNav", [0], 10), ("MidPlan", [0], 10)]
+
+
+@needs_bwrap
+@pytest.mark.slow
+def test_reference_policies_become_the_challenge_board_s_reference_entries(tmp_path, challenge):
+    from midbench.baselines.config import PPOConfig, RunConfig
+    from midbench.baselines.train import train_run
+    from midbench.baselines.zoo_agent import export_run
+
+    config = RunConfig(task="MidNav", agent="blind", seed=0, frames=128, eval_every=128, eval_episodes=1,
+                       checkpoint_every=128, final_split="val", final_episodes=1,
+                       ppo=PPOConfig(n_envs=2, n_steps=64, batch_size=64, n_epochs=1))
+    run_dir = train_run(config, tmp_path / "runs", progress=False).parent
+    policies = tmp_path / "policies"
+    export_run(run_dir, policies / "MidNav" / "blind" / "seed0")
+    db = tmp_path / "board.sqlite"
+    command = ["leaderboard", "verify-reference", "--db", str(db), "--policies", str(policies)]
+    queued = CliRunner().invoke(main, command)
+    assert queued.exit_code == 0 and "MidNav blind: queued as job 1" in queued.output, queued.output
+    assert "queued or evaluated already (job 1)" in CliRunner().invoke(main, command).output
+    jobs = JobQueue(Store(str(db)))
+    assert work(jobs, challenge, "w1", LIMITS, once=True, log=lambda line: None, episodes_per_building=1) == 1
+    job = jobs.job(1)
+    assert job["state"] == "done", job["error"]
+    board = jobs.store.board("MidNav", "challenge")
+    [entry] = board["entries"]
+    assert entry["agent"] == "blind" and entry["reference"] and entry["verified"] and entry["episodes"] == 10
+    assert board["calibration"] is not None  # the challenge board's own reference blind
+
+
+def test_reference_jobs_are_the_reference_user_s_and_outside_the_daily_cap(tmp_path):
+    store = Store(str(tmp_path / "board.sqlite"))
+    jobs = JobQueue(store)
+    with pytest.raises(SubmissionError, match="no reference user"):
+        jobs.submit_reference("MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    (tmp_path / "no_results").mkdir()
+    store.load_reference(tmp_path / "no_results")  # the store's reference user, as every served store has
+    store.set_cap("verified_daily_cap", 0)
+    first = jobs.submit_reference("MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert jobs.submit_reference("MidPlan", RANDOM_AGENT, "agent/random_agent.py") == first + 1
+    with pytest.raises(SubmissionError, match=f"job {first}"):
+        jobs.submit_reference("MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    with pytest.raises(SubmissionError, match="task 'MidFly'"):
+        jobs.submit_reference("MidFly", RANDOM_AGENT, "agent/random_agent.py")
