@@ -99,10 +99,18 @@ def _directory(module: str) -> str:
     return parts[1] if len(parts) > 1 and parts[1] in ("envs", "baselines", "leaderboard") else "midbench"
 
 
+# Agent files the package ships: the harness loads them by path, not as modules of their package, so
+# they import MidBench as an agent author does.
+AGENT_FILES = {"midbench.baselines.reference_agent"}
+
+
 def test_internal_imports_are_spelled_one_way():
-    """Relative inside a source directory, ``midbench.<package>`` from another one."""
+    """Relative inside a source directory, ``midbench.<package>`` from another one (and from the
+    agent files the package ships)."""
     wrong = []
     for name, path, is_package in _modules():
+        if name in AGENT_FILES:
+            continue
         package = name if is_package else name.rsplit(".", 1)[0]
         for node in ast.walk(ast.parse(path.read_text())):
             if not isinstance(node, ast.ImportFrom):

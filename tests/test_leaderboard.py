@@ -106,7 +106,7 @@ def test_api_against_a_real_database(server, store_and_token):
     submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
     assert submission["agent"] == "feature:normal"
     assert submission["episodes"] == 5 * len(expected_episodes("MidNav", "val"))
-    assert httpx.get(server.url + "/api/boards/MidNav/test").status_code == 404
+    assert httpx.get(server.url + "/api/boards/MidNav/challenge").status_code == 404  # a board nobody entered
     assert httpx.get(server.url + "/submissions/999.html").status_code == 404
     for huge in ("99999999999999999999999", str(2**63)):
         assert httpx.get(server.url + f"/api/submissions/{huge}").status_code == 404
@@ -268,7 +268,8 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         driver.save_screenshot(str(tmp_path / "board.png"))
         print(f"screenshot: {tmp_path / 'board.png'}")
         rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
-        assert len(rows) == 7  # and the reference scratch, blind and random_actions entries
+        shipped = len(list(reference_results().glob("MidNav_*_val.json")))  # what the served store loads too
+        assert len(rows) == 4 + 2 + shipped  # ours, the fixture's reference scratch and blind, the shipped ones
         cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
         assert [c[1].text for c in cells][:1] == [HOSTILE_NAME[:80]]  # ranked by RR_blind, shown as text
         assert "sig" in rows[0].get_attribute("class")
@@ -299,7 +300,10 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         assert "{" not in driver.find_element(By.TAG_NAME, "table").text  # no raw Python dict
         driver.get(server.url + "/index.html")
         index = driver.find_element(By.TAG_NAME, "table").text
-        assert "MidNav" in index and "7 entries" in index and "test" in index and "no entries yet" in index
+        assert all(task in index for task in ("MidNav", "MidExplore", "MidPlan")) and "test" in index
+        assert f"MidNav {len(rows)} entries" in index  # its val board, as above
+        if not list(reference_results().glob("MidExplore_*_test.json")):
+            assert "no entries yet" in index
     finally:
         driver.quit()
 
