@@ -67,3 +67,12 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     random_actions = next(r for r in runs if r.agent == "random_actions")
     assert budget.run_cost(random_actions, costs)["training"] == 0
     assert "| all | 291 |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, None)
+
+
+def test_spent_compute_counts_the_test_curves_once(tmp_path):
+    budget = _script("budget")
+    run_dir = _run(tmp_path, "scratch", 0)
+    (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+        "training": 100.0, "test_curve_evaluation": 20.0, "final_evaluation": 30.0}}))  # the curves inside training
+    (run_dir / "results_val.json").write_text(json.dumps({"episodes": []}))
+    assert budget.spent_seconds([tmp_path]) == 130.0

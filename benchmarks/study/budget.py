@@ -31,7 +31,7 @@ from midbench.evaluate import plan_chunks
 HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
 SPENT = [HERE / "search", HERE / "search_MidPlan_2", HERE / "pilot_MidPlan_paper", HERE / "pilot_MidNav",
-         HERE / "pilot_MidExplore"]
+         HERE / "pilot_MidExplore", HERE / "pilot_MidPlan"]
 BUDGET_CORE_HOURS = 40.0  # issue 12
 TOP_THREE_EXTRA_RUNS = 6  # a task's top three features' seeds 3 and 4, added to the zoo after round one
 
@@ -78,8 +78,14 @@ def run_cost(config, costs: dict) -> dict[str, float]:
             "final_evaluation": episodes * unit["episode"]}
 
 
+def run_seconds(seconds: dict) -> float:
+    """A run's core-seconds from its ``compute.json``: training (its test curves are inside it, and
+    also counted apart) and the final evaluation."""
+    return seconds.get("training", 0.0) + seconds.get("final_evaluation", 0.0)
+
+
 def spent_seconds(directories) -> float:
-    return sum(sum(seconds.values()) for _, seconds, _ in _runs(directories))
+    return sum(run_seconds(seconds) for _, seconds, _ in _runs(directories))
 
 
 def table(zoo: Path, measured, spent, done: Path | None) -> str:

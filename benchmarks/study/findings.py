@@ -49,7 +49,7 @@ from midbench.results import load
 from midbench.scoring import benjamini_hochberg, seed_rank_test
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from budget import BUDGET_CORE_HOURS, SPENT, spent_seconds  # noqa: E402
+from budget import BUDGET_CORE_HOURS, SPENT, run_seconds, spent_seconds  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
@@ -435,11 +435,12 @@ def compute_section(study: Study) -> list[str]:
     for run in study.runs:
         for phase, seconds in run.seconds.items():
             by_phase[phase] = by_phase.get(phase, 0.0) + seconds
-    spent = sum(by_phase.values()) / 3600
+    spent = sum(run_seconds(run.seconds) for run in study.runs) / 3600
     before = spent_seconds(SPENT) / 3600
     left = len(study.expected) - len(study.runs)
     lines = ["## Compute", "",
-             "Wall seconds of one torch thread a run, two runs at a time (`compute.json`), so core-seconds.", "",
+             "Wall seconds of one torch thread a run, two runs at a time (`compute.json`), so core-seconds; "
+             "training includes its test-curve evaluations (also shown apart).", "",
              f"The study's {len(study.runs)} finished runs: {spent:.1f} core-hours ("
              + ", ".join(f"{phase.replace('_', ' ')} {s / 3600:.1f}" for phase, s in sorted(by_phase.items()))
              + f"). Search and pilot before it: {before:.1f}. Together {spent + before:.1f} of the "

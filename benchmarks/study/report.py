@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,9 @@ import yaml
 from midbench.baselines.agents import directory_name
 from midbench.plots import learning_curves, read_curves
 from midbench.results import load
+
+sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
+from budget import run_seconds  # noqa: E402
 
 HERE = Path(__file__).parent
 SMALL_OUTPUTS = ("config.json", "curves.csv", "results_val.json", "compute.json")
@@ -46,7 +50,7 @@ def run_summary(run_dir: Path) -> dict:
                "train_return_last": float(train[1][-1]) if train is not None else None,
                "test_return_last": float(curves["test"][1][-1]),
                "frames": config["frames"], "frames_per_second": config["frames"] / learning,
-               "wall_seconds": float(sum(spent.values()))}
+               "wall_seconds": run_seconds(spent)}
     for metric in ("success", "spl", "coverage_m2"):
         values = [e[metric] for e in episodes if e[metric] is not None]
         summary[metric] = float(np.mean(values)) if values else None
