@@ -118,8 +118,9 @@ SHIPPED_FILES = ("config.json", "curves.csv", "compute.json")
 
 
 def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
-    """A run directory to ship: its small files, and its ``model.zip`` without the optimizer's state
-    (Adam's moments are two thirds of the file and only training reads them). A run trained in bf16
+    """A run directory to ship: its config, curves and compute, and its ``model.zip`` without the
+    optimizer's state (Adam's moments are two thirds of the file and only training reads them); its
+    results ship apart (``baselines/reference/``). A run trained in bf16
     keeps its extractor's weights in bf16: that extractor only ever computes with bf16 copies of them
     (autocast; its layers are convolutions and linear maps), so the exported policy acts exactly as
     the run's (the heads run in float32 and stay so; so does every weight of an fp32 run). Weights
@@ -133,7 +134,7 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
         raise ValueError(f"{run_dir} has no trained model (model.zip) to export")
     bf16 = json.loads((run_dir / "config.json").read_text())["compute"]["precision"] == "bf16"
     out_dir.mkdir(parents=True, exist_ok=True)
-    for path in [run_dir / name for name in SHIPPED_FILES] + sorted(run_dir.glob("results_*.json")):
+    for path in (run_dir / name for name in SHIPPED_FILES):  # its results ship apart (baselines/reference/)
         if path.is_file():
             shutil.copy2(path, out_dir / path.name)
     with zipfile.ZipFile(run_dir / "model.zip") as source, \

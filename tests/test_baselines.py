@@ -367,8 +367,7 @@ def test_an_exported_run_is_small_and_acts_exactly_as_the_run(tmp_path, bank_dir
     run_dir = train_run(config, tmp_path / "runs", progress=False).parent
     shipped = export_run(run_dir, tmp_path / "shipped")
     assert (shipped / "model.zip").stat().st_size < 0.5 * (run_dir / "model.zip").stat().st_size
-    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "compute.json", "model.zip",
-                                                   "results_val.json"}
+    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "compute.json", "model.zip"}
     records = []
     for directory in (run_dir, shipped):
         runner = policy_runner(load_run(directory, bank_dir=bank_dir), agent, task, "val")

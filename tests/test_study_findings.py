@@ -138,4 +138,5 @@ def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path
     assert reference.top_features(complete, runs, "MidExplore", expected) == [
         "feature:depth_euclidean", "feature:reshading", "feature:room_layout"]
     notes = reference.export_policies(complete, runs, expected, tmp_path / "policies")
-    assert len(notes) == 2 * 5 and all("has no model.zip" in n for n in notes)  # made-up runs have no policy
+    # every seed of scratch and blind, seed 0 of the top three; made-up runs have no policy to export
+    assert len(notes) == 2 * (3 + 3 + 3) and all("has no model.zip" in n for n in notes)

@@ -7,10 +7,11 @@ start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
   split (``<task>_<agent>_<split>.json``, all its seeds), so an entry on the board is never a partial
   agent. A file is rewritten only when its agent gained seeds (the store adds a changed file as a new
   entry).
-- Policies: seed 0 of scratch, blind and the task's top three single features (chosen on val, once
-  every single feature of the task has finished), exported by
+- Policies: every seed of scratch and blind (a server's challenge board tests entries against them
+  by seed: ``midbench leaderboard verify-reference``) and seed 0 of the task's top three single
+  features (chosen on val, once every single feature of the task has finished), exported by
   :func:`midbench.baselines.zoo_agent.export_run` (no optimizer state; acts exactly as the run) to
-  ``baselines/reference/policies/<task>/<agent>/seed0``, the layout ``examples/zoo_agent.py`` reads:
+  ``baselines/reference/policies/<task>/<agent>/seed<k>``, the layout ``examples/zoo_agent.py`` reads:
 
       MIDBENCH_RUNS=baselines/reference/policies MIDBENCH_TASK=MidNav MIDBENCH_AGENT=scratch \\
           midbench evaluate examples/zoo_agent.py --task MidNav --split val
@@ -32,7 +33,7 @@ from midbench.results import Results, load, save
 
 HERE = Path(__file__).parent
 REFERENCE = HERE.parents[1] / "baselines" / "reference"
-POLICY_AGENTS = ("scratch", "blind")  # and each task's top three single features
+ALL_SEEDS_AGENTS = ("scratch", "blind")  # the challenge boards' control and calibration; the top three: seed 0
 TOP = 3
 
 
@@ -80,18 +81,20 @@ def top_features(complete: dict, runs: Path, task: str, expected: list[RunConfig
 def export_policies(complete: dict, runs: Path, expected: list[RunConfig], target: Path) -> list[str]:
     notes = []
     for task in dict.fromkeys(c.task for c in expected):
-        for agent in [*POLICY_AGENTS, *top_features(complete, runs, task, expected)]:
+        for agent in [*ALL_SEEDS_AGENTS, *top_features(complete, runs, task, expected)]:
             if (task, agent) not in complete:
                 continue
-            source = run_directory(runs, task, agent, 0)
-            destination = run_directory(target, task, agent, 0)
-            if (destination / "model.zip").is_file():
-                continue
-            if not (source / "model.zip").is_file():
-                notes.append(f"{task} {agent}: {source} has no model.zip (exported on the machine that trained it)")
-                continue
-            export_run(source, destination)
-            notes.append(f"{task} {agent}: exported to {destination}")
+            seeds = [c.seed for c in complete[task, agent]] if agent in ALL_SEEDS_AGENTS else [0]
+            for seed in seeds:
+                source, destination = run_directory(runs, task, agent, seed), run_directory(target, task, agent, seed)
+                if (destination / "model.zip").is_file():
+                    continue
+                if not (source / "model.zip").is_file():
+                    notes.append(f"{task} {agent} seed {seed}: {source} has no model.zip (exported on the machine "
+                                 "that trained it)")
+                    continue
+                export_run(source, destination)
+                notes.append(f"{task} {agent} seed {seed}: exported to {destination}")
     return notes
 
 
