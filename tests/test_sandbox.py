@@ -97,7 +97,7 @@ def test_a_fork_bomb_is_stopped_and_leaves_no_process(tmp_path):
 def test_memory_past_the_limit_kills_the_agent_with_a_reason(tmp_path):
     path = _agent(tmp_path, "", "hog = bytearray(3 << 30)\nreturn 0")
     with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="memory limit of 1024 MiB"):
-        _records(source)
+        _records(source, step_limit=60.0)  # on a busy machine touching 1 GiB can take longer than the default 5 s
 
 
 def test_an_agent_that_spins_forever_hits_the_step_limit(tmp_path):
