@@ -5,8 +5,8 @@ start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
 
 - Results: for every task and agent of the zoo file whose seeds have all finished, one results file a
   split (``<task>_<agent>_<split>.json``, all its seeds), so an entry on the board is never a partial
-  agent. A file is rewritten only when its agent gained seeds (the store adds a changed file as a new
-  entry).
+  agent. A file is rewritten only when its episodes changed (the agent gained seeds, or the file
+  came from elsewhere); the store adds a changed file as a new entry.
 - Policies: every seed of scratch and blind (a server's challenge board tests entries against them
   by seed: ``midbench leaderboard verify-reference``) and seed 0 of the task's top three single
   features (chosen on val, once every single feature of the task has finished), exported by
@@ -58,7 +58,7 @@ def write_results(complete: dict, runs: Path, target: Path) -> list[Path]:
         for split in configs[0].final_splits:
             results = merged_results(configs, runs, split)
             path = target / f"{task}_{directory_name(agent)}_{split}.json"
-            if path.is_file() and sorted(load(path).seeds) == results.seeds:
+            if path.is_file() and load(path).episodes == results.episodes:  # the same runs: keep the file
                 continue
             save(results, path)
             written.append(path)
