@@ -11,7 +11,10 @@ from those episodes' first frames: an evaluation gives the same episodes in one 
 
 from __future__ import annotations
 
+import io
 import json
+import shutil
+import zipfile
 import zlib
 from pathlib import Path
 
@@ -125,10 +128,6 @@ def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     (autocast; its layers are convolutions and linear maps), so the exported policy acts exactly as
     the run's (the heads run in float32 and stay so; so does every weight of an fp32 run). Weights
     shared between modules stay shared. :func:`load_run` reads the directory. Returns it."""
-    import io
-    import shutil
-    import zipfile
-
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     if not (run_dir / "model.zip").is_file():
         raise ValueError(f"{run_dir} has no trained model (model.zip) to export")
@@ -157,7 +156,6 @@ def _bf16_extractor(state: dict) -> dict:
 
 
 def _saved(obj) -> bytes:
-    import io
     buffer = io.BytesIO()
     torch.save(obj, buffer)
     return buffer.getvalue()

@@ -142,7 +142,7 @@ def verify_reference(db, policies):
     from midbench.leaderboard.store import SubmissionError
 
     policies = policies or reference_results() / "policies"
-    agent_file = Path(str(resources.files("midbench.baselines"))) / "reference_agent.py"
+    agent_file = reference_results().parent / "reference_agent.py"  # midbench/baselines/
     found = sorted(p for p in policies.glob("*/*") if p.is_dir() and any(p.glob("seed*/config.json")))
     if not found:
         raise click.ClickException(f"no exported reference runs under {policies} (<task>/<agent>/seed<k>/)")

@@ -81,6 +81,17 @@ def _per_seed(seeds: dict[int, list[dict]], metric: str) -> dict[int, np.ndarray
     return {s: np.array([float(e[metric]) for e in episodes]) for s, episodes in seeds.items()}
 
 
+def seed_means(seeds: dict[int, list[dict]], metric: str = "return") -> np.ndarray:
+    """Each seed's mean ``metric`` over its episodes, in seed order (the unit the seed tests compare)."""
+    return np.array([np.mean([float(e[metric]) for e in seeds[s]]) for s in sorted(seeds)])
+
+
+def ranked(agents: dict[str, dict[int, list[dict]]]) -> list[str]:
+    """Agent names, best first: by the mean over seeds of each seed's mean return."""
+    means = {a: seed_means(s).mean() for a, s in agents.items()}
+    return sorted(means, key=lambda a: -means[a])
+
+
 def _mean_of(seeds: dict[int, list[dict]], metric: str) -> float | None:
     values = [e[metric] for episodes in seeds.values() for e in episodes]
     return None if not values or values[0] is None else float(np.mean(values))
@@ -210,9 +221,8 @@ def rank_reversals(board: Board, task_a: str, task_b: str, split: str, top: int 
                            f"of both {task_a} and {task_b} on {split}")
     ra = {a: _per_seed(agents_a[a], "return") for a in common}
     rb = {a: _per_seed(agents_b[a], "return") for a in common}
-    best_a, best_b = chosen or (
-        sorted(common, key=lambda a: -np.mean([v.mean() for v in ra[a].values()]))[:top],
-        sorted(common, key=lambda a: -np.mean([v.mean() for v in rb[a].values()]))[:top])
+    best_a, best_b = chosen or (ranked({a: agents_a[a] for a in common})[:top],
+                                ranked({a: agents_b[a] for a in common})[:top])
     out = []
     for a in best_a:
         for b in best_b:
@@ -226,9 +236,7 @@ def rank_reversals(board: Board, task_a: str, task_b: str, split: str, top: int 
 
 def rank_positions(board: Board, task: str, split: str) -> dict[str, int]:
     """1-based rank of each agent on a task by mean return (1 = best)."""
-    agents = board[(task, split)]
-    means = {a: np.mean([v.mean() for v in _per_seed(s, "return").values()]) for a, s in agents.items()}
-    return {a: k + 1 for k, a in enumerate(sorted(means, key=lambda a: -means[a]))}
+    return {a: k + 1 for k, a in enumerate(ranked(board[(task, split)]))}
 
 
 # --- output formats -------------------------------------------------------------------------------

@@ -271,9 +271,12 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         shipped = len(list(reference_results().glob("MidNav_*_val.json")))  # what the served store loads too
         assert len(rows) == 4 + 2 + shipped  # ours, the fixture's reference scratch and blind, the shipped ones
         cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
-        assert [c[1].text for c in cells][:1] == [HOSTILE_NAME[:80]]  # ranked by RR_blind, shown as text
-        assert "sig" in rows[0].get_attribute("class")
+        ours = [k for k, c in enumerate(cells) if c[2].text.startswith("alice")]  # the shipped entries may lead
+        assert cells[ours[0]][1].text == HOSTILE_NAME[:80]  # our best, shown as text
+        assert "sig" in rows[ours[0]].get_attribute("class")
         headers = [h.text for h in driver.find_elements(By.CSS_SELECTOR, "#board th")]
+        shown = [float(c[headers.index("mean return")].text) for c in cells]
+        assert shown == sorted(shown, reverse=True)  # ranked (by RR_blind, so by return)
         assert {"RR_blind", "success", "SPL", "mean return", "q", "episodes"} <= set(headers)
         assert all(c[headers.index("success")].text not in ("", "-") for c in cells)  # episode-level metrics
         assert driver.execute_script("return document.getElementById('chart').naturalWidth") > 300

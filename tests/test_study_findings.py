@@ -130,13 +130,18 @@ def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path
     expected = reference.load_zoo(zoo)
     complete = reference.complete_agents(expected, runs)
     assert ("MidNav", "random_set:k2") not in complete and ("MidNav", "scratch") in complete
-    written = reference.write_results(complete, runs, tmp_path)
+    merged = reference.merged_results(complete, runs)
+    written = reference.write_results(merged, tmp_path)
     assert len(written) == 2 * 2 * 10  # two tasks, two splits, the ten whole agents
-    merged = reference.load(tmp_path / "MidNav_feature-class_object_test.json")
-    assert merged.seeds == [0, 1, 2] and merged.agent == "feature:class_object"
-    assert reference.write_results(complete, runs, tmp_path) == []  # nothing gained seeds
-    assert reference.top_features(complete, runs, "MidExplore", expected) == [
+    merged_file = reference.load(tmp_path / "MidNav_feature-class_object_test.json")
+    assert merged_file.seeds == [0, 1, 2] and merged_file.agent == "feature:class_object"
+    assert reference.write_results(merged, tmp_path) == []  # nothing gained seeds
+    stand_in = tmp_path / "MidNav_scratch_val.json"  # the same seeds, other episodes: a file from elsewhere
+    reference.save(made_up_results("MidNav", "scratch", [0, 1, 2], -1.0, rng_seed=99), stand_in)
+    assert reference.write_results(merged, tmp_path) == [stand_in]
+    assert reference.load(stand_in).episodes == merged["MidNav", "scratch", "val"].episodes
+    assert reference.top_features(merged, "MidExplore", expected) == [
         "feature:depth_euclidean", "feature:reshading", "feature:room_layout"]
-    notes = reference.export_policies(complete, runs, expected, tmp_path / "policies")
+    notes = reference.export_policies(complete, merged, runs, expected, tmp_path / "policies")
     # every seed of scratch and blind, seed 0 of the top three; made-up runs have no policy to export
     assert len(notes) == 2 * (3 + 3 + 3) and all("has no model.zip" in n for n in notes)

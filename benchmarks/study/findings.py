@@ -107,13 +107,9 @@ def read_study(zoo: Path, runs: Path) -> Study:
     return Study(expected, found, cmp.collect(results))
 
 
-def seed_means(seeds: dict[int, list[dict]], key=lambda e: True) -> np.ndarray:
-    """Each seed's mean return (over its episodes for which ``key`` holds), in seed order."""
-    return np.array([np.mean([e["return"] for e in seeds[s] if key(e)]) for s in sorted(seeds)])
-
-
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
-    return float(seed_means(study.agents(task, split)[agent]).mean())
+    """The mean over seeds of each seed's mean return."""
+    return float(cmp.seed_means(study.agents(task, split)[agent]).mean())
 
 
 def single_features(agents) -> list[str]:
@@ -123,7 +119,7 @@ def single_features(agents) -> list[str]:
 def top_on_val(study: Study, task: str, count: int = TOP) -> list[str]:
     """The ``count`` single features with the highest mean val return (chosen on val, never on test)."""
     val = study.agents(task, "val")
-    return sorted(single_features(val), key=lambda a: -mean_return(study, task, "val", a))[:count]
+    return cmp.ranked({a: val[a] for a in single_features(val)})[:count]
 
 
 def _fmt(value, digits: int = 2) -> str:
@@ -254,8 +250,8 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         unstable = any(r.agent == "blind" and r.note.startswith("unstable") for r in comparison.rows)
         significant = [r.agent for r in comparison.rows if r.significant]
         facts[task] = {"significant": len(significant), "compared": len(comparison.rows) - 1,
-                       "best": max(single_features(agents), key=lambda a: mean_return(study, task, "test", a),
-                                   default=None), "unstable": unstable}
+                       "best": (cmp.ranked({a: agents[a] for a in single_features(agents)}) or [None])[0],
+                       "unstable": unstable}
         lines.append(cmp.to_markdown([comparison]))
         if unstable:
             lines += [f"Blind is at or below r_min ({TASKS[task].r_min:g}) on {task}, so RR_blind is not a usable "
@@ -329,7 +325,8 @@ def coverage_section(study: Study) -> tuple[list[str], dict]:
             k = agent.split(":k")[1]
             for other in (best[0], f"random_set:k{k}", "scratch"):
                 if other in agents:
-                    tests.append((agent, other, seed_rank_test(seed_means(agents[agent]), seed_means(agents[other]))))
+                    p = seed_rank_test(cmp.seed_means(agents[agent]), cmp.seed_means(agents[other]))
+                    tests.append((agent, other, p))
         adjusted, rejected = benjamini_hochberg([p for *_, p in tests], Q)
         verdict = {(a, o): (p, q, s) for (a, o, p), q, s in zip(tests, adjusted, rejected, strict=True)}
         lines += [f"### {task}", "", "| agent | features | seeds | test return (SD) | p, q vs best single | "
@@ -337,7 +334,7 @@ def coverage_section(study: Study) -> tuple[list[str], dict]:
         for agent in [*sets, *(f"random_set:k{a.split(':k')[1]}" for a in sets), best[0], "scratch"]:
             if agent not in agents:
                 continue
-            means = seed_means(agents[agent])
+            means = cmp.seed_means(agents[agent])
             used = sorted({", ".join(r.features) for r in study.runs_of(task, agent)})
             cells = []
             for other in (best[0], f"random_set:k{agent.split(':k')[-1]}", "scratch"):
@@ -350,7 +347,7 @@ def coverage_section(study: Study) -> tuple[list[str], dict]:
         k4 = "max_coverage:k4"
         facts[task] = {"best": best[0], "k4": mean_return(study, task, "test", k4) if k4 in agents else None,
                        "best_return": mean_return(study, task, "test", best[0]),
-                       "k4_below_best_p": (seed_rank_test(seed_means(agents[best[0]]), seed_means(agents[k4]))
+                       "k4_below_best_p": (seed_rank_test(cmp.seed_means(agents[best[0]]), cmp.seed_means(agents[k4]))
                                            if k4 in agents else None)}
     return lines, facts
 

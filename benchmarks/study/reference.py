@@ -29,6 +29,7 @@ from midbench.baselines.agents import directory_name
 from midbench.baselines.config import RunConfig, run_directory
 from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.baselines.zoo_agent import export_run
+from midbench.compare import collect, ranked
 from midbench.results import Results, load, save
 
 HERE = Path(__file__).parent
@@ -45,43 +46,41 @@ def complete_agents(expected: list[RunConfig], runs: Path) -> dict[tuple[str, st
     return {key: configs for key, configs in by_agent.items() if all(is_finished(c, runs) for c in configs)}
 
 
-def merged_results(configs: list[RunConfig], runs: Path, split: str) -> Results:
-    """One results file of an agent's runs on ``split``: every seed's episodes."""
-    parts = [load(run_directory(runs, c.task, c.agent, c.seed) / f"results_{split}.json") for c in configs]
-    return Results(parts[0].task, split, parts[0].agent, [e for p in parts for e in p.episodes],
-                   sorted(s for p in parts for s in p.seeds))
-
-
-def write_results(complete: dict, runs: Path, target: Path) -> list[Path]:
-    written = []
+def merged_results(complete: dict[tuple[str, str], list[RunConfig]], runs: Path) -> dict[tuple, Results]:
+    """(task, agent, split) -> one Results of every seed of that complete agent on that split."""
+    merged = {}
     for (task, agent), configs in complete.items():
         for split in configs[0].final_splits:
-            results = merged_results(configs, runs, split)
-            path = target / f"{task}_{directory_name(agent)}_{split}.json"
-            if path.is_file() and load(path).episodes == results.episodes:  # the same runs: keep the file
-                continue
-            save(results, path)
-            written.append(path)
+            parts = [load(run_directory(runs, task, agent, c.seed) / f"results_{split}.json") for c in configs]
+            merged[task, agent, split] = Results(task, split, parts[0].agent, [e for p in parts for e in p.episodes],
+                                                 sorted(s for p in parts for s in p.seeds))
+    return merged
+
+
+def write_results(merged: dict[tuple, Results], target: Path) -> list[Path]:
+    written = []
+    for (task, agent, split), results in merged.items():
+        path = target / f"{task}_{directory_name(agent)}_{split}.json"
+        if path.is_file() and load(path).episodes == results.episodes:  # the same runs: keep the file
+            continue
+        save(results, path)
+        written.append(path)
     return written
 
 
-def top_features(complete: dict, runs: Path, task: str, expected: list[RunConfig]) -> list[str]:
-    """The task's top single features by mean val return over seeds; [] until all of them finished."""
+def top_features(merged: dict[tuple, Results], task: str, expected: list[RunConfig]) -> list[str]:
+    """The task's top single features on val (:func:`midbench.compare.ranked`, as the findings
+    choose them); [] until every single feature of the task has finished."""
     features = {c.agent for c in expected if c.task == task and c.agent.startswith("feature:")}
-    if not features or any((task, f) not in complete for f in features):
+    if not features or any((task, f, "val") not in merged for f in features):
         return []
-
-    def val_return(agent: str) -> float:
-        episodes = merged_results(complete[task, agent], runs, "val").episodes
-        return sum(e["return"] for e in episodes) / len(episodes)
-
-    return sorted(features, key=val_return, reverse=True)[:TOP]
+    return ranked(collect([merged[task, f, "val"] for f in features])[task, "val"])[:TOP]
 
 
-def export_policies(complete: dict, runs: Path, expected: list[RunConfig], target: Path) -> list[str]:
+def export_policies(complete: dict, merged: dict, runs: Path, expected: list[RunConfig], target: Path) -> list[str]:
     notes = []
     for task in dict.fromkeys(c.task for c in expected):
-        for agent in [*ALL_SEEDS_AGENTS, *top_features(complete, runs, task, expected)]:
+        for agent in [*ALL_SEEDS_AGENTS, *top_features(merged, task, expected)]:
             if (task, agent) not in complete:
                 continue
             seeds = [c.seed for c in complete[task, agent]] if agent in ALL_SEEDS_AGENTS else [0]
@@ -106,9 +105,10 @@ def main() -> None:
     args = parser.parse_args()
     expected = load_zoo(args.zoo)
     complete = complete_agents(expected, args.runs)
-    written = write_results(complete, args.runs, args.target)
+    merged = merged_results(complete, args.runs)
+    written = write_results(merged, args.target)
     print(f"{len(complete)} complete agents; {len(written)} results files written under {args.target}")
-    for note in export_policies(complete, args.runs, expected, args.target / "policies"):
+    for note in export_policies(complete, merged, args.runs, expected, args.target / "policies"):
         print(note)
 
 
