@@ -22,8 +22,9 @@ A zoo file::
         ppo: {learning_rate: 1.0e-3}       # over the file's ppo block
         extra_seeds: {scratch: [3, 4]}     # more seeds for some of the agents
 
-Runs go in the order task, agent, seed (an agent's extra seeds right after its others), so a
-sweep stopped early leaves whole agents. Finished runs (their results files exist) are skipped, a
+Runs go in the order agent, task, seed (an agent's extra seeds right after its others), so a
+sweep stopped early leaves whole agents, and the zoo's first agents (its baselines) are done on
+every task before the next agent starts. Finished runs (their results files exist) are skipped, a
 run that was stopped resumes from its checkpoint, and a run that another process is training is
 left to it, so a sweep can be started again (or twice at once) until it is done.
 """
@@ -75,9 +76,9 @@ def load_zoo(path: str | Path) -> list[RunConfig]:
             raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
     runs = []
     for variant, point in search.items():
-        for task, own in tasks.items():
-            extra = own.get("extra_seeds") or {}
-            for agent in zoo["agents"]:
+        for agent in zoo["agents"]:
+            for task, own in tasks.items():
+                extra = own.get("extra_seeds") or {}
                 seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
                 if len(set(seeds)) != len(seeds):
                     raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({seeds}); give each once")

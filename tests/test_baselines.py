@@ -259,8 +259,8 @@ def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
     runs = load_zoo(zoo)
     assert [(r.task, r.agent, r.seed, r.ppo.n_epochs, r.ppo.n_envs) for r in runs] == [
         ("MidNav", "random_actions", 0, 1, 2), ("MidNav", "random_actions", 1, 1, 2),
-        ("MidNav", "pixels", 0, 1, 2), ("MidNav", "pixels", 1, 1, 2),
         ("MidPlan", "random_actions", 0, 4, 2), ("MidPlan", "random_actions", 1, 4, 2),
+        ("MidNav", "pixels", 0, 1, 2), ("MidNav", "pixels", 1, 1, 2),
         ("MidPlan", "pixels", 0, 4, 2), ("MidPlan", "pixels", 1, 4, 2), ("MidPlan", "pixels", 5, 4, 2)]
 
 

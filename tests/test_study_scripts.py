@@ -1,5 +1,5 @@
 """The reference study's scripts (benchmarks/study/): keeping finished runs in the repository and
-restoring them, and the compute projection from the committed pilot runs."""
+restoring them, and the compute projection from the committed pilot and study runs."""
 
 import importlib.util
 import json
@@ -27,7 +27,7 @@ def _run(root: Path, agent: str, seed: int, splits=("test", "val")) -> Path:
     (run_dir / "compute.json").write_text('{"wall_seconds": {"training": 1.0}}')
     (run_dir / "model.zip").write_bytes(b"a checkpoint, never kept")
     for split in splits:
-        (run_dir / f"results_{split}.json").write_text(json.dumps({"split": split}))
+        (run_dir / f"results_{split}.json").write_text(json.dumps({"split": split, "episodes": []}))
     return run_dir
 
 
@@ -66,7 +66,25 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert cost["training"] == pytest.approx(nav.frames * costs["MidNav"]["frame"])
     random_actions = next(r for r in runs if r.agent == "random_actions")
     assert budget.run_cost(random_actions, costs)["training"] == 0
-    assert "| all | 291 |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, None)
+    assert "| all | 291 |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, budget.HERE / "runs")
+
+
+def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(tmp_path):
+    budget = _script("budget")
+    run_dir = tmp_path / "MidPlan" / "scratch" / "seed0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps({"task": "MidPlan", "agent": "scratch", "frames": 1000,
+                                                     "eval_every": 100}))
+    (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+        "training": 32.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
+    for split, episodes in (("test", 30), ("val", 10)):  # the final evaluation scored both splits
+        (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * episodes}))
+    costs = budget.task_costs(budget.MEASURED, tmp_path)
+    assert costs["MidPlan"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1,
+                                "source": "study"}
+    assert costs["MidNav"]["source"] == "measured"  # no study run of MidNav under tmp_path
+    assert "| MidPlan | 97 | 1 study runs |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT,
+                                                               tmp_path)
 
 
 def test_spent_compute_counts_the_test_curves_once(tmp_path):

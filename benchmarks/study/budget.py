@@ -3,18 +3,19 @@
     python3 benchmarks/study/budget.py [ZOO] [--measured DIR ...] [--spent DIR ...] [--done RUNS]
 
 For each task of the zoo file (default ``study.yaml``), the cost of one run is built from the
-measured runs of that task (default: the pilot's and MidPlan's second search round, their
-committed copies here), each figure a median over them:
+study's own finished runs of that task (``--done``, default the committed copies under ``runs/``)
+once it has any, and before that from the ``--measured`` runs (default: the pilot's and MidPlan's
+second search round, their committed copies here), each figure a median over them:
 
 - training: frames x (training seconds - test-curve seconds) / frames of the measured runs;
 - test curves: the measured seconds per curve point x the run's points (frames / eval_every + 1);
-- final evaluation: the measured seconds per val episode x the episodes the run scores (every
+- final evaluation: the measured seconds per episode scored x the episodes the run scores (every
   frozen episode of each split of ``final_split``).
 
 ``random_actions`` trains nothing and has no curve. Every figure is wall seconds of one torch
 thread with a second process beside it (as the study runs), so the sum is core-seconds. ``--spent``
 adds up ``compute.json`` under the given directories (the search and pilot: what the budget has
-already paid); ``--done`` counts what the study's own runs under RUNS have spent so far.
+already paid); what the study's own runs under ``--done`` have spent so far is counted apart.
 """
 
 from __future__ import annotations
@@ -37,19 +38,20 @@ TOP_THREE_EXTRA_RUNS = 6  # a task's top three features' seeds 3 and 4, added to
 
 
 def _runs(directories) -> list[tuple[dict, dict, int]]:
-    """(config, wall seconds, val episodes scored) of each run directory under ``directories``."""
+    """(config, wall seconds, episodes its final evaluation scored, every split) of each run directory
+    under ``directories``."""
     found = []
     for directory in directories:
         for compute in sorted(Path(directory).rglob("compute.json")):
             config = json.loads((compute.parent / "config.json").read_text())
-            results = compute.parent / "results_val.json"
-            episodes = len(json.loads(results.read_text())["episodes"]) if results.is_file() else 0
+            episodes = sum(len(json.loads(results.read_text())["episodes"])
+                           for results in compute.parent.glob("results_*.json"))
             found.append((config, json.loads(compute.read_text())["wall_seconds"], episodes))
     return found
 
 
 def unit_costs(measured) -> dict[str, dict[str, float]]:
-    """Per task: seconds per training frame, per test-curve point and per val episode scored."""
+    """Per task: seconds per training frame, per test-curve point and per episode scored."""
     by_task = defaultdict(list)
     for config, seconds, episodes in _runs(measured):
         if config["agent"] != "random_actions" and episodes:
@@ -88,16 +90,22 @@ def spent_seconds(directories) -> float:
     return sum(run_seconds(seconds) for _, seconds, _ in _runs(directories))
 
 
-def table(zoo: Path, measured, spent, done: Path | None) -> str:
+def task_costs(measured, done: Path) -> dict[str, dict]:
+    """unit_costs per task from the study's own runs where it has some, else from ``measured``."""
+    costs = {task: {**unit, "source": "measured"} for task, unit in unit_costs(measured).items()}
+    costs.update({task: {**unit, "source": "study"} for task, unit in unit_costs([done]).items()})
+    return costs
+
+
+def table(zoo: Path, measured, spent, done: Path) -> str:
     runs = load_zoo(zoo)
-    costs = unit_costs(measured)
+    costs = task_costs(measured, done)
     missing = sorted({r.task for r in runs} - set(costs))
     if missing:
         raise SystemExit(f"no measured runs of {', '.join(missing)} under {', '.join(map(str, measured))}")
-    lines = [f"# What {zoo.name} costs (projected from {sum(c['measured_runs'] for c in costs.values())} measured "
-             "runs; core-hours)", "",
-             "| task | runs | s / frame | s / curve point | s / val episode | training | test curves | "
-             "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"# What {zoo.name} costs (core-hours, projected per task from the runs in 'from')", "",
+             "| task | runs | from | s / frame | s / curve point | s / episode | training | test curves | "
+             "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|---|"]
     total, pending = defaultdict(float), 0.0
     for task in dict.fromkeys(r.task for r in runs):
         phases = defaultdict(float)
@@ -111,12 +119,13 @@ def table(zoo: Path, measured, spent, done: Path | None) -> str:
         if features and not any(r.seed > 2 for r in features):  # the top three not added yet
             pending += TOP_THREE_EXTRA_RUNS * sum(run_cost(features[0], costs).values())
         unit = costs[task]
-        lines.append(f"| {task} | {len(task_runs)} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "
+        source = f"{unit['measured_runs']} {'study' if unit['source'] == 'study' else 'pilot/search'} runs"
+        lines.append(f"| {task} | {len(task_runs)} | {source} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "
                      f"{unit['episode']:.2f} | {phases['training'] / 3600:.1f} | {phases['test_curves'] / 3600:.1f} | "
                      f"{phases['final_evaluation'] / 3600:.1f} | {sum(phases.values()) / 3600:.1f} |")
     study = (sum(total.values()) + pending) / 3600
     already = spent_seconds(spent) / 3600
-    lines += [f"| all | {len(runs)} | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
+    lines += [f"| all | {len(runs)} | | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
               f"{total['final_evaluation'] / 3600:.1f} | {sum(total.values()) / 3600:.1f} |", "",
               f"Not in the file yet: each task's top three features' seeds 3 and 4, "
               f"{TOP_THREE_EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more. The study: "
@@ -124,8 +133,7 @@ def table(zoo: Path, measured, spent, done: Path | None) -> str:
               f"Spent before the study (search and pilot, `compute.json`): {already:.1f} core-hours. Study and "
               f"spent together: {study + already:.1f} core-hours against the budget of {BUDGET_CORE_HOURS:g} "
               f"({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
-    if done is not None:
-        lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
+    lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
     return "\n".join(lines) + "\n"
 
 
@@ -134,7 +142,8 @@ def main() -> None:
     parser.add_argument("zoo", type=Path, nargs="?", default=HERE / "study.yaml")
     parser.add_argument("--measured", type=Path, nargs="+", default=MEASURED)
     parser.add_argument("--spent", type=Path, nargs="+", default=SPENT)
-    parser.add_argument("--done", type=Path, help="the study's --out directory, to count what it has spent")
+    parser.add_argument("--done", type=Path, default=HERE / "runs",
+                        help="the study's finished runs (its --out directory, or the committed copies)")
     args = parser.parse_args()
     print(table(args.zoo, args.measured, args.spent, args.done), end="")
 
