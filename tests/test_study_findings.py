@@ -6,6 +6,7 @@ import functools
 import importlib.util
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -111,6 +112,21 @@ def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
     assert "Single features in the top three of both tasks on test: none." in text
     for picture in ("h1_MidNav.png", "h2_MidNav.png", "h3_ranks.png", "universality.png"):
         assert (out / "figures" / picture).stat().st_size > 10_000
+
+
+def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_study, tmp_path):
+    findings, study, text, _, zoo = made_up_study
+    assert "| MidNav: agents better than scratch (test, Q = 0.2) | 17 of 22 |" in text
+    assert "reproduced so far (32 of 33 runs)" in text  # random_set:k2's last seed is missing
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    shutil.rmtree(runs / "MidNav" / "feature-class_object" / "seed2")
+    partial = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
+    assert "| MidNav: best single feature (test) | class_object | - | not yet |" in partial
+    assert "| MidNav: rho main vs other test buildings | 0.93 | - | not yet |" in partial
+    assert "Not yet: needs every single feature's runs on both MidNav and MidExplore" in partial
+    explore_best = "| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced |"
+    assert explore_best in partial
 
 
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):

@@ -90,6 +90,18 @@ class Study:
     def runs_of(self, task: str, agent: str) -> list[Run]:
         return [r for r in self.runs if r.config.task == task and r.config.agent == agent]
 
+    def finished(self, task: str, which=lambda agent: True) -> tuple[int, int]:
+        """(finished, expected) runs of ``task``, of the agents ``which`` accepts."""
+        expected = [c for c in self.expected if c.task == task and which(c.agent)]
+        done = {(r.config.agent, r.config.seed) for r in self.runs if r.config.task == task}
+        return sum((c.agent, c.seed) in done for c in expected), len(expected)
+
+    def features_complete(self, task: str) -> bool:
+        """Whether every single-feature run of ``task`` has landed: what "best", "top three" and
+        "universal" need before they mean anything."""
+        done, expected = self.finished(task, is_single_feature)
+        return 0 < expected == done
+
 
 def read_study(zoo: Path, runs: Path) -> Study:
     expected = load_zoo(zoo)
@@ -112,8 +124,12 @@ def mean_return(study: Study, task: str, split: str, agent: str) -> float:
     return float(cmp.seed_means(study.agents(task, split)[agent]).mean())
 
 
+def is_single_feature(agent: str) -> bool:
+    return agent.startswith("feature:")
+
+
 def single_features(agents) -> list[str]:
-    return sorted(a for a in agents if a.startswith("feature:"))
+    return sorted(a for a in agents if is_single_feature(a))
 
 
 def top_on_val(study: Study, task: str, count: int = TOP) -> list[str]:
@@ -213,7 +229,7 @@ def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
         level, start, best, speeds = found
         faster = [s.agent for s in speeds if s.significant]
         if len(speeds) > 1:
-            facts[task] = {"faster": len(faster), "tested": len(speeds) - 1}
+            facts[task] = {"faster": len(faster), "tested": len(speeds) - 1, "finished": study.finished(task)}
         picture = _h1_curves(study, task, level, out / "figures" / f"h1_{task}.png")
         lines += [f"### {task}", "", f"Scratch: {start:.2f} untrained, best {best:.2f}; the level: **{level:.2f}**. "
                   f"Faster than scratch at Q = {Q:g}: {len(faster)} of {len(speeds) - 1} "
@@ -249,9 +265,9 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         comparison = cmp.compare_task(agents, task, "test", control="scratch", calibrate="blind", q=Q)
         unstable = any(r.agent == "blind" and r.note.startswith("unstable") for r in comparison.rows)
         significant = [r.agent for r in comparison.rows if r.significant]
+        best = cmp.ranked({a: agents[a] for a in single_features(agents)}) if study.features_complete(task) else []
         facts[task] = {"significant": len(significant), "compared": len(comparison.rows) - 1,
-                       "best": (cmp.ranked({a: agents[a] for a in single_features(agents)}) or [None])[0],
-                       "unstable": unstable}
+                       "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task)}
         lines.append(cmp.to_markdown([comparison]))
         if unstable:
             lines += [f"Blind is at or below r_min ({TASKS[task].r_min:g}) on {task}, so RR_blind is not a usable "
@@ -282,8 +298,9 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
     nav, explore = study.agents(NAV), study.agents(EXPLORE)
     features = sorted(set(single_features(nav)) & set(single_features(explore)))
     tops = (top_on_val(study, NAV), top_on_val(study, EXPLORE))
-    if len(features) < 2 * TOP or not all(set(t) <= set(features) for t in tops):
-        return lines + ["Not yet: needs the single features' runs on both MidNav and MidExplore.", ""], {}
+    if not (study.features_complete(NAV) and study.features_complete(EXPLORE)):
+        return lines + ["Not yet: needs every single feature's runs on both MidNav and MidExplore (the top three "
+                        "are chosen among all of them).", ""], {}
     reversals = cmp.rank_reversals(study.board, NAV, EXPLORE, "test", chosen=tops)
     tests = [p for r in reversals for p in (r.p_a, r.p_b)]
     both = [r for r in reversals if r.significant]
@@ -316,9 +333,10 @@ def coverage_section(study: Study) -> tuple[list[str], dict]:
     for task in study.tasks():
         agents = study.agents(task)
         sets = [a for a in ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4") if a in agents]
-        best = top_on_val(study, task, 1)
+        best = top_on_val(study, task, 1) if study.features_complete(task) else []
         if not sets or not best or "scratch" not in agents:
-            lines += [f"### {task}", "", "Not yet: needs the max-coverage, single-feature and scratch runs.", ""]
+            lines += [f"### {task}", "", "Not yet: needs the max-coverage runs, every single feature's and "
+                      "scratch's.", ""]
             continue
         tests = []
         for agent in sets:
@@ -377,8 +395,10 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
             continue
         found[task] = building_returns(agents, task)
         rho, p = stats.spearmanr([m for m, _ in found[task].values()], [o for _, o in found[task].values()])
-        facts[task] = float(rho)
-        lines.append(f"| {task} | {len(agents)} | {rho:.2f} | {p:.3g} |")
+        if study.features_complete(task):
+            facts[task] = float(rho)
+        so_far = "" if study.features_complete(task) else " (so far)"
+        lines.append(f"| {task} | {len(agents)}{so_far} | {rho:.2f} | {p:.3g} |")
     if found:
         picture = plots.building_scatter(found, out / "figures" / "universality.png")
         lines += ["", f"![universality]({picture.relative_to(out)})"]
@@ -387,43 +407,51 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 # --- the paper side by side, compute --------------------------------------------------------------
 def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
-    def verdict(value, yes: bool) -> str:
-        return "not yet" if value is None else ("reproduced" if yes else "not reproduced")
+    def verdict(value, yes: bool, finished: tuple[int, int] = (1, 1)) -> str:
+        if value is None:
+            return "not yet"
+        said = "reproduced" if yes else "not reproduced"
+        done, expected = finished
+        return said if done == expected else f"{said} so far ({done} of {expected} runs)"
 
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
         rows.append((f"{task}: agents better than scratch (test, Q = 0.2)", paper,
                      f"{got['significant']} of {got['compared']}" if got else None,
-                     bool(got) and got["significant"] > 0))
+                     bool(got) and got["significant"] > 0, got["finished"] if got else (1, 1)))
     for task in (NAV, EXPLORE):
         got = h1.get(task)
         rows.append((f"{task}: agents faster than scratch (H1)", "several",
-                     f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0))
+                     f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0,
+                     got["finished"] if got else (1, 1)))
     for task, paper in PAPER["best"].items():
         got = (h2.get(task) or {}).get("best")
-        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}"))
+        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}", (1, 1)))
     got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
            f"{', '.join(h3['universal']) or 'none'}") if h3 else None
     rows.append(("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
-                 bool(h3) and h3["reversed"] > 0 and not h3["universal"]))
+                 bool(h3) and h3["reversed"] > 0 and not h3["universal"], (1, 1)))
     for task, found in coverage.items():
         if found["k4"] is None:
             continue
         p = found["k4_below_best_p"]
         rows.append((f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
                      f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} (p best > k4: {p:.3f})",
-                     p > ALPHA))
+                     p > ALPHA, (1, 1)))
     for task, paper in PAPER["rho"].items():
         got = rho.get(task)
         rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
-                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7))
+                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7, (1, 1)))
     lines = ["## The paper side by side", "",
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
              "measured. \"Reproduced\" is read literally: at least one agent for \"several\", rho of 0.7 or more for "
-             f"universality, k4 not significantly below the best single feature at {ALPHA:g}.", "",
+             f"universality, k4 not significantly below the best single feature at {ALPHA:g}. A count over a task "
+             "whose runs have not all landed is marked \"so far\"; best feature, rank reversal, max-coverage and "
+             "universality wait for every single feature's runs.", "",
              "| finding | paper | MidBench | |", "|---|---|---|---|"]
-    lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes)} |" for name, paper, got, yes in rows]
+    lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes, finished)} |"
+              for name, paper, got, yes, finished in rows]
     return lines + [""]
 
 
