@@ -1,7 +1,7 @@
 """The study's reference entries and policies, into ``baselines/reference/`` (the leaderboard's boards
 start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
 
-    python3 benchmarks/study/reference.py [--runs runs/study] [--zoo benchmarks/study/study.yaml]
+    python3 benchmarks/study/reference.py [--runs runs/study] [--zoo benchmarks/study/study.yaml] [--commit]
 
 - Results: for every task and agent of the zoo file whose seeds have all finished, one results file a
   split (``<task>_<agent>_<split>.json``, all its seeds), so an entry on the board is never a partial
@@ -17,12 +17,14 @@ start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
           midbench evaluate examples/zoo_agent.py --task MidNav --split val
 
   Exporting needs the runs' checkpoints (``model.zip``), so it runs on the machine that trained them;
-  a run without one is reported and left out.
+  a run without one is reported and left out. ``benchmarks/study/run.sh`` runs this with
+  ``--commit`` (commit ``baselines/reference/`` alone, when anything changed) as runs land.
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 from pathlib import Path
 
 from midbench.baselines.agents import directory_name
@@ -102,14 +104,26 @@ def main() -> None:
     parser.add_argument("--runs", type=Path, default=Path("runs/study"), help="the study sweep's --out directory")
     parser.add_argument("--zoo", type=Path, default=HERE / "study.yaml")
     parser.add_argument("--target", type=Path, default=REFERENCE)
+    parser.add_argument("--commit", action="store_true", help="commit what changed under --target")
     args = parser.parse_args()
     expected = load_zoo(args.zoo)
     complete = complete_agents(expected, args.runs)
     merged = merged_results(complete, args.runs)
     written = write_results(merged, args.target)
     print(f"{len(complete)} complete agents; {len(written)} results files written under {args.target}")
-    for note in export_policies(complete, merged, args.runs, expected, args.target / "policies"):
+    notes = export_policies(complete, merged, args.runs, expected, args.target / "policies")
+    for note in notes:
         print(note)
+    exported = [n for n in notes if ": exported to " in n]
+    if args.commit and (written or exported):
+        commit(args.target, len(written), len(exported))
+
+
+def commit(target: Path, written: int, exported: int) -> None:
+    subprocess.run(["git", "add", str(target)], check=True)
+    subprocess.run(["git", "commit", "-q", "-m", f"Reference study: {written} reference results file(s) and {exported} "
+                    "policy(ies) from the finished agents (benchmarks/study/reference.py)", "--", str(target)],
+                   check=True)
 
 
 if __name__ == "__main__":
