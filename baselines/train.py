@@ -14,8 +14,10 @@ and :class:`~.config.RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>
   episodes of the split, or the first ``final_episodes`` of each building), one file a split of
   ``final_split`` (``both``: test and val);
 - ``compute.json``: the wall seconds spent training (test-curve evaluations included and also
-  counted apart) and in the final evaluation, summed over resumes (up to each checkpoint), and the
-  torch threads: what a study's compute budget is measured with.
+  counted apart) and in the final evaluation, summed over resumes (up to each checkpoint), the
+  torch threads (what a study's compute budget is measured with), and the frames at which the
+  training resumed from a checkpoint, if it ever did (``resumed_at_frames``): a run trained in one
+  go is reproduced exactly by training it again; a resumed one restarts its envs at the checkpoint.
 
 A finished run (its results files exist) is never trained again, and a run that another process
 is training (it holds the run directory's ``.lock``) is refused with :class:`RunBusy`, so two
@@ -125,7 +127,9 @@ class Stopwatch:
 
     def __init__(self, path: Path):
         self.path = path
-        self.saved = json.loads(path.read_text())["wall_seconds"] if path.is_file() else {}
+        kept = json.loads(path.read_text()) if path.is_file() else {}
+        self.saved = kept.get("wall_seconds", {})
+        self.resumed_at_frames: list[int] = kept.get("resumed_at_frames", [])
         self.started: dict[str, float] = {}
 
     @contextlib.contextmanager
@@ -140,8 +144,8 @@ class Stopwatch:
         now = time.perf_counter()
         totals = {phase: self.saved.get(phase, 0.0) + (now - self.started[phase] if phase in self.started else 0.0)
                   for phase in sorted(set(self.saved) | set(self.started))}
-        self.path.write_text(json.dumps({"wall_seconds": totals, "torch_threads": torch.get_num_threads()},
-                                        indent=1) + "\n")
+        self.path.write_text(json.dumps({"wall_seconds": totals, "torch_threads": torch.get_num_threads(),
+                                         "resumed_at_frames": self.resumed_at_frames}, indent=1) + "\n")
 
 
 def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = 8) -> ChunkRunner:
@@ -268,6 +272,8 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
     checkpoint = run_dir / "model.zip"
     model = _load_model(checkpoint, venv, device) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()
+    if resumed and model.num_timesteps < config.frames:
+        stopwatch.resumed_at_frames.append(int(model.num_timesteps))
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
     agent = ZooAgent(model, spec, encoder)
     # its envs serve every test-curve point

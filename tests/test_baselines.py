@@ -181,6 +181,20 @@ SMALL_CNN = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "sma
 
 
 @pytest.mark.slow
+def test_a_run_is_fixed_by_its_seed(tmp_path):
+    """Two runs of one configuration train the same policy and score the same episodes (so a run
+    whose checkpoint is lost can be trained again)."""
+    first, second = (train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav", frames=512), tmp_path / name,
+                               progress=False) for name in ("first", "second"))
+    assert load(first, allow_partial=True).episodes == load(second, allow_partial=True).episodes
+    weights = [PPO.load(path.parent / "model.zip", device="cpu").policy.state_dict() for path in (first, second)]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][name], weights[1][name]) for name in weights[0])
+    assert (first.parent / "curves.csv").read_text() == (second.parent / "curves.csv").read_text()
+    assert json.loads((first.parent / "compute.json").read_text())["resumed_at_frames"] == []
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("agent, directory, results_agent", [
     ("pixels", "pixels", "pixels"),
     (f"encoder:{SMALL_CNN}", "encoder-small_cnn", "encoder:small_cnn"),  # an encoder file's run (issue 15)
@@ -204,6 +218,7 @@ def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, agent, directory, re
     result = CliRunner().invoke(main, command[3:])
     assert result.exit_code == 0, result.output
     assert PPO.load(run_dir / "model.zip", device="cpu").num_timesteps >= 1024
+    assert json.loads((run_dir / "compute.json").read_text())["resumed_at_frames"] == [frames_at_kill]
     assert load(run_dir / "results_val.json", allow_partial=True).agent == results_agent
     frames = [int(line.split(",")[0]) for line in (run_dir / "curves.csv").read_text().splitlines()[1:]
               if ",test," in line]
