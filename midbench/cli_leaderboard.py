@@ -19,11 +19,11 @@ def reference_results() -> Path:
     return Path(str(resources.files("midbench.baselines"))) / "reference"
 
 
-def _store(db: str):
+def _store(db: str, reference: Path | None = None):
     from midbench.leaderboard.store import Store
 
     try:
-        return Store(db, reference_results())
+        return Store(db, reference or reference_results())
     except Exception as error:  # an unreachable URL, a newer schema, an unreadable file
         raise click.ClickException(f"cannot open the leaderboard store {db}: {error}") from None
 
@@ -43,13 +43,16 @@ def leaderboard():
 @click.option("--verified-cap", type=click.IntRange(0),
               help="Set the store's cap of verified evaluations (agents sent with `midbench submit --agent`) per "
                    "user per UTC day (default: keep the store's, 2 in a new store); kept in the store.")
-def serve(db, host, port, daily_cap, verified_cap):
+@click.option("--reference", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="The reference results the boards start from and are calibrated by (default: the shipped "
+                   "baselines/reference/); files not in the store yet are added as reference entries.")
+def serve(db, host, port, daily_cap, verified_cap, reference):
     """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
     from midbench.leaderboard.server import create_app
 
-    store = _store(db)
+    store = _store(db, reference)
     for name, cap in (("daily_cap", daily_cap), ("verified_daily_cap", verified_cap)):
         if cap is not None:
             store.set_cap(name, cap)

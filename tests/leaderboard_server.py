@@ -19,12 +19,13 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, db: str | Path, daily_cap: int = 5, verified_cap: int = 2):
+    def __init__(self, db: str | Path, daily_cap: int = 5, verified_cap: int = 2, reference: Path | None = None):
         self.db, self.port = db, free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
             [sys.executable, "-m", "midbench.cli", "leaderboard", "serve", "--db", str(db), "--port", str(self.port),
-             "--daily-cap", str(daily_cap), "--verified-cap", str(verified_cap)],
+             "--daily-cap", str(daily_cap), "--verified-cap", str(verified_cap),
+             *(["--reference", str(reference)] if reference else [])],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         deadline = time.time() + 60
         while time.time() < deadline:

@@ -226,6 +226,14 @@ def _children(pid: int) -> list[int]:
     return [int(c) for c in path.read_text().split()] if path.exists() else []
 
 
+def _with_ctrl_c() -> None:
+    """A child's SIGINT as in a terminal: a test run as a background job (``pytest &``) inherits
+    SIGINT ignored, and a Python started so never raises KeyboardInterrupt."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _alive(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
@@ -242,7 +250,8 @@ def test_workers_end_with_the_evaluation(how, tmp_path):
 
     command = [shutil.which("midbench"), "evaluate", str(EXAMPLES / "scripted_agent.py"), "--task", "MidExplore",
                "--split", "val", "--workers", "2", "--out", str(tmp_path / "r.json")]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                               preexec_fn=_with_ctrl_c)
     try:
         deadline = time.time() + 120
         while time.time() < deadline and len(_children(process.pid)) < 2:
@@ -284,7 +293,8 @@ def test_ctrl_c_inside_agent_code_still_interrupts(tmp_path):
         """)
     command = [shutil.which("midbench"), "evaluate", str(path), "--task", "MidNav", "--split", "val",
                "--workers", "1", "--out", str(tmp_path / "r.json")]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               preexec_fn=_with_ctrl_c)
     try:
         deadline = time.time() + 120
         while time.time() < deadline and not path.with_suffix(".started").exists():

@@ -20,6 +20,7 @@ from click.testing import CliRunner
 
 from midbench.cli import main
 from midbench.cli_leaderboard import reference_results
+from midbench.envs.tasks import TASKS
 from midbench.leaderboard.export import export_site
 from midbench.leaderboard.store import Store, SubmissionError, database_url
 from midbench.results import checksum, expected_episodes, parse, save
@@ -237,7 +238,7 @@ def test_a_server_killed_mid_submission_leaves_the_store_intact(board_db, store_
     reopened = Store(board_db)
     ids = reopened.submission_ids()
     assert set(acknowledged) <= set(ids)  # nothing acknowledged was lost
-    explore = [i for i in ids if reopened.submission(i)["task"] == "MidExplore"]
+    explore = [i for i in ids if [reopened.submission(i)[key] for key in ("task", "split")] == ["MidExplore", "val"]]
     assert len(reopened.board("MidExplore", "val")["entries"]) == len(explore)  # the board matches the entries
     for document in documents:
         parse(document)  # every stored entry is whole
@@ -312,17 +313,17 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
 
 
 def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(tmp_path):
-    db = tmp_path / "blind-only.sqlite"
-    store = Store(str(db), _reference_dir(tmp_path / "blind-only", agents=(("blind", -7.5),), tasks=("MidPlan",)))
-    token = store.add_user("alice")
-    server = Server(db)
+    db, reference = tmp_path / "blind-only.sqlite", _reference_dir(tmp_path / "blind-only", agents=(("blind", -7.5),),
+                                                                    tasks=("MidPlan",))
+    token = Store(str(db), reference).add_user("alice")
+    server = Server(db, reference=reference)  # not the shipped reference, which has every task's scratch
     try:
         assert server.submit(_body("MidPlan", "feature:normal", mean=-5), token).status_code == 201
         board = httpx.get(server.url + "/api/boards/MidPlan/val").json()
         assert all(e["rr_blind"] is not None and e["q_value"] is None for e in board["entries"])
         assert any("No reference scratch entry yet" in n for n in board["notes"])
         page = httpx.get(server.url + "/boards/MidPlan-val.html").text
-        assert "No reference scratch entry yet" in page and "3 entries" in page and 'id="chart"' in page
+        assert "No reference scratch entry yet" in page and "2 entries" in page and 'id="chart"' in page
         assert server.submit(_body("MidExplore", "scratch", mean=5), token).status_code == 201
         explore = httpx.get(server.url + "/api/boards/MidExplore/val").json()
         assert all(e["coverage_m2"] is not None and e["rr_blind"] is None for e in explore["entries"])
@@ -404,6 +405,18 @@ def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
     tasks = {json.loads(p.read_text())["task"] for p in reference}
     assert {b["task"] for b in store.boards()} == tasks
     assert all(e["user"] == "midbench-baselines" for b in store.boards() for e in b["entries"])
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_every_tasks_reference_test_board_is_calibrated_and_tested_against_scratch(task, tmp_path):
+    boards = {(b["task"], b["split"]): b for b in Store(str(tmp_path / "fresh.sqlite"), reference_results()).boards()}
+    assert (task, "test") in boards, f"baselines/reference has no {task} test results"
+    entries = {e["agent"]: e for e in boards[task, "test"]["entries"]}
+    assert {"scratch", "blind"} <= set(entries)
+    metric = TASKS[task].metrics[0]
+    for agent, entry in entries.items():
+        assert entry[metric] is not None and entry["rr_blind"] is not None, agent
+        assert (entry["p_value"] is None) == (agent == "scratch"), agent
 
 
 def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):

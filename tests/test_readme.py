@@ -1,7 +1,9 @@
 """The README's snippets, extracted from the README itself so it cannot drift: every Python block
-runs, and every `midbench ...` command of a shell block parses against the real command line
-(command names, options, choices and types), without running it."""
+runs, every `midbench ...` command of a shell block parses against the real command line
+(command names, options, choices and types), without running it, and the commands on the shipped
+reference results run, on every task."""
 
+import glob
 import re
 import shlex
 import textwrap
@@ -10,10 +12,14 @@ from pathlib import Path
 
 import click
 import pytest
+from click.testing import CliRunner
 
 from midbench.cli import main
+from midbench.envs.tasks import TASKS
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+REFERENCE = "baselines/reference/MidNav_"  # the README's commands on the shipped results name MidNav
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=\S*$")
 
 
@@ -47,6 +53,21 @@ def midbench_commands() -> list[tuple[int, list[str]]]:
     return commands
 
 
+def reference_commands() -> list[tuple[int, list[str]]]:
+    """The README's commands on the shipped reference results."""
+    return [(line, words) for line, words in midbench_commands() if any(w.startswith(REFERENCE) for w in words)]
+
+
+def _on_task(arguments: list[str], task: str) -> list[str]:
+    """``arguments`` for ``task``, with the shipped files' patterns expanded as the shell would."""
+    words = []
+    for word in (w.replace("MidNav", task) for w in arguments):
+        matches = sorted(glob.glob(str(ROOT / word))) if word.startswith("baselines/reference/") else [word]
+        assert matches, f"{word} matches no shipped reference results file"
+        words += matches
+    return words
+
+
 def _unparsed(context: click.Context) -> list[str]:
     with warnings.catch_warnings():  # click 8.2 deprecates protected_args, where groups still keep the subcommand
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -75,6 +96,21 @@ def test_every_readme_command_parses(line, arguments):
         parse(arguments)
     except click.ClickException as error:
         pytest.fail(f"README line {line}: midbench {' '.join(arguments)}: {error.format_message()}")
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_the_readmes_commands_on_the_reference_results_run_on_every_task(task, tmp_path, monkeypatch):
+    assert len(reference_commands()) >= 2
+    monkeypatch.chdir(tmp_path)  # where rr.png lands
+    for line, arguments in reference_commands():
+        words = _on_task(arguments, task)
+        result = CliRunner().invoke(main, words)
+        assert result.exit_code == 0, f"README line {line} on {task}: {result.output}"
+        if words[0] == "compare":
+            rows = {row.split()[0]: row for row in result.output.splitlines() if row.strip()}
+            assert "control" in rows["scratch"].split() and "blind" in rows, result.output
+        else:
+            assert (tmp_path / words[words.index("--out") + 1]).stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("line, text", code_blocks("python"), ids=lambda v: str(v) if isinstance(v, int) else None)
