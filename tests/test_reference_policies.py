@@ -2,12 +2,12 @@
 are the agents whose results ship beside them: ``examples/zoo_agent.py`` on a shipped policy plays
 the first episodes of the main test building exactly as the shipped results file says it did."""
 
+import json
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
-from midbench.baselines.agents import directory_name
 from midbench.cli import main
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
@@ -42,7 +42,7 @@ def test_scratch_and_blind_policies_ship_for_every_task():
 @pytest.mark.parametrize("task, agent_dir", replayed_policies())
 def test_a_shipped_policy_replays_its_shipped_results(task, agent_dir, tmp_path, monkeypatch):
     runs = REFERENCE / "policies"
-    agent = next(a for a in load_agents(task) if directory_name(a) == agent_dir)
+    agent = json.loads((runs / task / agent_dir / "seed0" / "config.json").read_text())["agent"]
     monkeypatch.setenv("MIDBENCH_RUNS", str(runs))
     monkeypatch.setenv("MIDBENCH_TASK", task)
     monkeypatch.setenv("MIDBENCH_AGENT", agent)
@@ -56,7 +56,3 @@ def test_a_shipped_policy_replays_its_shipped_results(task, agent_dir, tmp_path,
     assert len(replayed) == EPISODES
     assert [shipped[e["seed"], e["episode_id"]] for e in replayed] == replayed
 
-
-def load_agents(task: str) -> list[str]:
-    """The zoo names of the agents whose test results ship for ``task``."""
-    return [load(path).agent for path in REFERENCE.glob(f"{task}_*_test.json")]

@@ -407,42 +407,44 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 # --- the paper side by side, compute --------------------------------------------------------------
 def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
-    def verdict(value, yes: bool, finished: tuple[int, int] = (1, 1)) -> str:
+    def verdict(value, yes: bool, finished: tuple[int, int] | None) -> str:
+        """``finished``: (done, expected) runs behind a count; None where the finding waits for all."""
         if value is None:
             return "not yet"
         said = "reproduced" if yes else "not reproduced"
-        done, expected = finished
-        return said if done == expected else f"{said} so far ({done} of {expected} runs)"
+        if finished is None or finished[0] == finished[1]:
+            return said
+        return f"{said} so far ({finished[0]} of {finished[1]} runs)"
 
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
         rows.append((f"{task}: agents better than scratch (test, Q = 0.2)", paper,
                      f"{got['significant']} of {got['compared']}" if got else None,
-                     bool(got) and got["significant"] > 0, got["finished"] if got else (1, 1)))
+                     bool(got) and got["significant"] > 0, got["finished"] if got else None))
     for task in (NAV, EXPLORE):
         got = h1.get(task)
         rows.append((f"{task}: agents faster than scratch (H1)", "several",
                      f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0,
-                     got["finished"] if got else (1, 1)))
+                     got["finished"] if got else None))
     for task, paper in PAPER["best"].items():
         got = (h2.get(task) or {}).get("best")
-        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}", (1, 1)))
+        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}", None))
     got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
            f"{', '.join(h3['universal']) or 'none'}") if h3 else None
     rows.append(("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
-                 bool(h3) and h3["reversed"] > 0 and not h3["universal"], (1, 1)))
+                 bool(h3) and h3["reversed"] > 0 and not h3["universal"], None))
     for task, found in coverage.items():
         if found["k4"] is None:
             continue
         p = found["k4_below_best_p"]
         rows.append((f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
                      f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} (p best > k4: {p:.3f})",
-                     p > ALPHA, (1, 1)))
+                     p > ALPHA, None))
     for task, paper in PAPER["rho"].items():
         got = rho.get(task)
         rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
-                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7, (1, 1)))
+                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7, None))
     lines = ["## The paper side by side", "",
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
              "measured. \"Reproduced\" is read literally: at least one agent for \"several\", rho of 0.7 or more for "
