@@ -26,7 +26,9 @@ Runs go in the order agent, task, seed (an agent's extra seeds right after its o
 sweep stopped early leaves whole agents, and the zoo's first agents (its baselines) are done on
 every task before the next agent starts. Finished runs (their results files exist) are skipped, a
 run that was stopped resumes from its checkpoint, and a run that another process is training is
-left to it, so a sweep can be started again (or twice at once) until it is done.
+left to it, so a sweep can be started again (or twice at once) until it is done. A file named
+``DRAIN`` in the sweep's ``--out`` drains it: no run starts after the file appears, and those in
+flight finish (stop a sweep that way before its machine goes, and no run's work is lost with it).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from tqdm import tqdm
 from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
 
+DRAIN = "DRAIN"  # in a sweep's out directory: start no more runs
 ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
 TASK_KEYS = {"ppo", "extra_seeds"}
 
@@ -129,8 +132,14 @@ def _train_quietly(config: RunConfig, out: str) -> str | None:
     return _train_unless_busy(config, out, progress=False)
 
 
+def draining(out: str | Path) -> bool:
+    return (Path(out) / DRAIN).is_file()
+
+
 def _train_unless_busy(config: RunConfig, out, progress: bool = True) -> str | None:
-    """The run's results file, or None when another process is training it."""
+    """The run's results file, or None when another process is training it or the sweep drains."""
+    if draining(out):
+        return None
     try:
         return str(train_run(config, out, progress=progress))
     except RunBusy as busy:

@@ -72,8 +72,9 @@ def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split
 @click.option("--address", help="Ray cluster address (default: start a local Ray instance).")
 @click.option("--dry-run", is_flag=True, help="List the runs and whether they are finished; train nothing.")
 def sweep(zoo, out, backend, workers, address, dry_run):
-    """Run every task x agent x seed of a zoo file; finished runs are skipped."""
-    from midbench.baselines.sweep import is_finished, load_zoo, run_local, run_ray
+    """Run every task x agent x seed of a zoo file; finished runs are skipped. Create OUT/DRAIN to
+    stop it cleanly: no run starts after that, and those in flight finish."""
+    from midbench.baselines.sweep import DRAIN, draining, is_finished, load_zoo, run_local, run_ray
 
     try:
         runs = load_zoo(zoo)
@@ -86,6 +87,10 @@ def sweep(zoo, out, backend, workers, address, dry_run):
     except ValueError as error:
         raise click.ClickException(str(error)) from None
     click.echo(f"{len(runs)} runs in {zoo.name}; {len(done)} trained now, results under {out}")
+    if draining(out):
+        left = sum(not is_finished(r, out) for r in runs)
+        click.echo(f"drained ({out / DRAIN} exists): {left} runs not finished; delete that file and run this again "
+                   "to go on")
 
 
 @click.command("bench-train")

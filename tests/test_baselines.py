@@ -267,6 +267,39 @@ def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
     assert result.output.count("finished") == 4
 
 
+def test_a_drained_sweep_starts_no_run(tmp_path):
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [random_actions]"))
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "DRAIN").touch()
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs")])
+    assert result.exit_code == 0, result.output
+    assert "0 trained now" in result.output and "drained" in result.output and "2 runs not finished" in result.output
+    assert not (tmp_path / "runs" / "MidPlan").exists()
+    (tmp_path / "runs" / "DRAIN").unlink()
+    assert len(run_local(load_zoo(zoo), tmp_path / "runs")) == 2
+
+
+@pytest.mark.slow
+def test_draining_a_sweep_lets_the_runs_in_flight_finish_and_starts_no_other(tmp_path):
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [pixels]").replace(
+        "seeds: [0, 1]", "seeds: [0, 1, 2]"))
+    out = tmp_path / "runs"
+    sweep = subprocess.Popen([sys.executable, "-m", "midbench.cli", "sweep", str(zoo), "--out", str(out),
+                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    run_dirs = [out / "MidPlan" / "pixels" / f"seed{seed}" for seed in (0, 1, 2)]
+    deadline = time.time() + 120
+    while not all((d / "config.json").exists() for d in run_dirs[:2]) and time.time() < deadline:
+        time.sleep(0.1)
+    (out / "DRAIN").touch()  # seeds 0 and 1 in flight, one on each worker
+    output, _ = sweep.communicate(timeout=300)
+    assert sweep.returncode == 0
+    assert all((d / "results_val.json").exists() for d in run_dirs[:2])
+    assert not run_dirs[2].exists()
+    assert "2 trained now" in output and "1 runs not finished" in output
+
+
 def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
     zoo = tmp_path / "study.yaml"
     zoo.write_text(ZOO.replace("tasks: [MidPlan]", "tasks:\n  MidNav:\n  MidPlan:\n    ppo: {n_epochs: 4}\n"

@@ -158,6 +158,10 @@ def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path
     assert reference.load(stand_in).episodes == merged["MidNav", "scratch", "val"].episodes
     assert reference.top_features(merged, "MidExplore", expected) == [
         "feature:depth_euclidean", "feature:reshading", "feature:room_layout"]
-    notes = reference.export_policies(complete, merged, runs, expected, tmp_path / "policies")
-    # every seed of scratch and blind, seed 0 of the top three; made-up runs have no policy to export
-    assert len(notes) == 2 * (3 + 3 + 3) and all("has no model.zip" in n for n in notes)
+    shipped = reference.policy_runs(complete, merged, expected)
+    # every seed of scratch and blind, seed 0 of the top three
+    assert [(c.agent, c.seed) for c in shipped if c.task == "MidExplore"] == [
+        ("scratch", 0), ("scratch", 1), ("scratch", 2), ("blind", 0), ("blind", 1), ("blind", 2),
+        ("feature:depth_euclidean", 0), ("feature:reshading", 0), ("feature:room_layout", 0)]
+    notes = reference.export_policies(shipped, runs, tmp_path / "policies")
+    assert len(notes) == 2 * (3 + 3 + 3) and all("has no model.zip" in n for n in notes)  # made-up runs

@@ -94,3 +94,71 @@ def test_spent_compute_counts_the_test_curves_once(tmp_path):
         "training": 100.0, "test_curve_evaluation": 20.0, "final_evaluation": 30.0}}))  # the curves inside training
     (run_dir / "results_val.json").write_text(json.dumps({"episodes": []}))
     assert budget.spent_seconds([tmp_path]) == 130.0
+
+
+@pytest.mark.slow
+def test_a_lost_checkpoint_is_trained_again_and_a_resumed_run_is_replaced(tmp_path):
+    """On a fresh machine the kept runs have no checkpoints: reference.py --retrain trains a shipped
+    policy's run again. Scoring the kept run's episodes, it gives its checkpoint only; scoring other
+    ones (the kept run had resumed), it replaces the kept run. The budget counts both runs."""
+    reference, budget = _script("reference"), _script("budget")
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(json.dumps({
+        "frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0],
+        "run": {"eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128, "final_split": "val",
+                "final_episodes": 1},
+        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}}))
+    expected = load_zoo(zoo)
+    runs, scratch = tmp_path / "runs", tmp_path / "retrained"
+    reference.run_local(expected, runs)
+    kept = runs / "MidPlan" / "scratch" / "seed0"
+    (kept / "model.zip").unlink()  # what a fresh machine restores
+    shipped = reference.policy_runs({("MidPlan", "scratch"): expected}, {}, expected)
+    assert shipped == expected
+    assert "has no model.zip" in reference.export_policies(shipped, runs, tmp_path / "none")[0]
+
+    notes = reference.retrain_lost(shipped, runs, scratch, workers=1)
+    assert notes == ["MidPlan scratch seed 0: trained again: the same episodes, its checkpoint taken"]
+    record = json.loads((kept / "retrained.json").read_text())
+    fresh = scratch / "MidPlan" / "scratch" / "seed0"
+    assert record == {"identical": True,
+                      "extra_wall_seconds": json.loads((fresh / "compute.json").read_text())["wall_seconds"]}
+    assert (kept / "model.zip").read_bytes() == (fresh / "model.zip").read_bytes()
+    assert reference.retrain_lost(shipped, runs, scratch, workers=1) == []  # it has a checkpoint now
+    first = budget.run_seconds(json.loads((kept / "compute.json").read_text())["wall_seconds"])
+    assert budget.spent_seconds([runs]) == pytest.approx(first + budget.spent_seconds([scratch]))
+
+    resumed = reference.load(kept / "results_val.json", allow_partial=True)  # as if it had resumed
+    resumed.episodes[0]["return"] += 1.0
+    reference.save(resumed, kept / "results_val.json")
+    (kept / "compute.json").write_text('{"wall_seconds": {"training": 1000.0, "final_evaluation": 5.0}}')
+    (kept / "model.zip").unlink()
+    notes = reference.retrain_lost(shipped, runs, scratch, workers=1)
+    assert notes == ["MidPlan scratch seed 0: trained again: other episodes (the kept run had resumed), "
+                     "the new run replaces it"]
+    for name in ("results_val.json", "curves.csv", "compute.json", "config.json", "model.zip"):
+        assert (kept / name).read_bytes() == (fresh / name).read_bytes()
+    assert json.loads((kept / "retrained.json").read_text()) == {
+        "identical": False, "extra_wall_seconds": {"training": 1000.0, "final_evaluation": 5.0}}
+    assert budget.spent_seconds([runs]) == pytest.approx(1005.0 + budget.spent_seconds([scratch]))
+    assert reference.export_policies(shipped, runs, tmp_path / "policies")[0].endswith(
+        str(tmp_path / "policies" / "MidPlan" / "scratch" / "seed0"))
+
+
+def test_the_sweeps_clock_sets_wall_clock_times_cores_against_the_kept_runs(tmp_path, monkeypatch):
+    budget = _script("budget")
+    sweeps, kept = tmp_path / "sweeps.csv", tmp_path / "kept"
+    assert "No sweep clock yet" in budget.clock_summary(budget.read_sweeps(sweeps))
+    _run(kept, "scratch", 0)  # 1 s of training
+    first = budget.clock("2026-01-01T10:00:00Z", 2, kept, sweeps)
+    assert first["kept_seconds_at_start"] == first["kept_seconds_until"] == "1.0"
+    _run(kept, "scratch", 1)
+    budget.clock("2026-01-01T10:00:00Z", 2, kept, sweeps)  # the same start, later: its row moves on
+    rows = budget.read_sweeps(sweeps)
+    assert len(rows) == 1 and rows[0]["kept_seconds_until"] == "2.0" and rows[0]["until"] >= rows[0]["started"]
+    rows = [{**rows[0], "started": "2026-12-18T10:00:00Z", "until": "2026-12-18T10:30:00Z"},  # two starts:
+            {"started": "2026-12-18T11:00:00Z", "until": "2026-12-18T11:15:00Z", "workers": "2",
+             "kept_seconds_at_start": "2.0", "kept_seconds_until": "1802.0"}]  # 1.5 core-hours paid
+    summary = budget.clock_summary(rows)
+    assert "2 start(s)" in summary and "1.5 core-hours of wall clock x workers" in summary
+    assert "hold 0.5 (33%)" in summary

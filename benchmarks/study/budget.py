@@ -1,6 +1,7 @@
 """What the study costs: core-hours projected from measured runs, and what is already spent.
 
     python3 benchmarks/study/budget.py [ZOO] [--measured DIR ...] [--spent DIR ...] [--done RUNS]
+    python3 benchmarks/study/budget.py --clock STARTED --workers N     # run.sh: the sweep's clock
 
 For each task of the zoo file (default ``study.yaml``), the cost of one run is built from the
 study's own finished runs of that task (``--done``, default the committed copies under ``runs/``)
@@ -15,15 +16,24 @@ second search round, their committed copies here), each figure a median over the
 ``random_actions`` trains nothing and has no curve. Every figure is wall seconds of one torch
 thread with a second process beside it (as the study runs), so the sum is core-seconds. ``--spent``
 adds up ``compute.json`` under the given directories (the search and pilot: what the budget has
-already paid); what the study's own runs under ``--done`` have spent so far is counted apart.
+already paid); what the study's own runs under ``--done`` have spent so far is counted apart, with
+the runs trained again for a lost checkpoint (``retrained.json``, reference.py).
+
+A run's seconds leave out the work that never became a kept run: the part of a run in flight since
+its last checkpoint when a sweep was stopped, a whole run in flight on a machine that went away, a
+core left idle. So ``run.sh`` also keeps the sweep's own clock in ``runs/sweeps.csv`` (one row per
+start of ``run.sh``: when it started and was last seen running, its workers, and the kept runs'
+spent seconds then), and the table sets wall clock x cores against what the kept runs hold.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import statistics
 from collections import defaultdict
+from datetime import datetime, timezone
 from pathlib import Path
 
 from midbench.baselines.sweep import load_zoo
@@ -33,6 +43,9 @@ HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
 SPENT = [HERE / "search", HERE / "search_MidPlan_2", HERE / "pilot_MidPlan_paper", HERE / "pilot_MidNav",
          HERE / "pilot_MidExplore", HERE / "pilot_MidPlan"]
+SWEEPS = HERE / "runs" / "sweeps.csv"
+SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
+TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
 BUDGET_CORE_HOURS = 40.0  # issue 12
 TOP_THREE_EXTRA_RUNS = 6  # a task's top three features' seeds 3 and 4, added to the zoo after round one
 
@@ -87,7 +100,53 @@ def run_seconds(seconds: dict) -> float:
 
 
 def spent_seconds(directories) -> float:
-    return sum(run_seconds(seconds) for _, seconds, _ in _runs(directories))
+    """Every run's ``compute.json``, and the runs trained again for a lost checkpoint (``retrained.json``:
+    the seconds of the run whose files were not kept)."""
+    retrained = sum(run_seconds(json.loads(path.read_text())["extra_wall_seconds"])
+                    for directory in directories for path in Path(directory).rglob("retrained.json"))
+    return sum(run_seconds(seconds) for _, seconds, _ in _runs(directories)) + retrained
+
+
+def clock(started: str, workers: int, kept: Path, sweeps: Path = SWEEPS) -> dict:
+    """Record in ``sweeps`` that the sweep started at ``started`` (ISO time, UTC) runs now with
+    ``workers``, and what the kept runs under ``kept`` hold; its row."""
+    rows = read_sweeps(sweeps)
+    now, spent = datetime.now(timezone.utc).strftime(TIME), f"{spent_seconds([kept]):.1f}"
+    row = next((r for r in rows if r["started"] == started), None)
+    if row is None:
+        row = {"started": started, "workers": str(workers), "kept_seconds_at_start": spent}
+        rows.append(row)
+    row.update(until=now, kept_seconds_until=spent)
+    sweeps.parent.mkdir(parents=True, exist_ok=True)
+    with sweeps.open("w", newline="") as f:
+        writer = csv.DictWriter(f, SWEEP_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    return row
+
+
+def read_sweeps(sweeps: Path = SWEEPS) -> list[dict]:
+    if not sweeps.is_file():
+        return []
+    with sweeps.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _seconds_between(start: str, end: str) -> float:
+    return (datetime.strptime(end, TIME) - datetime.strptime(start, TIME)).total_seconds()
+
+
+def clock_summary(rows: list[dict]) -> str:
+    """Wall clock x cores of the sweeps in ``rows`` against the seconds their kept runs gained."""
+    if not rows:
+        return "No sweep clock yet (runs/sweeps.csv: run.sh keeps it)."
+    paid = sum(_seconds_between(r["started"], r["until"]) * int(r["workers"]) for r in rows)
+    kept = float(rows[-1]["kept_seconds_until"]) - float(rows[0]["kept_seconds_at_start"])
+    return (f"The sweep's clock (runs/sweeps.csv, {len(rows)} start(s) of run.sh since {rows[0]['started']}): "
+            f"{paid / 3600:.1f} core-hours of wall clock x workers, of which the runs that landed hold "
+            f"{kept / 3600:.1f}{f' ({kept / paid:.0%})' if paid else ''}; the rest is work lost to stops and idle "
+            "cores. "
+            "(A run that lands in a later start counts there.)")
 
 
 def task_costs(measured, done: Path) -> dict[str, dict]:
@@ -134,6 +193,7 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
               f"spent together: {study + already:.1f} core-hours against the budget of {BUDGET_CORE_HOURS:g} "
               f"({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
     lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
+    lines += ["", clock_summary(read_sweeps())]
     return "\n".join(lines) + "\n"
 
 
@@ -144,7 +204,12 @@ def main() -> None:
     parser.add_argument("--spent", type=Path, nargs="+", default=SPENT)
     parser.add_argument("--done", type=Path, default=HERE / "runs",
                         help="the study's finished runs (its --out directory, or the committed copies)")
+    parser.add_argument("--clock", metavar="STARTED", help="record the sweep started at STARTED as running now")
+    parser.add_argument("--workers", type=int, default=2, help="with --clock: the sweep's workers")
     args = parser.parse_args()
+    if args.clock:
+        clock(args.clock, args.workers, args.done)
+        return
     print(table(args.zoo, args.measured, args.spent, args.done), end="")
 
 

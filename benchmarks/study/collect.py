@@ -4,7 +4,7 @@
     python3 benchmarks/study/collect.py runs/study --restore     # benchmarks/study/runs/ -> runs/study
 
 A run is finished when every results file of its ``final_split`` exists. Collecting copies its small
-outputs (config, curves, results, compute; never the checkpoint) to
+outputs (config, curves, results, compute, retrained; never the checkpoint) to
 ``benchmarks/study/runs/<task>/<agent>/seed<seed>/``; ``--commit`` then commits that folder alone (so
 work in progress elsewhere in the tree is left out). Restoring copies them back, so a resumed
 ``midbench sweep benchmarks/study/study.yaml --out runs/study`` skips them and trains only the rest.
@@ -22,7 +22,7 @@ from midbench.baselines.config import FINAL_SPLITS
 
 HERE = Path(__file__).parent
 KEPT = HERE / "runs"
-SMALL = ("config.json", "curves.csv", "compute.json")
+SMALL = ("config.json", "curves.csv", "compute.json", "retrained.json")  # retrained.json: reference.py
 
 
 def finished_runs(runs: Path) -> list[Path]:

@@ -16,20 +16,29 @@ start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
       MIDBENCH_RUNS=baselines/reference/policies MIDBENCH_TASK=MidNav MIDBENCH_AGENT=scratch \\
           midbench evaluate examples/zoo_agent.py --task MidNav --split val
 
-  Exporting needs the runs' checkpoints (``model.zip``), so it runs on the machine that trained them;
-  a run without one is reported and left out. ``benchmarks/study/run.sh`` runs this with
-  ``--commit`` (commit ``baselines/reference/`` alone, when anything changed) as runs land.
+  Exporting needs the runs' checkpoints (``model.zip``), which stay on the machine that trained them;
+  a run without one is reported and left out. ``--retrain`` trains such runs again first (under
+  ``--retrain-out``, on ``--workers`` cores) and takes the new checkpoint: where the new run scores
+  exactly the kept run's episodes (a run trained in one go is fixed by its seed) only the checkpoint
+  is taken; where it does not (the kept run had resumed from a checkpoint), the new run replaces the
+  kept one, so that the shipped policy plays the shipped results. Either way the run's
+  ``retrained.json`` says which, and holds the seconds ``compute.json`` no longer counts (budget.py
+  adds them). ``benchmarks/study/run.sh`` runs this with ``--commit`` (commit
+  ``baselines/reference/`` alone, when anything changed) as runs land, and with ``--retrain`` at the
+  end.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import subprocess
 from pathlib import Path
 
 from midbench.baselines.agents import directory_name
 from midbench.baselines.config import RunConfig, run_directory
-from midbench.baselines.sweep import is_finished, load_zoo
+from midbench.baselines.sweep import is_finished, load_zoo, run_local
 from midbench.baselines.zoo_agent import export_run
 from midbench.compare import collect, ranked
 from midbench.results import Results, load, save
@@ -79,24 +88,67 @@ def top_features(merged: dict[tuple, Results], task: str, expected: list[RunConf
     return ranked(collect([merged[task, f, "val"] for f in features])[task, "val"])[:TOP]
 
 
-def export_policies(complete: dict, merged: dict, runs: Path, expected: list[RunConfig], target: Path) -> list[str]:
-    notes = []
+def policy_runs(complete: dict, merged: dict, expected: list[RunConfig]) -> list[RunConfig]:
+    """The finished runs whose policies ship: every seed of scratch and blind, seed 0 of the top three."""
+    chosen = []
     for task in dict.fromkeys(c.task for c in expected):
         for agent in [*ALL_SEEDS_AGENTS, *top_features(merged, task, expected)]:
-            if (task, agent) not in complete:
-                continue
-            seeds = [c.seed for c in complete[task, agent]] if agent in ALL_SEEDS_AGENTS else [0]
-            for seed in seeds:
-                source, destination = run_directory(runs, task, agent, seed), run_directory(target, task, agent, seed)
-                if (destination / "model.zip").is_file():
-                    continue
-                if not (source / "model.zip").is_file():
-                    notes.append(f"{task} {agent} seed {seed}: {source} has no model.zip (exported on the machine "
-                                 "that trained it)")
-                    continue
-                export_run(source, destination)
-                notes.append(f"{task} {agent} seed {seed}: exported to {destination}")
+            configs = complete.get((task, agent), [])
+            chosen += configs if agent in ALL_SEEDS_AGENTS else [c for c in configs if c.seed == 0]
+    return chosen
+
+
+def _directory(root: Path, config: RunConfig) -> Path:
+    return run_directory(root, config.task, config.agent, config.seed, config.variant)
+
+
+def export_policies(configs: list[RunConfig], runs: Path, target: Path) -> list[str]:
+    notes = []
+    for config in configs:
+        source, destination = _directory(runs, config), _directory(target, config)
+        name = f"{config.task} {config.agent} seed {config.seed}"
+        if (destination / "model.zip").is_file():
+            continue
+        if not (source / "model.zip").is_file():
+            notes.append(f"{name}: {source} has no model.zip (trained on another machine: --retrain trains it again)")
+            continue
+        export_run(source, destination)
+        notes.append(f"{name}: exported to {destination}")
     return notes
+
+
+def retrain_lost(configs: list[RunConfig], runs: Path, scratch: Path, workers: int) -> list[str]:
+    """Train again, under ``scratch``, each run of ``configs`` that has no checkpoint under ``runs``,
+    and give it the new one (:func:`adopt`)."""
+    lost = [c for c in configs if not (_directory(runs, c) / "model.zip").is_file()]
+    if not lost:
+        return []
+    print(f"training {len(lost)} run(s) again for their checkpoints under {scratch}")
+    run_local(lost, scratch, workers)
+    return [f"{c.task} {c.agent} seed {c.seed}: {adopt(_directory(scratch, c), _directory(runs, c), c.final_splits)}"
+            for c in lost]
+
+
+def _seconds(run_dir: Path) -> dict:
+    return json.loads((run_dir / "compute.json").read_text())["wall_seconds"]
+
+
+def adopt(fresh: Path, kept: Path, splits) -> str:
+    """Give the kept run the retrained run's checkpoint; where the two scored other episodes, the
+    retrained run's files replace the kept run's. Writes ``kept/retrained.json``."""
+    identical = all(load(fresh / f"results_{s}.json", allow_partial=True).episodes
+                    == load(kept / f"results_{s}.json", allow_partial=True).episodes for s in splits)
+    # the compute of the run whose files are not kept: compute.json counts the other one
+    extra = _seconds(fresh) if identical else _seconds(kept)
+    if not identical:
+        for path in fresh.iterdir():
+            if path.is_file() and path.name != "model.zip":
+                shutil.copy2(path, kept / path.name)
+    shutil.copy2(fresh / "model.zip", kept / "model.zip")
+    (kept / "retrained.json").write_text(json.dumps(
+        {"identical": identical, "extra_wall_seconds": extra}, indent=1) + "\n")
+    return ("trained again: the same episodes, its checkpoint taken" if identical else
+            "trained again: other episodes (the kept run had resumed), the new run replaces it")
 
 
 def main() -> None:
@@ -105,13 +157,22 @@ def main() -> None:
     parser.add_argument("--zoo", type=Path, default=HERE / "study.yaml")
     parser.add_argument("--target", type=Path, default=REFERENCE)
     parser.add_argument("--commit", action="store_true", help="commit what changed under --target")
+    parser.add_argument("--retrain", action="store_true",
+                        help="train again the shipped policies' runs whose checkpoints are not under --runs")
+    parser.add_argument("--retrain-out", type=Path, help="where they train (default: RUNS-retrained)")
+    parser.add_argument("--workers", type=int, default=2, help="processes training them (one core each)")
     args = parser.parse_args()
     expected = load_zoo(args.zoo)
     complete = complete_agents(expected, args.runs)
     merged = merged_results(complete, args.runs)
+    notes = []
+    if args.retrain:
+        scratch = args.retrain_out or args.runs.with_name(args.runs.name + "-retrained")
+        notes += retrain_lost(policy_runs(complete, merged, expected), args.runs, scratch, args.workers)
+        merged = merged_results(complete, args.runs)  # a replaced run changes its agent's results
     written = write_results(merged, args.target)
     print(f"{len(complete)} complete agents; {len(written)} results files written under {args.target}")
-    notes = export_policies(complete, merged, args.runs, expected, args.target / "policies")
+    notes += export_policies(policy_runs(complete, merged, expected), args.runs, args.target / "policies")
     for note in notes:
         print(note)
     exported = [n for n in notes if ": exported to " in n]
