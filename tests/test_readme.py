@@ -4,6 +4,7 @@ runs, every `midbench ...` command of a shell block parses against the real comm
 reference results run, on every task."""
 
 import glob
+import json
 import re
 import shlex
 import textwrap
@@ -127,3 +128,21 @@ def test_every_readme_python_block_runs(line, text, tmp_path, monkeypatch):
 def test_the_checker_catches_commands_that_would_fail(arguments):
     with pytest.raises(click.UsageError):
         parse(arguments)
+
+
+def _selected(k: int, affinity: str) -> tuple[str, float]:
+    result = CliRunner().invoke(main, ["select-features", "--k", str(k), "--affinity", affinity, "--json"])
+    assert result.exit_code == 0, result.output
+    chosen = json.loads(result.output)
+    return ", ".join(chosen["features"]), chosen["delta"]
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_the_readmes_max_coverage_sets_are_the_selectors(k):
+    """The sets the README prints for Taskonomy's affinities (its table) and for the shipped bank's
+    matrix (the agents' sets) are what `midbench select-features` picks, with its distances."""
+    text = " ".join(README.read_text().split())
+    names, delta = _selected(k, "taskonomy")
+    assert f"| {k} | {names} ({delta:.3f}) |" in text
+    names, delta = _selected(k, "midbench")
+    assert re.search(rf"k = {k} {re.escape(names)} \((covering distance )?{delta:.3f}\b", text)
