@@ -85,8 +85,18 @@ def test_frames_to_reach_is_the_first_point_at_the_level():
     assert findings.frames_to_reach(frames, returns, -5.0) == 0
     assert findings.frames_to_reach(frames, returns, 2.0) == math.inf
     # 90 % of the way from the untrained level to the best point, also for negative returns
-    level, start, best = findings.h1_level([(frames, np.array([-10.0, -6.0, -4.0, -5.0]))])
-    assert (start, best) == (-10.0, -4.0) and level == pytest.approx(-4.6)
+    level = findings.h1_level([(frames, np.array([-10.0, -6.0, -4.0, -5.0]))])
+    assert (level.start, level.best) == (-10.0, -4.0) and level.level == pytest.approx(-4.6)
+
+
+def test_a_flat_scratch_curve_gives_no_h1_level():
+    """Scratch seeds whose test curve only wanders: its best point is above its start by noise alone."""
+    findings = _findings()
+    frames = np.arange(0, 61441, 6144)
+    wandering = [(frames, 2.8 + 0.3 * np.random.default_rng(seed).standard_normal(len(frames))) for seed in range(5)]
+    rising = [(frames, r - 8 * np.exp(-frames / 20_000)) for frames, r in wandering]
+    assert not findings.h1_level(wandering).informative
+    assert findings.h1_level(rising).informative
 
 
 def test_the_report_lists_what_is_missing(made_up_study):
@@ -97,7 +107,8 @@ def test_the_report_lists_what_is_missing(made_up_study):
 
 def test_h1_finds_the_fast_learners(made_up_study):
     findings, study, text, *_ = made_up_study
-    _, _, _, speeds = findings.sample_efficiency(study, "MidNav")
+    level, speeds = findings.sample_efficiency(study, "MidNav")
+    assert level.informative
     by_agent = {s.agent: s for s in speeds}
     assert all(by_agent[f"feature:{f}"].significant for f in SEMANTIC + GEOMETRIC)
     assert not by_agent["blind"].significant

@@ -11,7 +11,9 @@ first, and a finding whose runs have not landed says so instead of giving a numb
 - **H1, sample efficiency**: frames each agent needs for its test curve (the main test building's
   first episodes, every F/10 frames) to reach 90 % of the way from scratch's untrained level to
   scratch's best (the paper's measure, "90 % of scratch's best", made well defined for negative
-  returns); per seed, against scratch's seeds with the exact seed rank test, BH at Q = 0.2.
+  returns); per seed, against scratch's seeds with the exact seed rank test, BH at Q = 0.2. Where
+  scratch's mean test curve rises no more than twice its standard error across seeds, scratch does
+  not learn that building within the run, and no agent is called faster (there is no level to reach).
 - **H2, generalization**: ``midbench compare --control scratch --calibrate blind --q 0.2`` on the
   complete test split; the gap between the train buildings' return and the test split's.
 - **H3, no universal feature**: rank reversals between MidNav and MidExplore among each task's top
@@ -178,12 +180,29 @@ def frames_to_reach(frames: np.ndarray, returns: np.ndarray, level: float) -> fl
     return float(np.asarray(frames)[reached[0]]) if len(reached) else math.inf
 
 
-def h1_level(scratch_curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float, float]:
-    """(level, start, best): ``H1_FRACTION`` of the way from scratch's mean test curve at its first
-    point (the untrained policy) to that curve's best point."""
+@dataclass
+class Level:
+    """Scratch's test curve for H1: the level agents must reach, from its untrained start to its best."""
+    level: float
+    start: float
+    best: float
+    noise: float  # twice the median standard error of scratch's mean curve across its seeds
+
+    @property
+    def informative(self) -> bool:
+        """Whether scratch's curve rises above its own noise (else it does not learn the test
+        building within the run, and frames to a level between start and best mean nothing)."""
+        return self.best - self.start > self.noise
+
+
+def h1_level(scratch_curves: list[tuple[np.ndarray, np.ndarray]]) -> Level:
+    """``H1_FRACTION`` of the way from scratch's mean test curve at its first point (the untrained
+    policy) to that curve's best point."""
     frames, mean = plots.mean_curve(scratch_curves)
     start, best = float(mean[0]), float(mean.max())
-    return start + H1_FRACTION * (best - start), start, best
+    per_seed = np.array([np.interp(frames, f, r) for f, r in scratch_curves])
+    error = per_seed.std(axis=0, ddof=1) / math.sqrt(len(per_seed)) if len(per_seed) > 1 else np.zeros(len(frames))
+    return Level(start + H1_FRACTION * (best - start), start, best, 2 * float(np.median(error)))
 
 
 @dataclass
@@ -195,22 +214,22 @@ class Speed:
     significant: bool = False
 
 
-def sample_efficiency(study: Study, task: str) -> tuple[float, float, float, list[Speed]] | None:
-    """The level, scratch's start and best, and each trained agent's frames to the level with its
-    test against scratch (BH over the agents); None without scratch's runs."""
+def sample_efficiency(study: Study, task: str) -> tuple[Level, list[Speed]] | None:
+    """Scratch's level, and each trained agent's frames to it with its test against scratch (BH
+    over the agents); None without scratch's runs."""
     scratch = study.runs_of(task, "scratch")
     if not scratch:
         return None
-    level, start, best = h1_level([r.curves["test"] for r in scratch])
+    level = h1_level([r.curves["test"] for r in scratch])
     agents = dict.fromkeys(r.config.agent for r in study.runs if r.config.task == task and "test" in r.curves)
-    needed = {a: [frames_to_reach(*r.curves["test"], level) for r in study.runs_of(task, a)] for a in agents}
+    needed = {a: [frames_to_reach(*r.curves["test"], level.level) for r in study.runs_of(task, a)] for a in agents}
     speeds = [Speed(a, f, seed_rank_test(-np.array(f), -np.array(needed["scratch"])))
               for a, f in needed.items() if a != "scratch"]
     adjusted, rejected = benjamini_hochberg([s.p_value for s in speeds], Q)
     for speed, q_value, significant in zip(speeds, adjusted, rejected, strict=True):
         speed.q_value, speed.significant = float(q_value), bool(significant)
     speeds.append(Speed("scratch", needed["scratch"], math.nan, math.nan))
-    return level, start, best, sorted(speeds, key=lambda s: (np.median(s.frames), s.agent))
+    return level, sorted(speeds, key=lambda s: (np.median(s.frames), s.agent))
 
 
 def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
@@ -226,14 +245,20 @@ def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
         if found is None:
             lines += [f"### {task}", "", "Not yet: no finished scratch run.", ""]
             continue
-        level, start, best, speeds = found
+        level, speeds = found
         faster = [s.agent for s in speeds if s.significant]
         if len(speeds) > 1:
-            facts[task] = {"faster": len(faster), "tested": len(speeds) - 1, "finished": study.finished(task)}
-        picture = _h1_curves(study, task, level, out / "figures" / f"h1_{task}.png")
-        lines += [f"### {task}", "", f"Scratch: {start:.2f} untrained, best {best:.2f}; the level: **{level:.2f}**. "
-                  f"Faster than scratch at Q = {Q:g}: {len(faster)} of {len(speeds) - 1} "
-                  f"({', '.join(faster) or 'none'}).", "", f"![{task} test curves]({picture.relative_to(out)})", "",
+            facts[task] = {"faster": len(faster), "tested": len(speeds) - 1, "finished": study.finished(task),
+                           "informative": level.informative}
+        picture = _h1_curves(study, task, level.level, out / "figures" / f"h1_{task}.png")
+        verdict = (f"Faster than scratch at Q = {Q:g}: {len(faster)} of {len(speeds) - 1} "
+                   f"({', '.join(faster) or 'none'})." if level.informative else
+                   f"**Scratch's test curve does not rise above its noise** (a rise of {level.best - level.start:.2f}, "
+                   f"twice its standard error across seeds being {level.noise:.2f}): it does not learn this "
+                   "building within the run, so the frames to a level between its start and its best say nothing, "
+                   "and no agent is called faster. The table is shown as measured.")
+        lines += [f"### {task}", "", f"Scratch: {level.start:.2f} untrained, best {level.best:.2f}; the level: "
+                  f"**{level.level:.2f}**. {verdict}", "", f"![{task} test curves]({picture.relative_to(out)})", "",
                   "| agent | seeds | median frames | per seed | p | q |", "|---|---:|---:|---|---:|---:|"]
         for s in speeds:
             name = f"**{s.agent}**" if s.significant else s.agent
@@ -407,11 +432,12 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 # --- the paper side by side, compute --------------------------------------------------------------
 def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
-    def verdict(value, yes: bool, finished: tuple[int, int] | None) -> str:
-        """``finished``: (done, expected) runs behind a count; None where the finding waits for all."""
+    def verdict(value, yes: bool | None, finished: tuple[int, int] | None) -> str:
+        """``yes``: None where the data cannot say; ``finished``: (done, expected) runs behind a count,
+        None where the finding waits for all."""
         if value is None:
             return "not yet"
-        said = "reproduced" if yes else "not reproduced"
+        said = "cannot be measured" if yes is None else "reproduced" if yes else "not reproduced"
         if finished is None or finished[0] == finished[1]:
             return said
         return f"{said} so far ({finished[0]} of {finished[1]} runs)"
@@ -424,6 +450,10 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
                      bool(got) and got["significant"] > 0, got["finished"] if got else None))
     for task in (NAV, EXPLORE):
         got = h1.get(task)
+        if got and not got["informative"]:
+            rows.append((f"{task}: agents faster than scratch (H1)", "several", "scratch's test curve is flat",
+                         None, got["finished"]))
+            continue
         rows.append((f"{task}: agents faster than scratch (H1)", "several",
                      f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0,
                      got["finished"] if got else None))
