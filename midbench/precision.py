@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import platform
+import warnings
 
 PRECISIONS = ("auto", "fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
@@ -68,6 +69,14 @@ def resolve_precision(precision: str, device: str) -> str:
     if precision == "auto":
         return "bf16" if device == "cuda" or cpu_has_bf16() else "fp32"
     return precision
+
+
+def warn_if_emulated(precision: str, device: str) -> None:
+    """Warn where a resolved bf16 runs on a CPU without bf16 units (emulated: slow)."""
+    if precision == "bf16" and device == "cpu" and not cpu_has_bf16():
+        warnings.warn("bf16 on this CPU is emulated (it has neither AVX-512 BF16 nor AMX): expect it several "
+                      "times slower than fp32 (midbench bench-train measures both); precision 'auto' picks fp32 "
+                      "here", stacklevel=2)
 
 
 def autocast(precision: str, device_type: str):

@@ -4,6 +4,7 @@ checkpoints, resumes and evaluations that keep a run's precision."""
 
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,16 @@ def test_precision_and_device_choices():
         assert numerics.cpu_has_bf16() == bool(flags & {"avx512_bf16", "amx_bf16"})
     assert numerics.resolve_precision("auto", "cpu") == ("bf16" if numerics.cpu_has_bf16() else "fp32")
     assert numerics.resolve_precision("fp32", "cuda") == "fp32"
+    assert numerics.resolve_precision("bf16", "cpu") == "bf16"  # asked for, bf16 is what runs
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        numerics.warn_if_emulated("fp32", "cpu")
+        numerics.warn_if_emulated("bf16", "cuda")
+        if numerics.cpu_has_bf16():
+            numerics.warn_if_emulated("bf16", "cpu")
+    if not numerics.cpu_has_bf16():  # but the user hears it is emulated
+        with pytest.warns(UserWarning, match="emulated"):
+            numerics.warn_if_emulated("bf16", "cpu")
     with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
         numerics.resolve_precision("fp16", "cpu")
     with pytest.raises(ValueError, match="allowed: auto, cpu, cuda"):

@@ -59,6 +59,7 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
     runs = load_zoo(STUDY / "study.yaml")
     assert len(runs) == 3 * (31 * 3 + 2 * 2)  # 31 agents x 3 seeds, scratch and blind 2 more
+    assert {r.precision for r in runs} == {"bf16"}  # one learner for every run, whatever the machine
     nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
     cost = budget.run_cost(nav, costs)
     # the final evaluation scores MidNav's 375 test and 120 val episodes

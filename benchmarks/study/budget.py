@@ -42,7 +42,8 @@ from midbench.evaluate import plan_chunks
 HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
 SPENT = [HERE / "search", HERE / "search_MidPlan_2", HERE / "pilot_MidPlan_paper", HERE / "pilot_MidNav",
-         HERE / "pilot_MidExplore", HERE / "pilot_MidPlan"]
+         HERE / "pilot_MidExplore", HERE / "pilot_MidPlan",
+         HERE / "set_aside"]  # set_aside: study runs left out of the study (PROTOCOL.md), paid all the same
 SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
@@ -144,8 +145,8 @@ def clock_summary(rows: list[dict]) -> str:
     kept = float(rows[-1]["kept_seconds_until"]) - float(rows[0]["kept_seconds_at_start"])
     return (f"The sweep's clock (runs/sweeps.csv, {len(rows)} start(s) of run.sh since {rows[0]['started']}): "
             f"{paid / 3600:.1f} core-hours of wall clock x workers, of which the runs that landed hold "
-            f"{kept / 3600:.1f}{f' ({kept / paid:.0%})' if paid else ''}; the rest is work lost to stops and idle "
-            "cores. "
+            f"{kept / 3600:.1f}{f' ({kept / paid:.0%})' if paid else ''}; the rest is work lost to stops, idle cores "
+            "and runs set aside. "
             "(A run that lands in a later start counts there.)")
 
 
@@ -189,7 +190,7 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
               f"Not in the file yet: each task's top three features' seeds 3 and 4, "
               f"{TOP_THREE_EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more. The study: "
               f"{study:.1f} core-hours.", "",
-              f"Spent before the study (search and pilot, `compute.json`): {already:.1f} core-hours. Study and "
+              f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} core-hours. Study and "
               f"spent together: {study + already:.1f} core-hours against the budget of {BUDGET_CORE_HOURS:g} "
               f"({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
     lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
