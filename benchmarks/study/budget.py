@@ -190,9 +190,9 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
               f"Not in the file yet: each task's top three features' seeds 3 and 4, "
               f"{TOP_THREE_EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more. The study: "
               f"{study:.1f} core-hours.", "",
-              f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} core-hours. Study and "
-              f"spent together: {study + already:.1f} core-hours against the budget of {BUDGET_CORE_HOURS:g} "
-              f"({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
+              f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} "
+              f"core-hours. Study and spent together: {study + already:.1f} core-hours against the budget of "
+              f"{BUDGET_CORE_HOURS:g} ({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
     lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
     lines += ["", clock_summary(read_sweeps())]
     return "\n".join(lines) + "\n"
