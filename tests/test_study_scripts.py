@@ -118,14 +118,15 @@ def test_a_lost_checkpoint_is_trained_again_and_a_resumed_run_is_replaced(tmp_pa
     assert shipped == expected
     assert "has no model.zip" in reference.export_policies(shipped, runs, tmp_path / "none")[0]
 
-    notes = reference.retrain_lost(shipped, runs, scratch, workers=1)
+    policies = tmp_path / "policies"
+    notes = reference.retrain_lost(shipped, runs, policies, scratch, workers=1)
     assert notes == ["MidPlan scratch seed 0: trained again: the same episodes, its checkpoint taken"]
     record = json.loads((kept / "retrained.json").read_text())
     fresh = scratch / "MidPlan" / "scratch" / "seed0"
     assert record == {"identical": True,
                       "extra_wall_seconds": json.loads((fresh / "compute.json").read_text())["wall_seconds"]}
     assert (kept / "model.zip").read_bytes() == (fresh / "model.zip").read_bytes()
-    assert reference.retrain_lost(shipped, runs, scratch, workers=1) == []  # it has a checkpoint now
+    assert reference.retrain_lost(shipped, runs, policies, scratch, workers=1) == []  # it has a checkpoint now
     first = budget.run_seconds(json.loads((kept / "compute.json").read_text())["wall_seconds"])
     assert budget.spent_seconds([runs]) == pytest.approx(first + budget.spent_seconds([scratch]))
 
@@ -134,16 +135,18 @@ def test_a_lost_checkpoint_is_trained_again_and_a_resumed_run_is_replaced(tmp_pa
     reference.save(resumed, kept / "results_val.json")
     (kept / "compute.json").write_text('{"wall_seconds": {"training": 1000.0, "final_evaluation": 5.0}}')
     (kept / "model.zip").unlink()
-    notes = reference.retrain_lost(shipped, runs, scratch, workers=1)
-    assert notes == ["MidPlan scratch seed 0: trained again: other episodes (the kept run had resumed), "
-                     "the new run replaces it"]
+    notes = reference.retrain_lost(shipped, runs, policies, scratch, workers=1)
+    assert notes == ["MidPlan scratch seed 0: trained again: other episodes (the kept run had resumed, or trained "
+                     "on another kind of machine), the new run replaces it"]
     for name in ("results_val.json", "curves.csv", "compute.json", "config.json", "model.zip"):
         assert (kept / name).read_bytes() == (fresh / name).read_bytes()
     assert json.loads((kept / "retrained.json").read_text()) == {
         "identical": False, "extra_wall_seconds": {"training": 1000.0, "final_evaluation": 5.0}}
     assert budget.spent_seconds([runs]) == pytest.approx(1005.0 + budget.spent_seconds([scratch]))
-    assert reference.export_policies(shipped, runs, tmp_path / "policies")[0].endswith(
-        str(tmp_path / "policies" / "MidPlan" / "scratch" / "seed0"))
+    exported = reference.export_policies(shipped, runs, policies)
+    assert exported[0].endswith(str(policies / "MidPlan" / "scratch" / "seed0"))
+    (kept / "model.zip").unlink()  # a fresh machine again: the policy ships, nothing to train
+    assert reference.retrain_lost(shipped, runs, policies, scratch, workers=1) == []
 
 
 def test_the_sweeps_clock_sets_wall_clock_times_cores_against_the_kept_runs(tmp_path, monkeypatch):

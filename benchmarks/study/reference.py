@@ -17,15 +17,15 @@ start from its results files; ``examples/zoo_agent.py`` evaluates its policies).
           midbench evaluate examples/zoo_agent.py --task MidNav --split val
 
   Exporting needs the runs' checkpoints (``model.zip``), which stay on the machine that trained them;
-  a run without one is reported and left out. ``--retrain`` trains such runs again first (under
-  ``--retrain-out``, on ``--workers`` cores) and takes the new checkpoint: where the new run scores
-  exactly the kept run's episodes (a run trained in one go is fixed by its seed) only the checkpoint
-  is taken; where it does not (the kept run had resumed from a checkpoint), the new run replaces the
-  kept one, so that the shipped policy plays the shipped results. Either way the run's
-  ``retrained.json`` says which, and holds the seconds ``compute.json`` no longer counts (budget.py
-  adds them). ``benchmarks/study/run.sh`` runs this with ``--commit`` (commit
-  ``baselines/reference/`` alone, when anything changed) as runs land, and with ``--retrain`` at the
-  end.
+  a run without one is reported and left out. ``--retrain`` first trains again such runs whose policy
+  is not exported yet (under ``--retrain-out``, on ``--workers`` cores) and takes the new checkpoint:
+  where the new run scores exactly the kept run's episodes (a run trained in one go is fixed by its
+  seed on one machine) only the checkpoint is taken; where it does not (the kept run had resumed from
+  a checkpoint, or trained on another kind of machine: PROTOCOL.md), the new run replaces the kept
+  one, so that the shipped policy plays the shipped results. Either way the run's ``retrained.json``
+  says which, and holds the seconds ``compute.json`` no longer counts (budget.py adds them).
+  ``benchmarks/study/run.sh`` runs this with ``--commit`` (commit ``baselines/reference/`` alone, when
+  anything changed) as runs land, and with ``--retrain`` at the end.
 """
 
 from __future__ import annotations
@@ -117,10 +117,11 @@ def export_policies(configs: list[RunConfig], runs: Path, target: Path) -> list[
     return notes
 
 
-def retrain_lost(configs: list[RunConfig], runs: Path, scratch: Path, workers: int) -> list[str]:
-    """Train again, under ``scratch``, each run of ``configs`` that has no checkpoint under ``runs``,
-    and give it the new one (:func:`adopt`)."""
-    lost = [c for c in configs if not (_directory(runs, c) / "model.zip").is_file()]
+def retrain_lost(configs: list[RunConfig], runs: Path, target: Path, scratch: Path, workers: int) -> list[str]:
+    """Train again, under ``scratch``, each run of ``configs`` whose policy is not exported under
+    ``target`` and which has no checkpoint under ``runs``, and give it the new one (:func:`adopt`)."""
+    lost = [c for c in configs if not (_directory(target, c) / "model.zip").is_file()
+            and not (_directory(runs, c) / "model.zip").is_file()]
     if not lost:
         return []
     print(f"training {len(lost)} run(s) again for their checkpoints under {scratch}")
@@ -148,7 +149,8 @@ def adopt(fresh: Path, kept: Path, splits) -> str:
     (kept / "retrained.json").write_text(json.dumps(
         {"identical": identical, "extra_wall_seconds": extra}, indent=1) + "\n")
     return ("trained again: the same episodes, its checkpoint taken" if identical else
-            "trained again: other episodes (the kept run had resumed), the new run replaces it")
+            "trained again: other episodes (the kept run had resumed, or trained on another kind of machine), "
+            "the new run replaces it")
 
 
 def main() -> None:
@@ -168,7 +170,8 @@ def main() -> None:
     notes = []
     if args.retrain:
         scratch = args.retrain_out or args.runs.with_name(args.runs.name + "-retrained")
-        notes += retrain_lost(policy_runs(complete, merged, expected), args.runs, scratch, args.workers)
+        notes += retrain_lost(policy_runs(complete, merged, expected), args.runs, args.target / "policies", scratch,
+                              args.workers)
         merged = merged_results(complete, args.runs)  # a replaced run changes its agent's results
     written = write_results(merged, args.target)
     print(f"{len(complete)} complete agents; {len(written)} results files written under {args.target}")
