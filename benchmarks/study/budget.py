@@ -22,8 +22,9 @@ the runs trained again for a lost checkpoint (``retrained.json``, reference.py).
 A run's seconds leave out the work that never became a kept run: the part of a run in flight since
 its last checkpoint when a sweep was stopped, a whole run in flight on a machine that went away, a
 core left idle. So ``run.sh`` also keeps the sweep's own clock in ``runs/sweeps.csv`` (one row per
-start of ``run.sh``: when it started and was last seen running, its workers, and the kept runs'
-spent seconds then), and the table sets wall clock x cores against what the kept runs hold.
+start of a sweep: when it started and was last seen running, its workers, and the kept runs' spent
+seconds then; a sweep started by hand enters itself with ``--clock``), and the table sets wall
+clock x cores against what the kept runs hold.
 """
 
 from __future__ import annotations
