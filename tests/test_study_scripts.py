@@ -164,5 +164,5 @@ def test_the_sweeps_clock_sets_wall_clock_times_cores_against_the_kept_runs(tmp_
             {"started": "2026-12-18T11:00:00Z", "until": "2026-12-18T11:15:00Z", "workers": "2",
              "kept_seconds_at_start": "2.0", "kept_seconds_until": "1802.0"}]  # 1.5 core-hours paid
     summary = budget.clock_summary(rows)
-    assert "2 start(s)" in summary and "1.5 core-hours of wall clock x workers" in summary
+    assert "2 sweep start(s)" in summary and "1.5 core-hours of wall clock x workers" in summary
     assert "hold 0.5 (33%)" in summary

@@ -144,7 +144,7 @@ def clock_summary(rows: list[dict]) -> str:
         return "No sweep clock yet (runs/sweeps.csv: run.sh keeps it)."
     paid = sum(_seconds_between(r["started"], r["until"]) * int(r["workers"]) for r in rows)
     kept = float(rows[-1]["kept_seconds_until"]) - float(rows[0]["kept_seconds_at_start"])
-    return (f"The sweep's clock (runs/sweeps.csv, {len(rows)} start(s) of run.sh since {rows[0]['started']}): "
+    return (f"The sweep's clock (runs/sweeps.csv, {len(rows)} sweep start(s) since {rows[0]['started']}): "
             f"{paid / 3600:.1f} core-hours of wall clock x workers, of which the runs that landed hold "
             f"{kept / 3600:.1f}{f' ({kept / paid:.0%})' if paid else ''}; the rest is work lost to stops, idle cores "
             "and runs set aside. "

@@ -51,7 +51,7 @@ from midbench.results import load
 from midbench.scoring import benjamini_hochberg, seed_rank_test
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from budget import BUDGET_CORE_HOURS, SPENT, run_seconds, spent_seconds  # noqa: E402
+from budget import BUDGET_CORE_HOURS, SPENT, clock_summary, read_sweeps, spent_seconds  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
@@ -492,7 +492,7 @@ def compute_section(study: Study) -> list[str]:
     for run in study.runs:
         for phase, seconds in run.seconds.items():
             by_phase[phase] = by_phase.get(phase, 0.0) + seconds
-    spent = sum(run_seconds(run.seconds) for run in study.runs) / 3600
+    spent = spent_seconds([run.directory for run in study.runs]) / 3600  # with runs trained again
     before = spent_seconds(SPENT) / 3600
     left = len(study.expected) - len(study.runs)
     lines = ["## Compute", "",
@@ -500,13 +500,13 @@ def compute_section(study: Study) -> list[str]:
              "training includes its test-curve evaluations (also shown apart).", "",
              f"The study's {len(study.runs)} finished runs: {spent:.1f} core-hours ("
              + ", ".join(f"{phase.replace('_', ' ')} {s / 3600:.1f}" for phase, s in sorted(by_phase.items()))
-             + f"). Search and pilot before it: {before:.1f}. Together {spent + before:.1f} of the "
-             f"{BUDGET_CORE_HOURS:g} budgeted."]
+             + f"). Search, pilot and runs set aside (PROTOCOL.md): {before:.1f}. Together {spent + before:.1f} of "
+             f"the {BUDGET_CORE_HOURS:g} budgeted."]
     if left and study.runs:
         lines.append(f"{left} runs still to go; at the finished runs' mean that is about "
                      f"{left * spent / len(study.runs):.1f} core-hours more (`python3 benchmarks/study/budget.py` "
                      "projects it per task).")
-    return lines + [""]
+    return lines + ["", clock_summary(read_sweeps()), ""]
 
 
 def report(study: Study, out: Path) -> str:
