@@ -176,3 +176,29 @@ def test_reference_entries_are_whole_agents_written_once(made_up_study, tmp_path
         ("feature:depth_euclidean", 0), ("feature:reshading", 0), ("feature:room_layout", 0)]
     notes = reference.export_policies(shipped, runs, tmp_path / "policies")
     assert len(notes) == 2 * (3 + 3 + 3) and all("has no model.zip" in n for n in notes)  # made-up runs
+
+
+def test_the_top_three_get_their_extra_seeds_in_the_zoo_file_once(made_up_study, tmp_path):
+    top_three = _script("top_three")
+    _, study, _, _, _ = made_up_study
+    runs = study.runs[0].directory.parents[2]
+    zoo = tmp_path / "study.yaml"
+    agents = ", ".join(f'"{a}"' for a in AGENTS)
+    zoo.write_text("# the made-up study, with comments that must stay\nframes: 61440\ntasks:\n"
+                   "  MidNav:\n    extra_seeds: {scratch: [3, 4]}   # scratch's extra seeds\n"
+                   "  MidExplore:\n    ppo: {n_epochs: 4}\n    extra_seeds: {scratch: [3, 4]}\n"
+                   f"agents: [{agents}]\nseeds: [0, 1, 2]\nrun: {{eval_every: 6144, final_split: both}}\n")
+    before = len(top_three.load_zoo(zoo))
+    due = top_three.chosen(zoo, runs)
+    assert due == {"MidNav": [f"feature:{f}" for f in SEMANTIC], "MidExplore": [f"feature:{f}" for f in GEOMETRIC]}
+    assert top_three.write(zoo, due) == 12
+    text = zoo.read_text()
+    assert "# scratch's extra seeds" in text and "ppo: {n_epochs: 4}" in text
+    assert '    extra_seeds: {scratch: [3, 4], "feature:depth_euclidean": [3, 4], "feature:reshading": [3, 4], ' \
+           '"feature:room_layout": [3, 4]}\n' in text
+    runs_now = top_three.load_zoo(zoo)
+    assert len(runs_now) == before + 12
+    assert {r.seed for r in runs_now if r.agent == "feature:class_object"} == {0, 1, 2, 3, 4}
+    assert top_three.chosen(zoo, runs) == {}  # chosen once: a second pass adds nothing
+    with pytest.raises(ValueError, match="no '    extra_seeds"):
+        top_three.with_extra_seeds("tasks:\n  MidNav: {}\n", {"MidNav": ["feature:normal"]})

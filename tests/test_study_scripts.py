@@ -58,7 +58,9 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     costs = budget.unit_costs(budget.MEASURED)
     assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
     runs = load_zoo(STUDY / "study.yaml")
-    assert len(runs) == 3 * (31 * 3 + 2 * 2)  # 31 agents x 3 seeds, scratch and blind 2 more
+    top_three_seeds = sum(r.agent.startswith("feature:") and r.seed > 2 for r in runs)  # top_three.py adds them
+    assert top_three_seeds in (0, 6, 12, 18)
+    assert len(runs) == 3 * (31 * 3 + 2 * 2) + top_three_seeds  # 31 agents x 3 seeds, scratch and blind 2 more
     assert {r.precision for r in runs} == {"bf16"}  # one learner for every run, whatever the machine
     nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
     cost = budget.run_cost(nav, costs)
@@ -67,7 +69,8 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert cost["training"] == pytest.approx(nav.frames * costs["MidNav"]["frame"])
     random_actions = next(r for r in runs if r.agent == "random_actions")
     assert budget.run_cost(random_actions, costs)["training"] == 0
-    assert "| all | 291 |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, budget.HERE / "runs")
+    assert f"| all | {len(runs)} |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT,
+                                                    budget.HERE / "runs")
 
 
 def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(tmp_path):
