@@ -127,7 +127,8 @@ def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
 
 def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_study, tmp_path):
     findings, study, text, _, zoo = made_up_study
-    assert "| MidNav: agents better than scratch (test, Q = 0.2) | 17 of 22 |" in text
+    # the paper's tables' agents alone: blind and the six features, not max-coverage, random sets or actions
+    assert "| MidNav: agents of the paper's tables better than scratch (test, Q = 0.2) | 17 of 22 | 6 of 7 |" in text
     assert "reproduced so far (32 of 33 runs)" in text  # random_set:k2's last seed is missing
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)

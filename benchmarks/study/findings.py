@@ -130,6 +130,13 @@ def is_single_feature(agent: str) -> bool:
     return agent.startswith("feature:")
 
 
+PAPER_CONTROLS = ("blind", "pixels", "random_projection")  # the paper's tables: its features and these
+
+
+def in_papers_tables(agent: str) -> bool:
+    return is_single_feature(agent) or agent in PAPER_CONTROLS
+
+
 def single_features(agents) -> list[str]:
     return sorted(a for a in agents if is_single_feature(a))
 
@@ -289,9 +296,12 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
             continue
         comparison = cmp.compare_task(agents, task, "test", control="scratch", calibrate="blind", q=Q)
         unstable = any(r.agent == "blind" and r.note.startswith("unstable") for r in comparison.rows)
-        significant = [r.agent for r in comparison.rows if r.significant]
+        # the paper's count: its tables' agents against scratch, in a BH family of their own
+        tables = cmp.compare_task({a: e for a, e in agents.items() if a == "scratch" or in_papers_tables(a)}, task,
+                                  "test", control="scratch", calibrate="blind", q=Q)
+        significant = [r.agent for r in tables.rows if r.significant]
         best = cmp.ranked({a: agents[a] for a in single_features(agents)}) if study.features_complete(task) else []
-        facts[task] = {"significant": len(significant), "compared": len(comparison.rows) - 1,
+        facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1,
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task)}
         lines.append(cmp.to_markdown([comparison]))
         if unstable:
@@ -445,7 +455,7 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
-        rows.append((f"{task}: agents better than scratch (test, Q = 0.2)", paper,
+        rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)", paper,
                      f"{got['significant']} of {got['compared']}" if got else None,
                      bool(got) and got["significant"] > 0, got["finished"] if got else None))
     for task in (NAV, EXPLORE):
@@ -477,10 +487,12 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
                      None if got is None else f"{got:.2f}", got is not None and got >= 0.7, None))
     lines = ["## The paper side by side", "",
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
-             "measured. \"Reproduced\" is read literally: at least one agent for \"several\", rho of 0.7 or more for "
-             f"universality, k4 not significantly below the best single feature at {ALPHA:g}. A count over a task "
-             "whose runs have not all landed is marked \"so far\"; best feature, rank reversal, max-coverage and "
-             "universality wait for every single feature's runs.", "",
+             "measured. The paper's tables of features vs scratch hold its single features, pixels, random "
+             "projection and blind; the counts here are over the same agents, Benjamini-Hochberg over them alone (the "
+             "H2 tables below hold every agent). \"Reproduced\" is read literally: at least one agent for "
+             f"\"several\", rho of 0.7 or more for universality, k4 not significantly below the best single "
+             f"feature at {ALPHA:g}. A count over a task whose runs have not all landed is marked \"so far\"; best "
+             "feature, rank reversal, max-coverage and universality wait for every single feature's runs.", "",
              "| finding | paper | MidBench | |", "|---|---|---|---|"]
     lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes, finished)} |"
               for name, paper, got, yes, finished in rows]
