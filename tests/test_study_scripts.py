@@ -61,7 +61,7 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     top_three_seeds = sum(r.agent.startswith("feature:") and r.seed > 2 for r in runs)  # top_three.py adds them
     assert top_three_seeds in (0, 6, 12, 18)
     assert len(runs) == 3 * (31 * 3 + 2 * 2) + top_three_seeds  # 31 agents x 3 seeds, scratch and blind 2 more
-    assert {r.precision for r in runs} == {"bf16"}  # one learner for every run, whatever the machine
+    assert {(r.precision, r.device) for r in runs} == {("bf16", "cpu")}  # one learner, whatever the machine
     nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
     cost = budget.run_cost(nav, costs)
     # the final evaluation scores MidNav's 375 test and 120 val episodes

@@ -26,5 +26,5 @@ agents: [scratch, blind, random_projection, pixels, random_actions,
          "random_set:k2", "random_set:k3", "random_set:k4"]
 seeds: [0, 1, 2]
 run: {eval_every: 6144, eval_episodes: 8, checkpoint_every: 6144, final_split: both, protocol: study-2.0,
-      precision: bf16}    # the learner of every run: bf16 on the CPU's matrix units (PROTOCOL.md)
+      precision: bf16, device: cpu}    # one learner for every run: bf16 on the CPU's matrix units (PROTOCOL.md)
 ppo: {learning_rate: 3.0e-4}
