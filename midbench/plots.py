@@ -95,15 +95,21 @@ def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda c
     return _save(fig, path)
 
 
-def mean_curve(curves):
-    """The mean of curves ((frames, returns) pairs) at the frames they all have; (None, None) if none."""
+def aligned_curves(curves):
+    """Curves ((frames, returns) pairs) at the frames they all have: (frames, one row a curve);
+    (None, None) if there are none."""
     if not curves:
         return None, None
     shared = sorted(set.intersection(*(set(frames.tolist()) for frames, _ in curves)))
     if not shared:
         return None, None
-    values = [np.interp(shared, frames, returns) for frames, returns in curves]
-    return np.array(shared), np.mean(values, axis=0)
+    return np.array(shared), np.array([np.interp(shared, frames, returns) for frames, returns in curves])
+
+
+def mean_curve(curves):
+    """The mean of curves ((frames, returns) pairs) at the frames they all have; (None, None) if none."""
+    frames, values = aligned_curves(curves)
+    return (None, None) if frames is None else (frames, values.mean(axis=0))
 
 
 def rank_scatter(ranks_a: dict[str, int], ranks_b: dict[str, int], task_a: str, task_b: str,

@@ -205,9 +205,9 @@ class Level:
 def h1_level(scratch_curves: list[tuple[np.ndarray, np.ndarray]]) -> Level:
     """``H1_FRACTION`` of the way from scratch's mean test curve at its first point (the untrained
     policy) to that curve's best point."""
-    frames, mean = plots.mean_curve(scratch_curves)
+    frames, per_seed = plots.aligned_curves(scratch_curves)
+    mean = per_seed.mean(axis=0)
     start, best = float(mean[0]), float(mean.max())
-    per_seed = np.array([np.interp(frames, f, r) for f, r in scratch_curves])
     error = per_seed.std(axis=0, ddof=1) / math.sqrt(len(per_seed)) if len(per_seed) > 1 else np.zeros(len(frames))
     return Level(start + H1_FRACTION * (best - start), start, best, 2 * float(np.median(error)))
 
