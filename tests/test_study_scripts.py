@@ -69,8 +69,10 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert cost["training"] == pytest.approx(nav.frames * costs["MidNav"]["frame"])
     random_actions = next(r for r in runs if r.agent == "random_actions")
     assert budget.run_cost(random_actions, costs)["training"] == 0
-    assert f"| all | {len(runs)} |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT,
-                                                    budget.HERE / "runs")
+    table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, budget.HERE / "runs")
+    assert f"| all | {len(runs)} |" in table
+    if top_three_seeds < 18:  # some task's top three still to come: projected apart
+        assert "top three features' seeds 3 and 4, 6 runs a task" in table
 
 
 def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(tmp_path):

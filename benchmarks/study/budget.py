@@ -33,12 +33,16 @@ import argparse
 import csv
 import json
 import statistics
+import sys
 from collections import defaultdict
 from datetime import datetime, timezone
 from pathlib import Path
 
 from midbench.baselines.sweep import load_zoo
 from midbench.evaluate import plan_chunks
+
+sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
+from top_three import EXTRA_RUNS, EXTRA_SEEDS, chosen_before  # noqa: E402
 
 HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
@@ -49,7 +53,6 @@ SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
 BUDGET_CORE_HOURS = 40.0  # issue 12
-TOP_THREE_EXTRA_RUNS = 6  # a task's top three features' seeds 3 and 4, added to the zoo after round one
 
 
 def _runs(directories) -> list[tuple[dict, dict, int]]:
@@ -177,8 +180,8 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
         for phase, seconds in phases.items():
             total[phase] += seconds
         features = [r for r in task_runs if r.agent.startswith("feature:")]
-        if features and not any(r.seed > 2 for r in features):  # the top three not added yet
-            pending += TOP_THREE_EXTRA_RUNS * sum(run_cost(features[0], costs).values())
+        if features and not chosen_before(task_runs, task):  # the top three's seeds not in the file yet
+            pending += EXTRA_RUNS * sum(run_cost(features[0], costs).values())
         unit = costs[task]
         source = f"{unit['measured_runs']} {'study' if unit['source'] == 'study' else 'pilot/search'} runs"
         lines.append(f"| {task} | {len(task_runs)} | {source} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "
@@ -188,9 +191,9 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
     already = spent_seconds(spent) / 3600
     lines += [f"| all | {len(runs)} | | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
               f"{total['final_evaluation'] / 3600:.1f} | {sum(total.values()) / 3600:.1f} |", "",
-              f"Not in the file yet: each task's top three features' seeds 3 and 4, "
-              f"{TOP_THREE_EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more. The study: "
-              f"{study:.1f} core-hours.", "",
+              f"Not in the file yet: each task's top three features' seeds "
+              f"{' and '.join(map(str, EXTRA_SEEDS))}, {EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours "
+              f"more. The study: {study:.1f} core-hours.", "",
               f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} "
               f"core-hours. Study and spent together: {study + already:.1f} core-hours against the budget of "
               f"{BUDGET_CORE_HOURS:g} ({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]

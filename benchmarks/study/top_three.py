@@ -22,12 +22,18 @@ from pathlib import Path
 from midbench.baselines.sweep import load_zoo
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from reference import complete_agents, merged_results, top_features  # noqa: E402
+from reference import TOP, complete_agents, merged_results, top_features  # noqa: E402
 
 HERE = Path(__file__).parent
 EXTRA_SEEDS = [3, 4]
+EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
 TASK_KEY = re.compile(r"^  (\w+):")  # a task under the zoo file's ``tasks:``
 EXTRA_SEEDS_LINE = re.compile(r"^(    extra_seeds: \{)(.*?)(\}.*)$")
+
+
+def chosen_before(configs, task: str) -> bool:
+    """Whether the zoo's runs already give the task's top three their extra seeds."""
+    return any(c.task == task and c.agent.startswith("feature:") and c.seed in EXTRA_SEEDS for c in configs)
 
 
 def chosen(zoo: Path, runs: Path) -> dict[str, list[str]]:
@@ -37,8 +43,8 @@ def chosen(zoo: Path, runs: Path) -> dict[str, list[str]]:
     merged = merged_results(complete, runs)
     due = {}
     for task in dict.fromkeys(c.task for c in expected):
-        if any(c.task == task and c.agent.startswith("feature:") and c.seed > 2 for c in expected):
-            continue  # chosen before
+        if chosen_before(expected, task):
+            continue
         top = top_features(merged, task, expected)
         if top:
             due[task] = top
