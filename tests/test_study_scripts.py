@@ -171,3 +171,29 @@ def test_the_sweeps_clock_sets_wall_clock_times_cores_against_the_kept_runs(tmp_
     summary = budget.clock_summary(rows)
     assert "2 sweep start(s)" in summary and "1.5 core-hours of wall clock x workers" in summary
     assert "hold 0.5 (33%)" in summary
+
+
+@pytest.mark.slow
+def test_reproduce_trains_a_kept_run_again_and_compares_its_first_curve_points(tmp_path):
+    reproduce = _script("reproduce")
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(json.dumps({
+        "frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0],
+        "run": {"eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128, "final_split": "val",
+                "final_episodes": 1},
+        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}}))
+    config = load_zoo(zoo)[0]
+    kept = tmp_path / "kept"
+    reproduce.train_run(config, kept, progress=False)  # the whole run, 256 frames
+    assert reproduce.short_run(config, 1).frames == 128
+    identical, lines = reproduce.reproduce(config, 1, kept, tmp_path / "again")
+    assert identical and lines[-1] == "identical: the training reproduces here"
+    assert [line.split(" |")[0] for line in lines[2:-1]] == ["0,test", "128,test"]  # no train episode ended yet
+    curves = kept / "MidPlan" / "scratch" / "seed0" / "curves.csv"
+    rows = curves.read_text().splitlines()
+    changed = [row if not row.startswith("128,test,") else "128,test,99.0,1" for row in rows]
+    assert changed != rows
+    curves.write_text("\n".join(changed) + "\n")  # as if another machine had trained it
+    identical, lines = reproduce.reproduce(config, 1, kept, tmp_path / "again2")
+    assert not identical and lines[-2].endswith("<- differs") and lines[-1] == "not identical"
+    assert lines[2].startswith("0,test") and "differs" not in lines[2]  # frame 0 still agrees

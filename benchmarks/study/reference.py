@@ -62,7 +62,7 @@ def merged_results(complete: dict[tuple[str, str], list[RunConfig]], runs: Path)
     merged = {}
     for (task, agent), configs in complete.items():
         for split in configs[0].final_splits:
-            parts = [load(run_directory(runs, task, agent, c.seed) / f"results_{split}.json") for c in configs]
+            parts = [load(_directory(runs, c) / f"results_{split}.json") for c in configs]
             merged[task, agent, split] = Results(task, split, parts[0].agent, [e for p in parts for e in p.episodes],
                                                  sorted(s for p in parts for s in p.seeds))
     return merged
