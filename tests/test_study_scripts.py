@@ -31,6 +31,17 @@ def _run(root: Path, agent: str, seed: int, splits=("test", "val")) -> Path:
     return run_dir
 
 
+def _tiny_zoo(tmp_path: Path) -> list:
+    """The runs of a zoo file of one 256-frame MidPlan scratch run (seed 0)."""
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(json.dumps({
+        "frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0],
+        "run": {"eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128, "final_split": "val",
+                "final_episodes": 1},
+        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}}))
+    return load_zoo(zoo)
+
+
 def test_collect_keeps_finished_runs_small_files_and_restores_them(tmp_path):
     collect = _script("collect")
     runs, kept = tmp_path / "runs", tmp_path / "kept"
@@ -108,13 +119,7 @@ def test_a_lost_checkpoint_is_trained_again_and_a_resumed_run_is_replaced(tmp_pa
     policy's run again. Scoring the kept run's episodes, it gives its checkpoint only; scoring other
     ones (the kept run had resumed), it replaces the kept run. The budget counts both runs."""
     reference, budget = _script("reference"), _script("budget")
-    zoo = tmp_path / "zoo.yaml"
-    zoo.write_text(json.dumps({
-        "frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0],
-        "run": {"eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128, "final_split": "val",
-                "final_episodes": 1},
-        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}}))
-    expected = load_zoo(zoo)
+    expected = _tiny_zoo(tmp_path)
     runs, scratch = tmp_path / "runs", tmp_path / "retrained"
     reference.run_local(expected, runs)
     kept = runs / "MidPlan" / "scratch" / "seed0"
@@ -176,13 +181,7 @@ def test_the_sweeps_clock_sets_wall_clock_times_cores_against_the_kept_runs(tmp_
 @pytest.mark.slow
 def test_reproduce_trains_a_kept_run_again_and_compares_its_first_curve_points(tmp_path):
     reproduce = _script("reproduce")
-    zoo = tmp_path / "zoo.yaml"
-    zoo.write_text(json.dumps({
-        "frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0],
-        "run": {"eval_every": 128, "eval_episodes": 1, "checkpoint_every": 128, "final_split": "val",
-                "final_episodes": 1},
-        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}}))
-    config = load_zoo(zoo)[0]
+    config = _tiny_zoo(tmp_path)[0]
     kept = tmp_path / "kept"
     reproduce.train_run(config, kept, progress=False)  # the whole run, 256 frames
     assert reproduce.short_run(config, 1).frames == 128
