@@ -18,6 +18,7 @@ import time
 import numpy as np
 import torch
 
+from midbench import precision as numerics
 from midbench.envs.tasks import DEFAULT_RESOLUTION
 
 from .agents import parse_agent
@@ -91,7 +92,8 @@ def standalone_update_rate(model, batches: int = 8) -> float:
         values, log_prob, entropy = policy.evaluate_actions(batch, actions)
         loss = -log_prob.mean() + 0.5 * values.pow(2).mean() - 1e-4 * entropy.mean()
         policy.optimizer.zero_grad()
-        loss.backward()
+        with numerics.matrix_kernels(model.precision, policy.device.type):  # as MidBenchPPO.train
+            loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
         policy.optimizer.step()
 

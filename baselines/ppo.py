@@ -47,7 +47,8 @@ class MidBenchPPO(PPO):
     def train(self) -> None:
         if self.precision != "fp32":
             self._recompute_old_log_probs()
-        super().train()
+        with numerics.matrix_kernels(self.precision, self.device.type):  # the backward's products too
+            super().train()
 
     @torch.no_grad()
     def _recompute_old_log_probs(self) -> None:

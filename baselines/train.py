@@ -204,8 +204,6 @@ def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
     results_paths = [run_dir / f"results_{split}.json" for split in config.final_splits]
     spec = parse_agent(config.agent, config.affinity, config.seed)
     precision, device = config.compute()
-    if spec.trains or spec.encodes:  # random actions compute nothing in any precision
-        numerics.warn_if_emulated(precision, device)
     encoder = FrameEncoder(spec, config.seed, config.bank, precision, device) if spec.encodes else None
     document = _config_document(config, spec, encoder)
     config_path = run_dir / "config.json"

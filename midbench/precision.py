@@ -9,6 +9,14 @@
   and value heads, so log-probabilities, entropy and PPO's ratio are computed in float32.
 - ``auto``: bf16 on CUDA and on a CPU with bf16 matrix support, fp32 elsewhere.
 
+bf16's matrix products (convolutions, their backward, ``mm``/``addmm``/``bmm``) compute on bf16
+values with float32 accumulation and round each result to bf16 once: the arithmetic oneDNN
+documents for its bf16 primitives, which torch uses on a CPU where oneDNN has bf16 kernels (AVX-512
+or AMX). Elsewhere (an AVX2-only CPU) torch falls back to its own bf16 convolution, which rounds
+partial sums to bf16 (less exact) and is about five times slower; there :func:`matrix_kernels` runs
+those products as float32 kernels on the bf16 values, rounding each result once: the same arithmetic
+as oneDNN's, up to the order of summation (tests/test_precision.py holds both to the float64 result).
+
 Devices: ``cpu``, ``cuda``, or ``auto`` (CUDA when torch sees a GPU, else the CPU).
 
 torch is imported inside the functions, so the command line can read the choices without it.
@@ -17,8 +25,8 @@ torch is imported inside the functions, so the command line can read the choices
 from __future__ import annotations
 
 import contextlib
+import functools
 import platform
-import warnings
 
 PRECISIONS = ("auto", "fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
@@ -36,6 +44,7 @@ def hardware() -> dict:
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "cpu_bf16": cpu_has_bf16(),
         "cpu_amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
+        "bf16_kernels": "onednn" if onednn_has_bf16() else "float32 on bf16 values",
         "cuda": torch.cuda.get_device_name(0) if cuda else None,
         "torch_threads": torch.get_num_threads(),
     }
@@ -47,6 +56,13 @@ def cpu_has_bf16() -> bool:
 
     checks = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
     return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in checks)
+
+
+def onednn_has_bf16() -> bool:
+    """Whether torch runs bf16 convolutions and matrix products on this CPU in oneDNN."""
+    import torch
+
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
 def resolve_device(device: str) -> str:
@@ -71,21 +87,58 @@ def resolve_precision(precision: str, device: str) -> str:
     return precision
 
 
-def warn_if_emulated(precision: str, device: str) -> None:
-    """Warn where a resolved bf16 runs on a CPU without bf16 units (emulated: slow)."""
-    if precision == "bf16" and device == "cpu" and not cpu_has_bf16():
-        warnings.warn("bf16 on this CPU is emulated (it has neither AVX-512 BF16 nor AMX): expect it several "
-                      "times slower than fp32 (midbench bench-train measures both); precision 'auto' picks fp32 "
-                      "here", stacklevel=2)
-
-
 def autocast(precision: str, device_type: str):
-    """The context the towers run in: bf16 autocast, or nothing for fp32."""
+    """The context the towers run in: bf16 autocast (with :func:`matrix_kernels`), or nothing for fp32."""
     if precision == "fp32":
         return contextlib.nullcontext()
     import torch
 
-    return torch.autocast(device_type=device_type, dtype=torch.bfloat16)
+    stack = contextlib.ExitStack()
+    stack.enter_context(torch.autocast(device_type=device_type, dtype=torch.bfloat16))
+    stack.enter_context(matrix_kernels(precision, device_type))
+    return stack
+
+
+def matrix_kernels(precision: str, device_type: str, force: bool = False):
+    """The context bf16 work (forward and backward) runs in: on a CPU whose oneDNN has no bf16
+    kernels (or with ``force``), :class:`Float32MatrixKernels`; else nothing (torch's own kernels)."""
+    if precision != "bf16" or device_type != "cpu" or (onednn_has_bf16() and not force):
+        return contextlib.nullcontext()
+    from torch.utils._python_dispatch import _get_current_dispatch_mode_stack
+
+    kernels = _float32_matrix_kernels_class()
+    if any(isinstance(mode, kernels) for mode in _get_current_dispatch_mode_stack()):
+        return contextlib.nullcontext()  # already on (a forward inside a rollout's region)
+    return kernels()
+
+
+@functools.cache
+def _float32_matrix_kernels_class():
+    import torch
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    aten = torch.ops.aten
+    products = {aten.convolution.default, aten.convolution_backward.default, aten.mm.default,
+                aten.addmm.default, aten.bmm.default, aten.baddbmm.default}
+
+    def widened(x):
+        return x.float() if isinstance(x, torch.Tensor) and x.dtype == torch.bfloat16 else x
+
+    def rounded(x):
+        return x.to(torch.bfloat16) if isinstance(x, torch.Tensor) else x
+
+    class Float32MatrixKernels(TorchDispatchMode):
+        """bf16 matrix products as float32 kernels on the bf16 values, each result rounded to bf16
+        once (see the module docstring); every other op runs as it would."""
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            kwargs = kwargs or {}
+            if func in products and any(isinstance(a, torch.Tensor) and a.dtype == torch.bfloat16 for a in args):
+                out = func(*map(widened, args), **{k: widened(v) for k, v in kwargs.items()})
+                return tuple(map(rounded, out)) if isinstance(out, tuple) else rounded(out)
+            return func(*args, **kwargs)
+
+    return Float32MatrixKernels
 
 
 def prepare(module, precision: str):

@@ -2,9 +2,10 @@
 loss, same gradients), PPO's ratio before the first update, the fp32 learner left as it was, and
 checkpoints, resumes and evaluations that keep a run's precision."""
 
+import contextlib
+import importlib.util
 import json
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import load_run
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
 
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
 
 
@@ -63,15 +65,6 @@ def test_precision_and_device_choices():
     assert numerics.resolve_precision("auto", "cpu") == ("bf16" if numerics.cpu_has_bf16() else "fp32")
     assert numerics.resolve_precision("fp32", "cuda") == "fp32"
     assert numerics.resolve_precision("bf16", "cpu") == "bf16"  # asked for, bf16 is what runs
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        numerics.warn_if_emulated("fp32", "cpu")
-        numerics.warn_if_emulated("bf16", "cuda")
-        if numerics.cpu_has_bf16():
-            numerics.warn_if_emulated("bf16", "cpu")
-    if not numerics.cpu_has_bf16():  # but the user hears it is emulated
-        with pytest.warns(UserWarning, match="emulated"):
-            numerics.warn_if_emulated("bf16", "cpu")
     with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
         numerics.resolve_precision("fp16", "cpu")
     with pytest.raises(ValueError, match="allowed: auto, cpu, cuda"):
@@ -81,6 +74,58 @@ def test_precision_and_device_choices():
             numerics.resolve_device("cuda")
     with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
         RunConfig(task="MidPlan", agent="scratch", precision="half").check()
+
+
+def _kernels_module():
+    spec = importlib.util.spec_from_file_location("precision_kernels", BENCHMARKS / "precision" / "kernels.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _assert_rounded_once(found: dict) -> None:
+    """Every product equals the float64 result rounded to bf16 (float32 accumulation, one rounding)
+    but for the rare element where summation order decides; the error is bf16's rounding alone."""
+    kernels = _kernels_module()
+    for name, pair in found.items():
+        measured = kernels.exactness(*pair)
+        assert measured["rounded_once"] >= 0.999, (name, measured)
+        assert measured["relative_error"] <= 1.8e-3, (name, measured)  # bf16's rounding: about 1.65e-3
+
+
+def test_bf16_products_take_float32_kernels_only_where_onednn_has_no_bf16_ones():
+    onednn = numerics.onednn_has_bf16()
+    assert numerics.hardware()["bf16_kernels"] == ("onednn" if onednn else "float32 on bf16 values")
+    for precision, device in (("fp32", "cpu"), ("bf16", "cuda")):
+        assert isinstance(numerics.matrix_kernels(precision, device, force=True), contextlib.nullcontext)
+    kernels = numerics.matrix_kernels("bf16", "cpu")
+    assert isinstance(kernels, contextlib.nullcontext) == onednn
+    with numerics.matrix_kernels("bf16", "cpu", force=True):  # a region inside one adds no second mode
+        assert isinstance(numerics.matrix_kernels("bf16", "cpu", force=True), contextlib.nullcontext)
+
+
+def test_float32_kernels_round_each_bf16_product_once():
+    with numerics.matrix_kernels("bf16", "cpu", force=True):
+        _assert_rounded_once(_kernels_module().products(seed=3))
+
+
+@pytest.mark.skipif(not numerics.onednn_has_bf16(), reason="this CPU's oneDNN has no bf16 kernels")
+def test_onednn_bf16_products_are_rounded_once_too():
+    """The arithmetic float32 kernels give elsewhere is the one of oneDNN's own bf16 kernels."""
+    _assert_rounded_once(_kernels_module().products(seed=3))
+
+
+@pytest.mark.parametrize("agent", ["scratch", "feature:depth_zbuffer"])
+def test_bf16_training_never_takes_torch_s_slow_bf16_convolution(agent, bank_dir):
+    """Rollout, the log-probabilities' recomputation and the epochs' forward and backward passes all
+    run their products in oneDNN or as float32 kernels: torch's fallback (``_slow_conv2d``, which
+    rounds partial sums) never runs."""
+    model = _model("MidPlan", agent, "bf16", bank_dir)
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as profile:
+        model.learn(total_timesteps=SMALL_PPO.n_steps * SMALL_PPO.n_envs)
+    names = {event.key for event in profile.key_averages()}
+    assert "aten::convolution_backward" in names  # it did train
+    assert not {name for name in names if "slow_conv" in name}
 
 
 def _to_channels_last_images(batch: dict, images: set) -> dict:

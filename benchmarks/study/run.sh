@@ -12,12 +12,7 @@
 # Feature runs read the shipped bank: start this only once the 6,000-step bank ships (PROTOCOL.md).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-if ! python3 -c "import sys; from midbench.precision import cpu_has_bf16; sys.exit(not cpu_has_bf16())"; then
-  echo "run.sh: this CPU has no bf16 matrix units (AVX-512 BF16 or AMX; lscpu: $(lscpu | sed -n 's/^Model name: *//p'))." >&2
-  echo "The study's learner is bf16 (study.yaml, PROTOCOL.md): here it would be emulated, 4 to 11 times slower" >&2
-  echo "than fp32 (midbench bench-train). Run the study on a machine that has them." >&2
-  exit 3
-fi
+python3 -c "from midbench.precision import hardware as h; print('run.sh: bf16 products in', h()['bf16_kernels'])"
 out="${1:-runs/study}"
 python3 benchmarks/study/collect.py "$out" --restore
 rm -f "$out/DRAIN"

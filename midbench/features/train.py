@@ -191,7 +191,8 @@ def _fit(encoder, head, train: LabelledFrames, select: LabelledFrames, recipe, p
         x, y = train.batch(rng.integers(len(train), size=recipe.batch), rng, augment=True)
         value = loss(_forward(encoder, head, x, precision), y)
         optimizer.zero_grad()
-        value.backward()
+        with numerics.matrix_kernels(precision, "cpu"):  # the backward's products as the forward's
+            value.backward()
         optimizer.step()
         if (step + 1) % recipe.eval_every == 0 or step + 1 == recipe.steps:
             error = score(encoder, head, select, recipe.seed, precision)
