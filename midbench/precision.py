@@ -62,7 +62,10 @@ def onednn_has_bf16() -> bool:
     """Whether torch runs bf16 convolutions and matrix products on this CPU in oneDNN."""
     import torch
 
-    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a torch build without oneDNN
+        return False
 
 
 def resolve_device(device: str) -> str:
