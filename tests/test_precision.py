@@ -118,14 +118,15 @@ def test_onednn_bf16_products_are_rounded_once_too():
 @pytest.mark.parametrize("agent", ["scratch", "feature:depth_zbuffer"])
 def test_bf16_training_never_takes_torch_s_slow_bf16_convolution(agent, bank_dir):
     """Rollout, the log-probabilities' recomputation and the epochs' forward and backward passes all
-    run their products in oneDNN or as float32 kernels: torch's fallback (``_slow_conv2d``, which
-    rounds partial sums) never runs."""
+    run their products in oneDNN or as float32 kernels: torch's bf16 fallback (``_slow_conv2d`` on
+    bf16, which rounds partial sums) never runs. (In float32 torch takes ``_slow_conv2d`` for some
+    small convolutions, such as the encoders' 1 x 1 one at a rollout's batch: float32 accumulation.)"""
     model = _model("MidPlan", agent, "bf16", bank_dir)
-    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as profile:
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU], record_shapes=True) as profile:
         model.learn(total_timesteps=SMALL_PPO.n_steps * SMALL_PPO.n_envs)
-    names = {event.key for event in profile.key_averages()}
-    assert "aten::convolution_backward" in names  # it did train
-    assert not {name for name in names if "slow_conv" in name}
+    events = profile.events()
+    assert any(event.name == "aten::convolution_backward" for event in events)  # it did train
+    assert not [event.name for event in events if "slow_conv" in event.name and "c10::BFloat16" in event.input_dtypes]
 
 
 def _to_channels_last_images(batch: dict, images: set) -> dict:
