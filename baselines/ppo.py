@@ -12,6 +12,9 @@ PPO bit for bit), and one for both: minibatches become tensors without a second 
    policy has moved. Recomputing them in chunks of ``batch_size`` (per-sample results do not depend
    on a chunk's other samples) makes the first ratios exactly 1 (tests/test_precision.py), for one
    forward pass over the rollout against the update's ``n_epochs`` forward and backward passes.
+
+The update runs inside ``numerics.matrix_kernels``, so its backward's products take the same
+kernels as the forwards (float32 ones where the CPU's oneDNN has no bf16 kernels).
 """
 
 from __future__ import annotations
