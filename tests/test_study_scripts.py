@@ -104,6 +104,27 @@ def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has
                                                                tmp_path)
 
 
+def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
+    budget = _script("budget")
+    for seed, kernels, training in ((0, None, 32.0), (1, "float32 on bf16 values", 62.0)):
+        run_dir = tmp_path / "MidPlan" / "scratch" / f"seed{seed}"
+        run_dir.mkdir(parents=True)
+        hardware = {"cpu_bf16": kernels is None, **({"bf16_kernels": kernels} if kernels else {})}
+        (run_dir / "config.json").write_text(json.dumps({
+            "task": "MidPlan", "agent": "scratch", "frames": 1000, "eval_every": 100,
+            "compute": {"precision": "bf16", "hardware": hardware}}))
+        (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+            "training": training, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
+        (run_dir / "results_test.json").write_text(json.dumps({"episodes": [{}] * 40}))
+    assert budget.unit_costs([tmp_path], "onednn")["MidPlan"]["frame"] == 0.01  # the AMX run recorded no kind
+    assert budget.unit_costs([tmp_path], "float32 on bf16 values")["MidPlan"]["frame"] == 0.04
+    table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, tmp_path)
+    assert "| float32 kernels on bf16 values | MidPlan | 1 | 0.0400 | 2.0 | 1.00 |" in table
+    assert "| oneDNN's bf16 kernels | MidPlan | 1 | 0.0100 | 2.0 | 1.00 |" in table
+    left = len(load_zoo(STUDY / "study.yaml"))  # no run is finished: these have no results_val.json
+    assert f"The {left} runs of the file still to go: " in table
+
+
 def test_spent_compute_counts_the_test_curves_once(tmp_path):
     budget = _script("budget")
     run_dir = _run(tmp_path, "scratch", 0)

@@ -38,7 +38,7 @@ from collections import defaultdict
 from datetime import datetime, timezone
 from pathlib import Path
 
-from midbench.baselines.sweep import load_zoo
+from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.evaluate import plan_chunks
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
@@ -68,10 +68,26 @@ def _runs(directories) -> list[tuple[dict, dict, int]]:
     return found
 
 
-def unit_costs(measured) -> dict[str, dict[str, float]]:
-    """Per task: seconds per training frame, per test-curve point and per episode scored."""
+def run_kernels(document: dict) -> str:
+    """What a run's config.json says its bf16 products ran in (midbench.precision): ``onednn`` or
+    ``float32 on bf16 values``; runs recorded before the key existed trained on AMX (``cpu_bf16``)."""
+    compute = document.get("compute", {})
+    if compute.get("precision", "fp32") != "bf16":
+        return "fp32"
+    hardware = compute.get("hardware", {})
+    return hardware.get("bf16_kernels") or ("onednn" if hardware.get("cpu_bf16") else "torch's bf16 fallback")
+
+
+KERNEL_NAMES = {"onednn": "oneDNN's bf16 kernels", "float32 on bf16 values": "float32 kernels on bf16 values"}
+
+
+def unit_costs(measured, kernels: str | None = None) -> dict[str, dict[str, float]]:
+    """Per task: seconds per training frame, per test-curve point and per episode scored (of the runs
+    whose bf16 products ran in ``kernels``, when given: one kind of machine)."""
     by_task = defaultdict(list)
     for config, seconds, episodes in _runs(measured):
+        if kernels is not None and run_kernels(config) != kernels:
+            continue
         if config["agent"] != "random_actions" and episodes:
             by_task[config["task"]].append((config, seconds, episodes))
     costs = {}
@@ -198,8 +214,31 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
               f"core-hours. Study and spent together: {study + already:.1f} core-hours against the budget of "
               f"{BUDGET_CORE_HOURS:g} ({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
     lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
-    lines += ["", clock_summary(read_sweeps())]
+    lines += ["", *by_machine(runs, costs, done), clock_summary(read_sweeps())]
     return "\n".join(lines) + "\n"
+
+
+def by_machine(runs, costs: dict, done: Path) -> list[str]:
+    """Each kind of machine's unit costs (the study's runs grouped by ``run_kernels``) and what the
+    runs still to go cost at its rates (a task without runs of that kind: at ``costs``)."""
+    kinds = sorted({run_kernels(c) for c, _, _ in _runs([done]) if c["agent"] != "random_actions"})
+    if not kinds:
+        return []
+    left = [config for config in runs if not is_finished(config, done)]
+    lines = ["By the kind of bf16 kernels the study's runs trained with (`compute.hardware.bf16_kernels`: one "
+             "kind of machine each):", "", "| kernels | task | runs | s / frame | s / curve point | s / episode |",
+             "|---|---|---|---|---|---|"]
+    remaining = []
+    for kind in kinds:
+        measured = unit_costs([done], kind)
+        for task, unit in measured.items():
+            lines.append(f"| {KERNEL_NAMES.get(kind, kind)} | {task} | {unit['measured_runs']} | {unit['frame']:.4f} | "
+                         f"{unit['curve_point']:.1f} | {unit['episode']:.2f} |")
+        rates = {**costs, **measured}
+        hours = sum(sum(run_cost(config, rates).values()) for config in left) / 3600
+        remaining.append(f"{hours:.1f} core-hours at the rates of {KERNEL_NAMES.get(kind, kind)}")
+    return lines + ["", f"The {len(left)} runs of the file still to go: " + ", ".join(remaining)
+                    + " (a task with no run of a kind at the study's rates above).", ""]
 
 
 def main() -> None:

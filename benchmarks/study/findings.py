@@ -51,7 +51,16 @@ from midbench.results import load
 from midbench.scoring import benjamini_hochberg, seed_rank_test
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from budget import BUDGET_CORE_HOURS, SPENT, clock_summary, read_sweeps, run_seconds, spent_seconds  # noqa: E402
+from budget import (  # noqa: E402
+    BUDGET_CORE_HOURS,
+    KERNEL_NAMES,
+    SPENT,
+    clock_summary,
+    read_sweeps,
+    run_kernels,
+    run_seconds,
+    spent_seconds,
+)
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
@@ -121,16 +130,6 @@ def read_study(zoo: Path, runs: Path) -> Study:
                          run_kernels(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
     return Study(expected, found, cmp.collect(results))
-
-
-def run_kernels(document: dict) -> str:
-    """What a run's config.json says its bf16 products ran in (midbench.precision): ``onednn`` or
-    ``float32 on bf16 values``; runs recorded before the key existed trained on AMX (``cpu_bf16``)."""
-    compute = document.get("compute", {})
-    if compute.get("precision", "fp32") != "bf16":
-        return "fp32"
-    hardware = compute.get("hardware", {})
-    return hardware.get("bf16_kernels") or ("onednn" if hardware.get("cpu_bf16") else "torch's bf16 fallback")
 
 
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
@@ -540,8 +539,7 @@ def kernels_summary(study: Study) -> str:
     for run in study.runs:
         kind = "no network (random actions)" if run.config.agent == "random_actions" else run.kernels
         counts.setdefault(kind, []).append(run_seconds(run.seconds) / 3600)
-    names = {"onednn": "oneDNN's bf16 kernels", "float32 on bf16 values": "float32 kernels on bf16 values"}
-    parts = [f"{len(hours)} with {names.get(kind, kind)} ({sum(hours):.1f} core-hours)"
+    parts = [f"{len(hours)} with {KERNEL_NAMES.get(kind, kind)} ({sum(hours):.1f} core-hours)"
              for kind, hours in sorted(counts.items())]
     return ("bf16 products by machine (`compute.hardware.bf16_kernels` in each config.json; the same "
             "arithmetic, float32 accumulation and one rounding, up to the order of summation): "
