@@ -181,11 +181,12 @@ SMALL_CNN = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "sma
 
 
 @pytest.mark.slow
-def test_a_run_is_fixed_by_its_seed(tmp_path):
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])  # bf16: oneDNN's kernels or the float32 ones
+def test_a_run_is_fixed_by_its_seed(tmp_path, precision):
     """Two runs of one configuration train the same policy and score the same episodes (so a run
     whose checkpoint is lost can be trained again)."""
-    first, second = (train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav", frames=512), tmp_path / name,
-                               progress=False) for name in ("first", "second"))
+    config = _tiny_run(tmp_path, agent="pixels", task="MidNav", frames=512, precision=precision)
+    first, second = (train_run(config, tmp_path / name, progress=False) for name in ("first", "second"))
     assert load(first, allow_partial=True).episodes == load(second, allow_partial=True).episodes
     weights = [PPO.load(path.parent / "model.zip", device="cpu").policy.state_dict() for path in (first, second)]
     assert weights[0].keys() == weights[1].keys()
