@@ -13,7 +13,7 @@ bf16's matrix products (convolutions, their backward, ``mm``/``addmm``/``bmm``) 
 values with float32 accumulation and round each result to bf16 once: the arithmetic oneDNN
 documents for its bf16 primitives, which torch uses on a CPU where oneDNN has bf16 kernels (AVX-512
 or AMX). Elsewhere (an AVX2-only CPU) torch falls back to its own bf16 convolution, which rounds
-partial sums to bf16 (less exact) and is about five times slower; there :func:`matrix_kernels` runs
+partial sums to bf16 (less exact) and is several times slower; there :func:`matrix_kernels` runs
 those products as float32 kernels on the bf16 values, rounding each result once: the same arithmetic
 as oneDNN's, up to the order of summation (tests/test_precision.py holds both to the float64 result).
 

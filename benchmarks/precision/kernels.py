@@ -5,14 +5,18 @@ For each product the zoo runs (the AtariNet tower's first and last convolutions,
 readout's convolution, each forward and both gradients; the first fully connected layer), on bf16
 inputs of the zoo's shapes, it prints the share of result elements equal to the float64 result
 rounded to bf16 (what float32 accumulation with one rounding gives, up to summation order) and the
-relative error against the float64 result (bf16's own rounding alone is about 1.6e-3). oneDNN's
-bf16 kernels (a CPU with AVX-512 or AMX) accumulate in float32; the line ``torch kernels`` says what
-torch runs here.
+relative error against the float64 result (bf16's own rounding alone is about 1.6e-3), and the
+seconds each kind of kernels took for all of them (median of 3). oneDNN's bf16 kernels (a CPU with
+AVX-512 or AMX) accumulate in float32; the line ``torch kernels`` says what torch runs here.
 
     python3 benchmarks/precision/kernels.py
 """
 
 from __future__ import annotations
+
+import contextlib
+import statistics
+import time
 
 import torch
 
@@ -77,14 +81,23 @@ def main() -> None:
     torch.set_num_threads(1)
     print(f"CPU capability {torch.backends.cpu.get_cpu_capability()}; oneDNN bf16 kernels: "
           f"{numerics.onednn_has_bf16()}")
-    rows = {"torch kernels": products()}
-    with numerics.matrix_kernels("bf16", "cpu", force=True):
-        rows["float32 kernels"] = products()
+    rows, seconds = {}, {}
+    for kernels, context in (("torch kernels", contextlib.nullcontext),
+                             ("float32 kernels", lambda: numerics.matrix_kernels("bf16", "cpu", force=True))):
+        times = []
+        for _ in range(3):
+            with context():
+                start = time.perf_counter()
+                rows[kernels] = products()
+                times.append(time.perf_counter() - start)
+        seconds[kernels] = statistics.median(times)
     print(f"{'product':40s} {'kernels':16s} {'rounded once':>12s} {'relative error':>15s}")
     for name in rows["torch kernels"]:
         for kernels, found in rows.items():
             measured = exactness(*found[name])
             print(f"{name:40s} {kernels:16s} {measured['rounded_once']:12.4f} {measured['relative_error']:15.2e}")
+    print("seconds for all products (bf16 results and their float64 references, median of 3): "
+          + ", ".join(f"{kernels} {value:.2f}" for kernels, value in seconds.items()))
 
 
 if __name__ == "__main__":
