@@ -11,6 +11,7 @@ from those episodes' first frames: an evaluation gives the same episodes in one 
 
 from __future__ import annotations
 
+import copy
 import io
 import json
 import shutil
@@ -42,6 +43,7 @@ class ZooAgent:
         self.stacker = FrameStacker()
         self.rng = np.random.default_rng(0)
         self.generator = torch.Generator()
+        self._frozen = None  # (the model's weights it was copied from, the acting policy)
 
     def _reseed(self, observations: dict) -> None:
         seed = zlib.crc32(np.ascontiguousarray(observations["rgb"]).tobytes())
@@ -58,13 +60,31 @@ class ZooAgent:
         elif self.encoder is not None:
             observations = encode_observations(observations, self.encoder)
         stacked = self.stacker(observations, episode_starts)
-        policy = self.model.policy
+        policy = self.acting_policy()
         with torch.no_grad():
             tensors, _ = policy.obs_to_tensor(stacked)
             probabilities = policy.get_distribution(tensors).distribution.probs
         if self.deterministic:
             return probabilities.argmax(1).cpu().numpy()
         return torch.multinomial(probabilities.cpu(), 1, generator=self.generator)[:, 0].numpy()
+
+    def acting_policy(self):
+        """The model's policy, or in bf16 a frozen copy of it: the towers' weights stored in bf16 (what
+        autocast computes from the float32 ones, so the same actions) and widened once where the CPU
+        computes bf16 in float32 kernels, not at every step. The copy is made again when the model's
+        weights change: at each of PPO's updates (its fused Adam leaves the version counters as they
+        were), or in place or by new data otherwise."""
+        policy = self.model.policy
+        if getattr(policy.features_extractor, "precision", "fp32") == "fp32":
+            return policy
+        weights = (self.model._n_updates, tuple((p._version, p.data_ptr()) for p in policy.parameters()))
+        if self._frozen is None or self._frozen[0] != weights:
+            # Adam's state stays behind; the last distribution (after an update, part of its graph) is not copied
+            kept = {id(policy.optimizer): None, id(policy.action_dist): copy.copy(policy.action_dist)}
+            acting = copy.deepcopy(policy, memo=kept)
+            numerics.frozen(acting.features_extractor, "bf16")
+            self._frozen = (weights, acting)
+        return self._frozen[1]
 
 
 class RunAgentSource:
@@ -113,7 +133,6 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
     if encoder is not None and encoder.encoder_file is not None and encoder.encoder_file.sha256 != trained_with:
         raise ValueError(f"{run_dir}: its encoder file {spec.encoder} changed since the run trained (SHA-256 "
                          f"{str(trained_with)[:12]} then, {encoder.encoder_file.sha256[:12]} now)")
-    numerics.frozen(model.policy.features_extractor, run_precision(config))  # evaluation only: weights fixed
     return ZooAgent(model, spec, encoder, deterministic)
 
 

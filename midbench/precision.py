@@ -125,7 +125,13 @@ def _float32_matrix_kernels_class():
                 aten.addmm.default, aten.bmm.default, aten.baddbmm.default}
 
     def widened(x):
-        return x.float() if isinstance(x, torch.Tensor) and x.dtype == torch.bfloat16 else x
+        if not isinstance(x, torch.Tensor) or x.dtype != torch.bfloat16:
+            return x
+        if _is_frozen(x):
+            return _widened_parameter(x)
+        if _is_frozen(x._base) and _is_transposed(x, x._base):  # linear's weight.t()
+            return _widened_parameter(x._base).t()
+        return x.float()
 
     def rounded(x):
         return x.to(torch.bfloat16) if isinstance(x, torch.Tensor) else x
@@ -144,6 +150,29 @@ def _float32_matrix_kernels_class():
     return Float32MatrixKernels
 
 
+def _is_frozen(x) -> bool:
+    """A weight of a :func:`frozen` module: a parameter that cannot train."""
+    import torch
+
+    return isinstance(x, torch.nn.Parameter) and not x.requires_grad
+
+
+def _widened_parameter(parameter):
+    """A frozen bf16 parameter's float32 copy, made once and kept on the parameter until it changes
+    (an in-place edit moves its version counter; new data moves its address), so frozen encoders and
+    evaluations do not copy every weight at every step."""
+    key = (parameter._version, parameter.data_ptr())
+    cached = getattr(parameter, "_float32_copy", None)
+    if cached is None or cached[0] != key:
+        cached = parameter._float32_copy = (key, parameter.float())
+    return cached[1]
+
+
+def _is_transposed(x, base) -> bool:
+    return (base is not None and x.dim() == base.dim() == 2 and x.shape == base.shape[::-1]
+            and x.stride() == base.stride()[::-1] and x.storage_offset() == base.storage_offset())
+
+
 def prepare(module, precision: str):
     """A torch module in the layout of its precision (channels_last for bf16), in place."""
     import torch
@@ -154,10 +183,10 @@ def prepare(module, precision: str):
 def frozen(module, precision: str):
     """A module whose weights never change, with them stored in its precision (bf16 weights in
     bf16), in place: the same numbers autocast would compute from float32 weights, without casting
-    them again at every call."""
+    them again at every call. In bf16 its parameters stop requiring gradients: no optimizer moves them."""
     import torch
 
-    return module.to(torch.bfloat16) if precision == "bf16" else module
+    return module.to(torch.bfloat16).requires_grad_(False) if precision == "bf16" else module
 
 
 def layout(x, precision: str):

@@ -22,7 +22,7 @@ from midbench.baselines.networks import Float32Head, MidBenchPolicy
 from midbench.baselines.ppo import MidBenchPPO
 from midbench.baselines.train import _new_model, train_run
 from midbench.baselines.vec import make_training_env
-from midbench.baselines.zoo_agent import load_run
+from midbench.baselines.zoo_agent import ZooAgent, load_run
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -107,6 +107,27 @@ def test_bf16_products_take_float32_kernels_only_where_onednn_has_no_bf16_ones()
 def test_float32_kernels_round_each_bf16_product_once():
     with numerics.matrix_kernels("bf16", "cpu", force=True):
         _assert_rounded_once(_kernels_module().products(seed=3))
+
+
+def test_float32_kernels_widen_a_frozen_weight_once_and_again_when_it_changes():
+    torch.manual_seed(0)
+    layers = [numerics.frozen(torch.nn.Linear(64, 32), "bf16"), numerics.frozen(torch.nn.Conv2d(4, 8, 3), "bf16")]
+    inputs = [torch.randn(5, 64).bfloat16(), torch.randn(2, 4, 9, 9).bfloat16()]
+    functions = [torch.nn.functional.linear, torch.nn.functional.conv2d]
+
+    def by_hand(layer, x, function):  # float32 on the bf16 values, rounded once
+        return function(x.float(), layer.weight.float(), layer.bias.float()).bfloat16()
+
+    for layer, x, function in zip(layers, inputs, functions, strict=True):
+        with torch.no_grad(), numerics.matrix_kernels("bf16", "cpu", force=True):
+            assert torch.equal(layer(x), by_hand(layer, x, function))
+            widened = layer.weight._float32_copy[1]
+            layer(x)
+            assert layer.weight._float32_copy[1] is widened  # the same float32 copy, not a new one
+            layer.weight.mul_(-2)  # an in-place change (an optimizer's step)
+            assert torch.equal(layer(x), by_hand(layer, x, function))
+            layer.weight.data = layer.weight.data.flip(0).contiguous()  # new data under the same parameter
+            assert torch.equal(layer(x), by_hand(layer, x, function))
 
 
 @pytest.mark.skipif(not numerics.onednn_has_bf16(), reason="this CPU's oneDNN has no bf16 kernels")
@@ -217,14 +238,40 @@ def test_a_bf16_run_records_its_compute_resumes_in_it_and_evaluates_in_it(tmp_pa
     assert agent.encoder.precision == "bf16" and agent.model.policy.features_extractor.precision == "bf16"
     assert isinstance(agent.model, MidBenchPPO)
     trained = MidBenchPPO.load(run_dir / "model.zip", device="cpu").policy  # float32 weights, as in training
-    rng = np.random.default_rng(0)
-    observations = {"features": torch.as_tensor(rng.standard_normal((8, 32, 16, 16), dtype=np.float32)),
-                    "target": torch.as_tensor(rng.standard_normal((8, 12), dtype=np.float32))}
     with torch.no_grad():  # the evaluation's bf16 weights give exactly what training's autocast gave
-        assert torch.equal(agent.model.policy.extract_features(observations), trained.extract_features(observations))
+        assert torch.equal(agent.acting_policy().extract_features(_policy_inputs(0)),
+                           trained.extract_features(_policy_inputs(0)))
     with pytest.raises(ValueError, match="precision: bf16 there, fp32 now"):
         train_run(RunConfig(**{**config.__dict__, "precision": "fp32"}), tmp_path, progress=False)
     assert train_run(config, tmp_path, progress=False) == results  # finished: not trained again
+
+
+def _policy_inputs(seed: int) -> dict:
+    """Observations of a MidPlan feature agent's policy (8 stacked features and targets)."""
+    rng = np.random.default_rng(seed)
+    return {"features": torch.as_tensor(rng.standard_normal((8, 32, 16, 16), dtype=np.float32)),
+            "target": torch.as_tensor(rng.standard_normal((8, 12), dtype=np.float32))}
+
+
+def test_a_bf16_agent_acts_with_a_frozen_copy_made_again_when_training_changes_the_weights(bank_dir):
+    model = _model("MidPlan", "feature:depth_zbuffer", "bf16", bank_dir)
+    agent = ZooAgent(model, parse_agent("feature:depth_zbuffer"))
+
+    def agrees() -> bool:  # the copy's bf16 weights act as autocast's copies of the float32 ones
+        with torch.no_grad():
+            return torch.equal(agent.acting_policy().extract_features(_policy_inputs(1)),
+                               model.policy.extract_features(_policy_inputs(1)))
+
+    acting = agent.acting_policy()
+    assert acting is not model.policy and acting.optimizer is None  # Adam's state is not copied
+    assert all(p.dtype == torch.bfloat16 for p in acting.features_extractor.parameters())
+    assert all(p.dtype == torch.float32 for p in model.policy.parameters())  # training's weights untouched
+    assert agrees() and agent.acting_policy() is acting  # the same weights: the same copy
+    _collect(model)
+    model.train()  # PPO's update: fused Adam moves the weights in place
+    assert agent.acting_policy() is not acting and agrees()
+    fp32 = ZooAgent(_model("MidPlan", "feature:depth_zbuffer", "fp32", bank_dir), parse_agent("feature:depth_zbuffer"))
+    assert fp32.acting_policy() is fp32.model.policy  # fp32 acts with the model's own policy
 
 
 @pytest.mark.slow
