@@ -52,6 +52,14 @@ async def _read_capped(request: Request, limit: int = MAX_SUBMISSION_BYTES) -> b
     return bytes(body)
 
 
+async def _page(fetch, key: int, render, what: str) -> HTMLResponse | str:
+    """The HTML page of one stored thing (a submission, a job), or a 404 page naming what is missing."""
+    found = await run_in_threadpool(fetch, key)
+    if found is None:
+        return HTMLResponse(f"<!doctype html><title>not found</title><p>No such {what}.</p>", status_code=404)
+    return render(found)
+
+
 def create_app(store: Store) -> FastAPI:
     """The leaderboard's web app over ``store``: the pages, the JSON API and ``POST /api/submissions``
     (bearer token). A client's mistake is a 4xx with a JSON ``error``; nothing else leaks a trace."""
@@ -88,10 +96,7 @@ def create_app(store: Store) -> FastAPI:
 
     @app.get("/submissions/{submission_id}.html", response_class=HTMLResponse)
     async def submission_html(submission_id: int):
-        submission = await run_in_threadpool(store.submission, submission_id)
-        if submission is None:
-            return HTMLResponse("<!doctype html><title>not found</title><p>No such submission.</p>", status_code=404)
-        return submission_page(submission)
+        return await _page(store.submission, submission_id, submission_page, "submission")
 
     @app.get("/submissions/{submission_id}-curves.png")
     async def curves_png_route(submission_id: int):
@@ -129,10 +134,7 @@ def create_app(store: Store) -> FastAPI:
 
     @app.get("/jobs/{job_id}.html", response_class=HTMLResponse)
     async def job_html(job_id: int):
-        job = await run_in_threadpool(queue.job, job_id)
-        if job is None:
-            return HTMLResponse("<!doctype html><title>not found</title><p>No such job.</p>", status_code=404)
-        return job_page(job)
+        return await _page(queue.job, job_id, job_page, "job")
 
     @app.get("/api/jobs/{job_id}")
     async def job_json(job_id: int):

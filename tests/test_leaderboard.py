@@ -108,7 +108,8 @@ def test_api_against_a_real_database(server, store_and_token):
     assert submission["agent"] == "feature:normal"
     assert submission["episodes"] == 5 * len(expected_episodes("MidNav", "val"))
     assert httpx.get(server.url + "/api/boards/MidNav/challenge").status_code == 404  # a board nobody entered
-    assert httpx.get(server.url + "/submissions/999.html").status_code == 404
+    missing = httpx.get(server.url + "/submissions/999.html")
+    assert missing.status_code == 404 and "No such submission." in missing.text
     for huge in ("99999999999999999999999", str(2**63)):
         assert httpx.get(server.url + f"/api/submissions/{huge}").status_code == 404
         assert httpx.get(server.url + f"/submissions/{huge}.html").status_code == 404
