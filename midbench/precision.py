@@ -124,13 +124,26 @@ def _float32_matrix_kernels_class():
     products = {aten.convolution.default, aten.convolution_backward.default, aten.mm.default,
                 aten.addmm.default, aten.bmm.default, aten.baddbmm.default}
 
+    def is_frozen(x) -> bool:  # a weight of a :func:`frozen` module: a parameter that cannot train
+        return isinstance(x, torch.nn.Parameter) and not x.requires_grad
+
+    def widened_parameter(parameter):
+        """A frozen bf16 parameter's float32 copy, made once and kept on the parameter until it changes
+        (an in-place edit moves its version counter; new data moves its address), so frozen encoders
+        and evaluations do not copy every weight at every step."""
+        key = (parameter._version, parameter.data_ptr())
+        cached = getattr(parameter, "_float32_copy", None)
+        if cached is None or cached[0] != key:
+            cached = parameter._float32_copy = (key, parameter.float())
+        return cached[1]
+
     def widened(x):
         if not isinstance(x, torch.Tensor) or x.dtype != torch.bfloat16:
             return x
-        if _is_frozen(x):
-            return _widened_parameter(x)
-        if _is_frozen(x._base) and _is_transposed(x, x._base):  # linear's weight.t()
-            return _widened_parameter(x._base).t()
+        if is_frozen(x):
+            return widened_parameter(x)
+        if is_frozen(x._base) and _is_transposed(x, x._base):  # linear's weight.t()
+            return widened_parameter(x._base).t()
         return x.float()
 
     def rounded(x):
@@ -148,24 +161,6 @@ def _float32_matrix_kernels_class():
             return func(*args, **kwargs)
 
     return Float32MatrixKernels
-
-
-def _is_frozen(x) -> bool:
-    """A weight of a :func:`frozen` module: a parameter that cannot train."""
-    import torch
-
-    return isinstance(x, torch.nn.Parameter) and not x.requires_grad
-
-
-def _widened_parameter(parameter):
-    """A frozen bf16 parameter's float32 copy, made once and kept on the parameter until it changes
-    (an in-place edit moves its version counter; new data moves its address), so frozen encoders and
-    evaluations do not copy every weight at every step."""
-    key = (parameter._version, parameter.data_ptr())
-    cached = getattr(parameter, "_float32_copy", None)
-    if cached is None or cached[0] != key:
-        cached = parameter._float32_copy = (key, parameter.float())
-    return cached[1]
 
 
 def _is_transposed(x, base) -> bool:
