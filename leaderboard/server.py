@@ -52,12 +52,14 @@ async def _read_capped(request: Request, limit: int = MAX_SUBMISSION_BYTES) -> b
     return bytes(body)
 
 
+def _not_found_page(what: str) -> HTMLResponse:
+    return HTMLResponse(f"<!doctype html><title>not found</title><p>No such {what}.</p>", status_code=404)
+
+
 async def _page(fetch, key: int, render, what: str) -> HTMLResponse | str:
     """The HTML page of one stored thing (a submission, a job), or a 404 page naming what is missing."""
     found = await run_in_threadpool(fetch, key)
-    if found is None:
-        return HTMLResponse(f"<!doctype html><title>not found</title><p>No such {what}.</p>", status_code=404)
-    return render(found)
+    return _not_found_page(what) if found is None else render(found)
 
 
 def create_app(store: Store) -> FastAPI:
@@ -65,6 +67,10 @@ def create_app(store: Store) -> FastAPI:
     (bearer token). A client's mistake is a 4xx with a JSON ``error``; nothing else leaks a trace."""
     app = FastAPI(title="MidBench leaderboard", docs_url=None, redoc_url=None)
     queue = JobQueue(store)
+
+    @app.exception_handler(SubmissionError)
+    async def refused(request: Request, error: SubmissionError):  # the client's mistake, said back
+        return _error(error.status, str(error))
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, error: Exception):  # never a stack trace to a client
@@ -83,7 +89,7 @@ def create_app(store: Store) -> FastAPI:
         task, _, split = name.partition("-")
         board = await run_in_threadpool(store.board, task, split)
         if board is None:
-            return HTMLResponse("<!doctype html><title>not found</title><p>No such board.</p>", status_code=404)
+            return _not_found_page("board")
         return board_page(board, splits.benchmark_version())
 
     @app.get("/boards/{name}.png")
@@ -108,11 +114,8 @@ def create_app(store: Store) -> FastAPI:
 
     async def attach(submission_id: int, request: Request, attach_to_store):
         """An attachment to one's own entry (curves, an encoder card): the store checks and keeps it."""
-        try:
-            body = await _read_capped(request)
-            await run_in_threadpool(attach_to_store, _bearer(request), submission_id, body)
-        except SubmissionError as error:
-            return _error(error.status, str(error))
+        body = await _read_capped(request)
+        await run_in_threadpool(attach_to_store, _bearer(request), submission_id, body)
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
 
     @app.post("/api/submissions/{submission_id}/curves", status_code=201)
@@ -125,11 +128,8 @@ def create_app(store: Store) -> FastAPI:
 
     @app.post("/api/agents", status_code=201)
     async def submit_agent(request: Request, task: str = "", entry: str = ""):
-        try:
-            body = await _read_capped(request, MAX_ARCHIVE_BYTES)
-            job_id = await run_in_threadpool(queue.submit_agent, _bearer(request), task, body, entry)
-        except SubmissionError as error:
-            return _error(error.status, str(error))
+        body = await _read_capped(request, MAX_ARCHIVE_BYTES)
+        job_id = await run_in_threadpool(queue.submit_agent, _bearer(request), task, body, entry)
         return JSONResponse({"job": job_id, "url": f"/jobs/{job_id}.html"}, status_code=201)
 
     @app.get("/jobs/{job_id}.html", response_class=HTMLResponse)
@@ -153,11 +153,8 @@ def create_app(store: Store) -> FastAPI:
 
     @app.post("/api/submissions", status_code=201)
     async def submit(request: Request):
-        try:
-            body = await _read_capped(request)
-            submission_id = await run_in_threadpool(store.submit, _bearer(request), body)
-        except SubmissionError as error:
-            return _error(error.status, str(error))
+        body = await _read_capped(request)
+        submission_id = await run_in_threadpool(store.submit, _bearer(request), body)
         return JSONResponse({"id": submission_id, "url": f"/submissions/{submission_id}.html"}, status_code=201)
 
     return app
