@@ -231,33 +231,48 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
     body = results.read_bytes()
-    attachments = []  # (what, route, content type, body), sent after the results
+    attachments = _attachments(agent, encoder_path, curves_path)
+    with_what = (" with its " + " and ".join(what for what, *_ in attachments)) if attachments else ""
+    if db is not None:
+        submission_id = _submit_to_store(db, token, body, attachments)
+        click.echo(f"stored as submission {submission_id} in {db}{with_what}")
+    else:
+        stored = _submit_to_server(server, token, body, attachments)
+        click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
+
+
+def _attachments(agent: str, encoder_path, curves_path) -> list[tuple[str, str, str, bytes]]:
+    """(what, route, content type, body) of each file sent after the results, checked before anything is sent."""
+    attachments = []
     if encoder_path is not None:
         attachments.append(("encoder card", "encoder", "application/json", _encoder_card(encoder_path, agent)))
-    curves = None
     if curves_path is not None:
         from midbench.leaderboard.curves import CurvesError, parse_curves
 
         try:
             curves = curves_path.read_bytes()
-            parse_curves(curves)  # checked before anything is sent
+            parse_curves(curves)
         except (OSError, CurvesError) as error:
             raise click.ClickException(f"{curves_path}: {error}") from None
         attachments.append(("curves", "curves", "text/csv", curves))
-    with_what = (" with its " + " and ".join(what for what, *_ in attachments)) if attachments else ""
-    if db is not None:
-        from midbench.leaderboard.store import SubmissionError
+    return attachments
 
-        try:
-            store = _store(db)
-            submission_id = store.submit(token, body)
-            attach = {"curves": store.attach_curves, "encoder": store.attach_encoder}
-            for _, route, _, content in attachments:
-                attach[route](token, submission_id, content)
-        except SubmissionError as error:
-            raise click.ClickException(str(error)) from None
-        click.echo(f"stored as submission {submission_id} in {db}{with_what}")
-        return
+
+def _submit_to_store(db, token, body: bytes, attachments) -> int:
+    from midbench.leaderboard.store import SubmissionError
+
+    try:
+        store = _store(db)
+        submission_id = store.submit(token, body)
+        attach = {"curves": store.attach_curves, "encoder": store.attach_encoder}
+        for _, route, _, content in attachments:
+            attach[route](token, submission_id, content)
+    except SubmissionError as error:
+        raise click.ClickException(str(error)) from None
+    return submission_id
+
+
+def _submit_to_server(server: str, token, body: bytes, attachments) -> dict:
     stored = _post(server, "/api/submissions", body, token, "application/json")
     for what, route, content_type, content in attachments:
         try:
@@ -265,7 +280,7 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
         except click.ClickException as error:
             raise click.ClickException(f"stored as submission {stored['id']}, but its {what} was "
                                        f"{error.message}") from None
-    click.echo(f"stored as submission {stored['id']}{with_what}: {server.rstrip('/')}{stored['url']}")
+    return stored
 
 
 def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, server, db, token) -> None:
