@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
@@ -258,17 +259,24 @@ def _attachments(agent: str, encoder_path, curves_path) -> list[tuple[str, str, 
     return attachments
 
 
-def _submit_to_store(db, token, body: bytes, attachments) -> int:
+@contextmanager
+def _refusal_as_error():
+    """A local store's refusal (SubmissionError) as the command's error, as a server's would be."""
     from midbench.leaderboard.store import SubmissionError
 
     try:
+        yield
+    except SubmissionError as error:
+        raise click.ClickException(str(error)) from None
+
+
+def _submit_to_store(db, token, body: bytes, attachments) -> int:
+    with _refusal_as_error():
         store = _store(db)
         submission_id = store.submit(token, body)
         attach = {"curves": store.attach_curves, "encoder": store.attach_encoder}
         for _, route, _, content in attachments:
             attach[route](token, submission_id, content)
-    except SubmissionError as error:
-        raise click.ClickException(str(error)) from None
     return submission_id
 
 
@@ -295,12 +303,9 @@ def _submit_agent(agent_path: Path, files_dir: Path | None, task: str | None, se
     archive, entry = agent_archive(agent_path, files_dir)
     if db is not None:
         from midbench.leaderboard.queue import JobQueue
-        from midbench.leaderboard.store import SubmissionError
 
-        try:
+        with _refusal_as_error():
             job_id = JobQueue(_store(db)).submit_agent(token, task, archive, entry)
-        except SubmissionError as error:
-            raise click.ClickException(str(error)) from None
         click.echo(f"queued as job {job_id} in {db}")
         return
     queued = _post(server, "/api/agents", archive, token, "application/zip", {"task": task, "entry": entry})

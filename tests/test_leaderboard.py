@@ -395,6 +395,13 @@ def test_submit_command_to_a_server_and_to_a_local_store(server, store_and_token
     bad.write_text("{}")
     result = runner.invoke(main, ["submit", str(bad), "--db", str(local), "--token", local_token])
     assert result.exit_code == 1 and "lacks the fields" in result.output
+    result = runner.invoke(main, ["submit", str(path), "--db", str(local), "--token", "not-a-token"])
+    assert result.exit_code == 1 and "the token is not valid" in result.output and "Traceback" not in result.output
+    agent = tmp_path / "agent.py"
+    agent.write_text("class Agent:\n    def act(self, observation):\n        return 0\n")
+    result = runner.invoke(main, ["submit", "--agent", str(agent), "--task", "MidNav", "--db", str(local),
+                                  "--token", "not-a-token"])
+    assert result.exit_code == 1 and "the token is not valid" in result.output, result.output
 
 
 def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
