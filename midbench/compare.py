@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import zlib
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -78,7 +79,14 @@ def collect(results: list[Results]) -> Board:
 
 
 def _per_seed(seeds: dict[int, list[dict]], metric: str) -> dict[int, np.ndarray]:
-    return {s: np.array([float(e[metric]) for e in episodes]) for s, episodes in seeds.items()}
+    return {s: np.array([float(e[metric]) for e in seeds[s]]) for s in sorted(seeds)}
+
+
+def bootstrap_seed(seed: int, agent: str) -> list[int]:
+    """The bootstrap's seed for one agent: its own stream, from ``seed`` and the agent's name, so
+    an agent's interval does not move when other agents are added to (or left out of) a
+    comparison, as entries come and go on the leaderboard."""
+    return [seed, zlib.crc32(agent.encode())]
 
 
 def seed_means(seeds: dict[int, list[dict]], metric: str = "return") -> np.ndarray:
@@ -117,9 +125,9 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     blind_means = np.array([v.mean() for v in returns[calibrate].values()])
     rows, warnings = [], _test_warnings(test, task, agents, control, q)
     frozen = frozen_episode_count(task, split)
-    for k, (name, seeds) in enumerate(sorted(agents.items())):
+    for name, seeds in sorted(agents.items()):
         agent_means = np.array([v.mean() for v in returns[name].values()])
-        rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, seed + k)
+        rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, bootstrap_seed(seed, name))
         fewest = min(len(e) for e in seeds.values())
         notes = ([UNSTABLE] if rr.unstable else []) + ([f"partial: {fewest} of {frozen} episodes"] if fewest < frozen
                                                        else [])
@@ -187,8 +195,8 @@ def aggregate_iqm(board: Board, split: str, calibrate: str = "blind", reps: int 
             means = np.array([v.mean() for v in _per_seed(seeds, "return").values()])
             scores.setdefault(name, []).append(scoring.relative_reward(means, blind, R_MIN[task]))
     out = []
-    for k, (name, per_task) in enumerate(sorted(scores.items())):
-        interval = scoring.stratified_bootstrap_iqm(per_task, reps, seed + k)
+    for name, per_task in sorted(scores.items()):
+        interval = scoring.stratified_bootstrap_iqm(per_task, reps, bootstrap_seed(seed, name))
         out.append(Aggregate(name, len(per_task), interval.estimate, interval.low, interval.high))
     return sorted(out, key=lambda a: -a.iqm)
 

@@ -40,9 +40,10 @@ class Interval:
 
 
 def relative_reward_interval(agent_seed_means: np.ndarray, blind_seed_means: np.ndarray, r_min: float,
-                             reps: int = 2000, seed: int = 0, level: float = 0.95) -> Interval:
+                             reps: int = 2000, seed: int | list[int] = 0, level: float = 0.95) -> Interval:
     """RR_blind of the mean return over seeds, with a percentile bootstrap interval that resamples
-    the seeds of the agent and of blind independently (seeds are the independent units)."""
+    the seeds of the agent and of blind independently (seeds are the independent units). ``seed``
+    is anything ``numpy.random.default_rng`` takes."""
     rng = np.random.default_rng(seed)
     agent = np.asarray(agent_seed_means, float)
     blind = np.asarray(blind_seed_means, float)
@@ -168,7 +169,7 @@ def iqm(scores) -> float:
     return float(stats.trim_mean(np.asarray(scores, float).ravel(), 0.25))
 
 
-def stratified_bootstrap_iqm(scores_per_task: list[np.ndarray], reps: int = 2000, seed: int = 0,
+def stratified_bootstrap_iqm(scores_per_task: list[np.ndarray], reps: int = 2000, seed: int | list[int] = 0,
                              level: float = 0.95) -> Interval:
     """IQM over all runs of all tasks with a stratified percentile bootstrap interval (rliable):
     runs (seeds, each already averaged over its episodes) are resampled within each task. Seeded

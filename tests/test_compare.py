@@ -44,6 +44,26 @@ def test_known_effects_are_found_and_calibrated(board_files):
     assert aggregate["blind"].iqm == pytest.approx(1.0, abs=0.2) and aggregate["blind"].tasks == 2
 
 
+def test_an_agents_interval_does_not_move_when_other_agents_come_or_go(board_files):
+    """The leaderboard's case: someone else's submission must not change an entry's interval."""
+    board = cmp.collect([load(p) for p in board_files])
+    agents = board[("MidNav", "val")]
+
+    def intervals(names):
+        comparison = cmp.compare_task({n: agents[n] for n in names}, "MidNav", "val")
+        return {r.agent: (r.rr_low, r.rr_high) for r in comparison.rows}
+
+    everyone = intervals(agents)
+    # "same" sorts after "geometric" and before "scratch": leaving out "geometric" shifts its index.
+    assert intervals(["scratch", "blind", "same"])["same"] == everyone["same"]
+    assert intervals(["scratch", "blind", "semantic"])["semantic"] == everyone["semantic"]
+    aggregate = {a.agent: (a.low, a.high) for a in cmp.aggregate_iqm(board, "val")}
+    fewer = {k: {n: v for n, v in agents_.items() if n != "geometric"} for k, agents_ in board.items()}
+    assert {a.agent: (a.low, a.high) for a in cmp.aggregate_iqm(fewer, "val")}["same"] == aggregate["same"]
+    other_seed = cmp.compare_task(agents, "MidNav", "val", seed=1)
+    assert {r.agent: (r.rr_low, r.rr_high) for r in other_seed.rows}["same"] != everyone["same"]
+
+
 def test_compare_cli_writes_table_csv_json_markdown(board_files, tmp_path):
     out = {k: tmp_path / f"out.{k}" for k in ("csv", "json", "md")}
     result = CliRunner().invoke(main, ["compare", *map(str, board_files), "--reversal", "MidNav,MidExplore",
