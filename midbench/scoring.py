@@ -53,7 +53,8 @@ def relative_reward_interval(agent_seed_means: np.ndarray, blind_seed_means: np.
     spread = max(abs(r_min), float(np.abs(blind - r_min).max()), 1e-9)
     unstable = bool(np.quantile(denominator, (1 - level) / 2) <= 0.05 * spread)
     ratios = (agent_boot - r_min) / np.where(np.abs(denominator) < 1e-12, np.nan, denominator)
-    low, high = np.nanquantile(ratios, [(1 - level) / 2, (1 + level) / 2])
+    defined = ratios[~np.isnan(ratios)]  # none where blind is at r_min in every resample
+    low, high = np.quantile(defined, [(1 - level) / 2, (1 + level) / 2]) if defined.size else (math.nan, math.nan)
     return Interval(float(relative_reward(agent.mean(), blind.mean(), r_min)), float(low), float(high), unstable)
 
 
