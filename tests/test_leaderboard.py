@@ -346,6 +346,20 @@ def test_a_calibration_at_r_min_leaves_the_board_valid_json(tmp_path):
     assert ours["rr_blind"] is None and "not computable: rr_blind" in ours["note"]
 
 
+def test_an_entrys_interval_stays_put_when_someone_else_submits(tmp_path):
+    store = Store(str(tmp_path / "stable.sqlite"), _reference_dir(tmp_path / "reference"))
+    store.submit(store.add_user("alice"), _body("MidNav", "feature:normal", mean=-5))
+
+    def alices():
+        entry = next(e for e in store.board("MidNav", "val")["entries"] if e["agent"] == "feature:normal")
+        return entry["rr_low"], entry["rr_high"]
+
+    before = alices()
+    # bob's entry sorts before alice's: with an agent's place among the agents in its seed, hers moved
+    store.submit(store.add_user("bob"), _body("MidNav", "feature:curvature", mean=-4, rng_seed=3))
+    assert len(store.board("MidNav", "val")["entries"]) == 4 and alices() == before
+
+
 def test_a_submitters_own_blind_and_scratch_never_set_the_board(server, store_and_token):
     _, token = store_and_token
     assert server.submit(_body("MidNav", "feature:normal", mean=-5), token).status_code == 201
