@@ -49,8 +49,10 @@ ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
 TASK_KEYS = {"ppo", "extra_seeds"}
 
 
-def load_zoo(path: str | Path) -> list[RunConfig]:
-    """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs."""
+def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str] | None = None) -> list[RunConfig]:
+    """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs.
+    ``agents`` replaces the file's agents (its settings, seeds and extra seeds of those agents
+    kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks."""
     path = Path(path)
     try:
         zoo = yaml.safe_load(path.read_text())
@@ -69,18 +71,19 @@ def load_zoo(path: str | Path) -> list[RunConfig]:
     if not isinstance(search, dict) or not all(isinstance(v, dict) for v in search.values()):
         raise ValueError(f"{path}: search maps point names to PPOConfig fields, e.g. {{lr3e-4: {{learning_rate: "
                          "3.0e-4}}}")
-    tasks = _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]])
+    settings = _only_tasks(path, _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]]), tasks)
+    agents = [str(a) for a in zoo["agents"]] if agents is None else list(dict.fromkeys(agents))
     checks = [("run", overrides, run_fields), ("ppo", ppo, ppo_fields)]
     checks += [(f"search point {name!r}", point, ppo_fields) for name, point in search.items()]
-    checks += [(f"task {task}'s ppo", own.get("ppo") or {}, ppo_fields) for task, own in tasks.items()]
+    checks += [(f"task {task}'s ppo", own.get("ppo") or {}, ppo_fields) for task, own in settings.items()]
     for name, given, allowed in checks:
         bad = sorted(set(given) - allowed)
         if bad:
             raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
     runs = []
     for variant, point in search.items():
-        for agent in zoo["agents"]:
-            for task, own in tasks.items():
+        for agent in agents:
+            for task, own in settings.items():
                 extra = own.get("extra_seeds") or {}
                 seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
                 if len(set(seeds)) != len(seeds):
@@ -118,6 +121,15 @@ def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:
         if strangers:
             raise ValueError(f"{path}: task {task}'s extra_seeds names agents that are not in agents: {strangers}")
     return settings
+
+
+def _only_tasks(path: Path, settings: dict[str, dict], tasks: list[str] | None) -> dict[str, dict]:
+    if tasks is None:
+        return settings
+    strangers = [t for t in tasks if t not in settings]
+    if strangers:
+        raise ValueError(f"{path} has no task {', '.join(strangers)}; its tasks: {', '.join(settings)}")
+    return {task: own for task, own in settings.items() if task in tasks}
 
 
 def is_finished(config: RunConfig, out: str | Path) -> bool:

@@ -21,6 +21,7 @@ from midbench.envs.tasks import TASKS
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 REFERENCE = "baselines/reference/MidNav_"  # the README's commands on the shipped results name MidNav
+USERS_RUNS = "runs/"
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=\S*$")
 
 
@@ -55,8 +56,10 @@ def midbench_commands() -> list[tuple[int, list[str]]]:
 
 
 def reference_commands() -> list[tuple[int, list[str]]]:
-    """The README's commands on the shipped reference results."""
-    return [(line, words) for line, words in midbench_commands() if any(w.startswith(REFERENCE) for w in words)]
+    """The README's commands on the shipped reference results alone (not those that add a user's
+    own runs to them: those only parse)."""
+    return [(line, words) for line, words in midbench_commands()
+            if any(w.startswith(REFERENCE) for w in words) and not any(w.startswith(USERS_RUNS) for w in words)]
 
 
 def _on_task(arguments: list[str], task: str) -> list[str]:

@@ -6,8 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 
 from midbench.baselines.sweep import load_zoo
+from midbench.cli import main
 
 STUDY = Path(__file__).resolve().parents[1] / "benchmarks" / "study"
 
@@ -84,6 +86,28 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert f"| all | {len(runs)} |" in table
     if top_three_seeds < 18:  # some task's top three still to come: projected apart
         assert "top three features' seeds 3 and 4, 6 runs a task" in table
+
+
+def test_another_agent_runs_under_the_studys_protocol():
+    """`midbench sweep benchmarks/study/study.yaml --agents encoder:... --tasks ...`: a user's encoder
+    trained exactly as the shipped reference scratch and blind were (frames, PPO per task, learner)."""
+    encoder = "encoder:examples/encoders/small_cnn.py"
+    study = {(r.task, r.agent, r.seed): r for r in load_zoo(STUDY / "study.yaml")}
+    mine = load_zoo(STUDY / "study.yaml", agents=[encoder, "scratch"], tasks=["MidPlan"])
+    assert [(r.task, r.agent, r.seed) for r in mine] == [("MidPlan", encoder, s) for s in (0, 1, 2)] + [
+        ("MidPlan", "scratch", s) for s in range(5)]  # scratch keeps its extra seeds
+    for run in mine:
+        reference = study[("MidPlan", "scratch", 0)]
+        assert (run.frames, run.ppo, run.protocol, run.precision, run.final_split) == (
+            reference.frames, reference.ppo, "study-2.0", "bf16", "both")
+    assert mine[3:] == [study[("MidPlan", "scratch", s)] for s in range(5)]
+    with pytest.raises(ValueError, match="has no task MidFoo; its tasks: MidNav, MidExplore, MidPlan"):
+        load_zoo(STUDY / "study.yaml", tasks=["MidFoo"])
+    listed = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", encoder, "--tasks",
+                                       "MidNav, MidExplore", "--dry-run", "--out", "nowhere"])
+    assert listed.exit_code == 0 and len(listed.output.splitlines()) == 6 and "MidPlan" not in listed.output
+    nothing = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", " , ", "--dry-run"])
+    assert nothing.exit_code == 2 and "'--agents': names nothing" in nothing.output
 
 
 def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(tmp_path):
