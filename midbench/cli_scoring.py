@@ -1,4 +1,5 @@
-"""The scoring harness's commands: ``evaluate``, ``compare``, ``plot`` and ``bench-scoring``."""
+"""The scoring harness's commands: ``evaluate``, ``merge-results``, ``compare``, ``plot`` and
+``bench-scoring``."""
 
 from __future__ import annotations
 
@@ -64,6 +65,28 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
 
 def _file_safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+@click.command("merge-results")
+@click.argument("results", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
+              help="The merged file (default: results/<agent>_<task>_<split>.json, as `evaluate` names it).")
+def merge_results(results, out):
+    """One results file of every seed from one agent's per-seed results files (a sweep's runs:
+    RUN_DIR/results_test.json), for `midbench submit`, without evaluating again."""
+    from .results import ResultsError, load, merge, save
+
+    try:
+        merged = merge([load(path) for path in results])
+    except ResultsError as error:
+        raise click.ClickException(str(error)) from None
+    out = out or Path("results") / f"{_file_safe(merged.agent)}_{merged.task}_{merged.split}.json"
+    if out.resolve() in {path.resolve() for path in results}:
+        raise click.ClickException(f"--out {out} is one of the files being merged; name another file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save(merged, out)
+    click.echo(f"{merged.agent} on {merged.task} {merged.split}: seeds {merged.seeds}, {len(merged.episodes)} "
+               f"episodes -> {out}")
 
 
 def _load_board(paths, allow_partial):
@@ -246,4 +269,4 @@ def bench_scoring(agents, seeds, repeats, agent_file, task, bank_dir):
                    f"{result['steps'] / result['seconds']:.0f} steps/s (median of {repeats})")
 
 
-COMMANDS = (evaluate, compare, plot, bench_scoring)
+COMMANDS = (evaluate, merge_results, compare, plot, bench_scoring)

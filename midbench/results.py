@@ -98,6 +98,28 @@ class Results:
         return document
 
 
+def merge(parts: list[Results]) -> Results:
+    """One results file of every seed of ``parts``: one agent's per-seed results (a sweep's runs'
+    ``results_<split>.json``) on one task and split of one version of the frozen episodes, in seed
+    order. ResultsError, with the reason, where they are not."""
+    if not parts:
+        raise ResultsError("nothing to merge: give the per-seed results files of one agent")
+    for what in ("task", "split", "agent", "benchmark_version", "split_hash"):
+        found = sorted({str(getattr(p, what)) for p in parts})
+        if len(found) > 1:
+            raise ResultsError(f"the files are of different {what.replace('_', ' ')}s ({', '.join(found)}): "
+                               "merge one agent's seeds on one task and split")
+    seeds = [s for p in parts for s in p.seeds]
+    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    if twice:
+        raise ResultsError(f"seed(s) {', '.join(map(str, twice))} of {parts[0].agent} are in more than one file: "
+                           "give each seed (trained policy) once")
+    ordered = sorted(parts, key=lambda p: min(p.seeds))
+    first = ordered[0]
+    return Results(first.task, first.split, first.agent, [e for p in ordered for e in p.episodes], sorted(seeds),
+                   first.benchmark_version, first.split_hash)
+
+
 def checksum(document: dict) -> str:
     """SHA-256 of the canonical JSON (sorted keys, compact, orjson's number format) of all but the checksum."""
     body = {k: v for k, v in document.items() if k != "checksum"}

@@ -4,8 +4,10 @@ import json
 
 import orjson
 import pytest
+from click.testing import CliRunner
 
-from midbench.results import ResultsError, checksum, expected_episodes, load, parse, save
+from midbench.cli import main
+from midbench.results import Results, ResultsError, checksum, expected_episodes, load, parse, save
 
 from scoring_helpers import made_up_results
 
@@ -132,3 +134,23 @@ def test_saving_refuses_results_that_would_not_load(tmp_path):
     with pytest.raises(ResultsError):
         save(results, tmp_path / "b.json")
     assert not list(tmp_path.iterdir())
+
+
+def test_one_agents_per_seed_files_merge_into_one_and_mismatches_are_refused(tmp_path):
+    whole = made_up_results("MidNav", "feature:normal", [0, 1, 2], -5.0)
+    per_seed = []
+    for seed in (2, 0, 1):  # any order: the merged file is in seed order
+        part = [e for e in whole.episodes if e["seed"] == seed]
+        per_seed.append(save(Results("MidNav", "val", "feature:normal", part, [seed]), tmp_path / f"s{seed}.json"))
+    out = tmp_path / "merged" / "normal.json"
+    merged = CliRunner().invoke(main, ["merge-results", *map(str, per_seed), "--out", str(out)])
+    assert merged.exit_code == 0 and "seeds [0, 1, 2]" in merged.output
+    assert load(out).episodes == whole.episodes and load(out).seeds == [0, 1, 2]
+    other = save(made_up_results("MidNav", "scratch", [3], -6.0), tmp_path / "scratch.json")
+    refusals = {"different agents (feature:normal, scratch)": [per_seed[0], other],
+                "seed(s) 2 of feature:normal are in more than one file": [per_seed[0], per_seed[0]],
+                "is one of the files being merged": [per_seed[0], per_seed[1], "--out", per_seed[1]]}
+    for message, arguments in refusals.items():
+        refused = CliRunner().invoke(main, ["merge-results", *map(str, arguments)])
+        assert refused.exit_code == 1 and message in refused.output, refused.output
+    assert load(per_seed[1]).seeds == [0]  # the refused --out was left as it was

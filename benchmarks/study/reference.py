@@ -41,7 +41,7 @@ from midbench.baselines.config import RunConfig, run_directory
 from midbench.baselines.sweep import is_finished, load_zoo, run_local
 from midbench.baselines.zoo_agent import export_run
 from midbench.compare import collect, ranked
-from midbench.results import Results, load, save
+from midbench.results import Results, load, merge, save
 
 HERE = Path(__file__).parent
 REFERENCE = HERE.parents[1] / "baselines" / "reference"
@@ -62,9 +62,7 @@ def merged_results(complete: dict[tuple[str, str], list[RunConfig]], runs: Path)
     merged = {}
     for (task, agent), configs in complete.items():
         for split in configs[0].final_splits:
-            parts = [load(_directory(runs, c) / f"results_{split}.json") for c in configs]
-            merged[task, agent, split] = Results(task, split, parts[0].agent, [e for p in parts for e in p.episodes],
-                                                 sorted(s for p in parts for s in p.seeds))
+            merged[task, agent, split] = merge([load(_directory(runs, c) / f"results_{split}.json") for c in configs])
     return merged
 
 
