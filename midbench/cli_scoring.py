@@ -120,7 +120,7 @@ _comparison_options = option_group(
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 @_comparison_options
 @click.option("--reps", type=click.IntRange(100), default=2000, show_default=True, help="Bootstrap repetitions.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the bootstrap.")
 @click.option("--reversal", help="TASK_A,TASK_B: rank-reversal tests between two tasks.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))

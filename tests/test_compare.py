@@ -99,6 +99,8 @@ def test_bad_comparisons_are_refused_with_the_reason(tmp_path, board_files):
     assert result.exit_code == 1 and "has seed 4 twice" in result.output
     result = CliRunner().invoke(main, ["compare"])
     assert result.exit_code == 2 and "at least one results file" in result.output
+    result = CliRunner().invoke(main, ["compare", *map(str, board_files), "--seed", "-1"])
+    assert result.exit_code == 2 and "'--seed': -1 is not in the range x>=0" in result.output
 
 
 def test_markdown_escapes_submitted_names(tmp_path):
