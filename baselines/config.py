@@ -62,6 +62,8 @@ class RunConfig:
             raise ValueError(f"task {self.task!r} is not allowed; allowed: {', '.join(TASKS)}")
         if self.frames < 1:
             raise ValueError(f"frames must be at least 1, not {self.frames}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be 0 or more, not {self.seed}")
         if self.final_split not in FINAL_SPLITS:
             raise ValueError(f"final split {self.final_split!r} is not allowed; allowed: {', '.join(FINAL_SPLITS)}")
         parse_agent(self.agent, self.affinity, self.seed)

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
-from .cli_options import SPLIT_CHOICE, TASK_CHOICE, option_group
+from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, option_group
 from .features.recipe import Recipe
 from .precision import PRECISIONS
 
@@ -133,7 +133,7 @@ def features():
               help="Random-projection seeds each feature is compared with.")
 @click.option("--precision", type=click.Choice(PRECISIONS), default=_RECIPE.precision, show_default=True,
               help="Autocast of encoders and heads while training (weights stay float32).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 def features_train(out, names, steps, learn_frames, select_frames, val_frames, controls, precision, seed):
     """Train the bank's encoders on vision-split renders (seeded, resumable: finished features are skipped)."""
     import torch
@@ -179,7 +179,7 @@ _readout_options = option_group(
                  help="Random-projection seeds (the bank's controls) the readouts are compared with."),
     click.option("--readout-steps", type=click.IntRange(1), default=300, show_default=True,
                  help="Adam steps of each linear readout (batches of 128)."),
-    click.option("--seed", type=int, default=0, show_default=True),
+    click.option("--seed", type=SEED, default=0, show_default=True),
 )  # shared by `features transfer` and `features readouts`
 
 

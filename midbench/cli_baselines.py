@@ -9,7 +9,7 @@ import click
 from midbench.baselines.agents import ALLOWED
 from midbench.baselines.config import FINAL_SPLITS, PPOConfig, RunConfig
 
-from .cli_options import TASK_CHOICE
+from .cli_options import SEED, TASK_CHOICE
 from .precision import DEVICES, PRECISIONS
 
 RUN = RunConfig(task="", agent="")  # the defaults every option below shows
@@ -19,7 +19,7 @@ PPO = PPOConfig()
 @click.command()
 @click.option("--task", type=TASK_CHOICE, required=True)
 @click.option("--agent", required=True, help=f"{ALLOWED}.")
-@click.option("--seed", type=int, default=RUN.seed, show_default=True)
+@click.option("--seed", type=SEED, default=RUN.seed, show_default=True)
 @click.option("--frames", type=click.IntRange(1), default=RUN.frames, show_default=True,
               help="Environment frames to train for.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)

@@ -10,6 +10,7 @@ from .results import EVALUATED_SPLITS
 
 TASK_CHOICE = click.Choice(list(TASKS))
 SPLIT_CHOICE = click.Choice(list(EVALUATED_SPLITS))  # the splits with frozen episodes
+SEED = click.IntRange(0)  # numpy's and gymnasium's generators take no negative seed
 
 
 def option_group(*options):

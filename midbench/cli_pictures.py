@@ -10,6 +10,7 @@ import click
 from midbench.envs.buildings import DATA_SPLITS, RL_SPLITS
 
 from . import ENV_IDS
+from .cli_options import SEED
 
 SPLIT_CHOICE = click.Choice(RL_SPLITS)
 VIEW_SPLIT_CHOICE = click.Choice(DATA_SPLITS)
@@ -28,7 +29,7 @@ def _texture_filter(choice: str) -> str:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("midbench-demo"),
               show_default=True, help="Directory for the pictures.")
 @click.option("--steps", type=click.IntRange(1), default=200, show_default=True, help="Steps per environment.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--split", type=SPLIT_CHOICE, default="train", show_default=True)
 @click.option("--resolution", type=click.IntRange(16, 512), default=256, show_default=True,
               help="Of the first-person view (the benchmark's observations are 64 by default).")
@@ -64,7 +65,7 @@ def demo(out: Path, steps: int, seed: int, split: str, resolution: int):
 @click.option("--columns", type=click.IntRange(1), default=8, show_default=True)
 @click.option("--cell", type=click.IntRange(16, 512), default=128, show_default=True,
               help="Pixels per view on the sheet.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @FILTER_OPTION
 def gallery(split, out, count, resolution, columns, cell, seed, texture_filter):
     """A contact sheet of random first-person views of a split (poses uniform over the floor)."""
@@ -81,7 +82,7 @@ def gallery(split, out, count, resolution, columns, cell, seed, texture_filter):
 @click.option("--splits", "split_names", default="train,val,test,vision", show_default=True)
 @click.option("--views", type=click.IntRange(1), default=256, show_default=True, help="Random views per split.")
 @click.option("--resolution", type=click.IntRange(16, 512), default=64, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @FILTER_OPTION
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the figures here.")

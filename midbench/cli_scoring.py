@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .cli_options import SPLIT_CHOICE, TASK_CHOICE, option_group
+from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, option_group
 from .evaluate import DEFAULT_STEP_LIMIT
 
 
@@ -120,7 +120,7 @@ _comparison_options = option_group(
 @click.argument("results", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 @_comparison_options
 @click.option("--reps", type=click.IntRange(100), default=2000, show_default=True, help="Bootstrap repetitions.")
-@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the bootstrap.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the bootstrap.")
 @click.option("--reversal", help="TASK_A,TASK_B: rank-reversal tests between two tasks.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
@@ -226,7 +226,7 @@ def plot_ranks(results, tasks, split, out):
 @click.option("--task", type=TASK_CHOICE, required=True)
 @click.option("--split", type=SPLIT_CHOICE, default="test", show_default=True)
 @click.option("--episodes", type=click.IntRange(1, 16), default=4, show_default=True)
-@click.option("--seed", type=int, help="The agent seed (default: its first).")
+@click.option("--seed", type=SEED, help="The agent seed (default: its first).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
 def plot_trajectories(agent_file, task, split, episodes, seed, out):
     """Top-down trajectories of the agent's first episodes of the split's first building."""

@@ -5,6 +5,7 @@ import shutil
 import subprocess
 import sys
 
+import click
 import pytest
 from click.testing import CliRunner
 from PIL import Image
@@ -129,3 +130,24 @@ def test_cli_options_mirror_the_objects_they_stand_for():
     for name in ("control", "calibrate", "q", "test"):
         assert options[name].default == defaults[name].default, name
     assert tuple(options["test"].type.choices) == scoring.TESTS
+
+
+def _commands_with_a_seed(group=main, path=()):
+    for name, command in group.commands.items():
+        if isinstance(command, click.Group):
+            yield from _commands_with_a_seed(command, (*path, name))
+        elif any(p.name == "seed" and isinstance(p, click.Option) for p in command.params):
+            yield (*path, name)
+
+
+@pytest.mark.parametrize("command", list(_commands_with_a_seed()), ids=" ".join)
+def test_every_seed_option_refuses_a_negative_seed_before_anything_runs(command):
+    result = CliRunner().invoke(main, [*command, "--seed", "-1"])
+    assert result.exit_code == 2 and "'--seed': -1 is not in the range x>=0" in result.output, result.output
+
+
+def test_a_zoo_files_negative_seed_is_refused(tmp_path):
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(json.dumps({"frames": 256, "tasks": ["MidPlan"], "agents": ["scratch"], "seeds": [0, -1]}))
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--dry-run"])
+    assert result.exit_code == 1 and "seed must be 0 or more, not -1" in result.output
