@@ -141,7 +141,8 @@ def _commands_with_a_seed(group=main, path=()):
 
 
 @pytest.mark.parametrize("command", list(_commands_with_a_seed()), ids=" ".join)
-def test_every_seed_option_refuses_a_negative_seed_before_anything_runs(command):
+def test_every_seed_option_refuses_a_negative_seed_before_anything_runs(command, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where a command that let the seed through would write
     result = CliRunner().invoke(main, [*command, "--seed", "-1"])
     assert result.exit_code == 2 and "'--seed': -1 is not in the range x>=0" in result.output, result.output
 
