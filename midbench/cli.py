@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from . import ENV_IDS
-from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, option_group
+from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, comma_list, option_group
 from .features.recipe import Recipe
 from .precision import PRECISIONS
 
@@ -42,7 +42,7 @@ def bench(env_ids, resolutions, steps, repeats, workers, profile, json_path, ren
     repeats; each step is a uniformly random action, resetting as episodes end."""
     from .bench import profile_step, steps_per_second, table
 
-    ids = [e.strip() for e in env_ids.split(",") if e.strip()]
+    ids = comma_list(env_ids)
     unknown = [e for e in ids if e not in ENV_IDS]
     if unknown:
         raise click.BadParameter(f"{unknown} not allowed; allowed: {', '.join(ENV_IDS)}", param_hint="--envs")
@@ -311,7 +311,7 @@ def features_bench(batch, repeats, precisions):
     from .precision import PRECISIONS
 
     allowed = [p for p in PRECISIONS if p != "auto"]
-    chosen = [p.strip() for p in precisions.split(",") if p.strip()]
+    chosen = comma_list(precisions)
     bad = [p for p in chosen if p not in allowed]
     if bad or not chosen:
         raise click.BadParameter(f"{bad or precisions!r} not allowed; allowed: {', '.join(allowed)}",
@@ -333,7 +333,7 @@ def bench_env_lifecycle(env_ids, count, pool):
     """Time and memory of making, resetting and closing environments in one process (Linux)."""
     from .bench import env_lifecycle
 
-    for row in env_lifecycle([e.strip() for e in env_ids.split(",") if e.strip()], count, pool):
+    for row in env_lifecycle(comma_list(env_ids), count, pool):
         click.echo(f"{row['env']:14s} pool {'on ' if row['pool'] else 'off'}: {row['seconds_per_env'] * 1000:7.1f} ms "
                    f"and {row['mib_per_env']:+.3f} MiB resident per env over {count} envs")
 

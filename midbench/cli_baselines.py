@@ -9,7 +9,7 @@ import click
 from midbench.baselines.agents import ALLOWED
 from midbench.baselines.config import FINAL_SPLITS, PPOConfig, RunConfig
 
-from .cli_options import SEED, TASK_CHOICE
+from .cli_options import SEED, TASK_CHOICE, optional_comma_list
 from .precision import DEVICES, PRECISIONS
 
 RUN = RunConfig(task="", agent="")  # the defaults every option below shows
@@ -64,14 +64,6 @@ def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split
     click.echo(f"{agent} on {task}, seed {seed}: results -> {results}")
 
 
-def _listed(context, param, option: str | None) -> list[str] | None:
-    """A comma-separated option as a list (None where it is not given)."""
-    items = None if option is None else [item.strip() for item in option.split(",") if item.strip()]
-    if items == []:
-        raise click.BadParameter("names nothing; give one or more, separated by commas", param=param)
-    return items
-
-
 @click.command()
 @click.argument("zoo", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)
@@ -79,10 +71,11 @@ def _listed(context, param, option: str | None) -> list[str] | None:
 @click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Local worker processes.")
 @click.option("--address", help="Ray cluster address (default: start a local Ray instance).")
 @click.option("--dry-run", is_flag=True, help="List the runs and whether they are finished; train nothing.")
-@click.option("--agents", callback=_listed,
+@click.option("--agents", callback=optional_comma_list,
               help="Comma-separated agents to run instead of the file's, under its settings (e.g. "
               "encoder:my_encoder.py under benchmarks/study/study.yaml, the reference study's protocol).")
-@click.option("--tasks", callback=_listed, help="Comma-separated tasks of the file to run (default: all of them).")
+@click.option("--tasks", callback=optional_comma_list,
+              help="Comma-separated tasks of the file to run (default: all of them).")
 def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks):
     """Run every task x agent x seed of a zoo file; finished runs are skipped. Create OUT/DRAIN to
     stop it cleanly: no run starts after that, and those in flight finish."""

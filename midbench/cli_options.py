@@ -13,6 +13,21 @@ SPLIT_CHOICE = click.Choice(list(EVALUATED_SPLITS))  # the splits with frozen ep
 SEED = click.IntRange(0)  # numpy's and gymnasium's generators take no negative seed
 
 
+def comma_list(text: str) -> list[str]:
+    """The items of a comma-separated option, stripped, empty ones left out."""
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+def optional_comma_list(context, param, text: str | None) -> list[str] | None:
+    """Callback of an optional comma-separated option: its items, or None where it is not given;
+    one that names nothing is refused."""
+    if text is None:
+        return None
+    if not comma_list(text):
+        raise click.BadParameter("names nothing; give one or more, separated by commas", param=param)
+    return comma_list(text)
+
+
 def option_group(*options):
     """One decorator that applies ``options`` (click.option decorators) in the order given."""
     def apply(command):

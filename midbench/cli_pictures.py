@@ -10,7 +10,7 @@ import click
 from midbench.envs.buildings import DATA_SPLITS, RL_SPLITS
 
 from . import ENV_IDS
-from .cli_options import SEED
+from .cli_options import SEED, comma_list
 
 SPLIT_CHOICE = click.Choice(RL_SPLITS)
 VIEW_SPLIT_CHOICE = click.Choice(DATA_SPLITS)
@@ -91,7 +91,7 @@ def bench_frames(split_names, views, resolution, seed, texture_filter, json_path
     views, and shimmer (mean absolute pixel change between two renders 1 cm apart sideways)."""
     from .gallery import frame_statistics
 
-    names = [s.strip() for s in split_names.split(",") if s.strip()]
+    names = comma_list(split_names)
     bad = [s for s in names if s not in VIEW_SPLIT_CHOICE.choices]
     if bad or not names:
         raise click.BadParameter(f"{bad or split_names!r} not allowed; allowed: {', '.join(DATA_SPLITS)}",

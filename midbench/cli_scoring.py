@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, option_group
+from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, comma_list, option_group
 from .evaluate import DEFAULT_STEP_LIMIT
 
 
@@ -15,7 +15,7 @@ def _seeds(text: str | None) -> list[int] | None:
     if text is None:
         return None
     try:
-        return [int(s) for s in text.split(",") if s.strip()]
+        return [int(s) for s in comma_list(text)]
     except ValueError:
         raise click.BadParameter(f"{text!r} is not a comma-separated list of integers", param_hint="--seeds") from None
 

@@ -110,7 +110,7 @@ def merge(parts: list[Results]) -> Results:
             raise ResultsError(f"the files are of different {what.replace('_', ' ')}s ({', '.join(found)}): "
                                "merge one agent's seeds on one task and split")
     seeds = [s for p in parts for s in p.seeds]
-    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    twice = sorted(s for s, count in Counter(seeds).items() if count > 1)
     if twice:
         raise ResultsError(f"seed(s) {', '.join(map(str, twice))} of {parts[0].agent} are in more than one file: "
                            "give each seed (trained policy) once")
