@@ -56,8 +56,12 @@ def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale:
         rows += [f"{frames},train,{level + 1.0},30", f"{frames},test,{level},8"]
     if agent != "random_actions":  # it trains nothing, so it has no curves
         (run_dir / "curves.csv").write_text("\n".join(rows) + "\n")
-    # seeds 0 and 1 recorded as before bf16_kernels existed (on AMX), seed 2 on a CPU without oneDNN's bf16
-    hardware = {"cpu_bf16": True} if seed < 2 else {"cpu_bf16": False, "bf16_kernels": "float32 on bf16 values"}
+    # seed 0 recorded as before bf16_kernels existed (on AMX), seed 1 on AVX-512's bf16 instructions without
+    # AMX, seed 2 on a CPU without oneDNN's bf16 kernels
+    hardware = [{"cpu_bf16": True, "cpu_amx": True, "cpu_capability": "AVX512"},
+                {"cpu_bf16": True, "cpu_amx": False, "cpu_capability": "AVX512", "bf16_kernels": "onednn"},
+                {"cpu_bf16": False, "cpu_amx": False, "cpu_capability": "AVX2",
+                 "bf16_kernels": "float32 on bf16 values"}][seed]
     (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "seed": seed, "features": [],
                                                      "compute": {"precision": "bf16", "hardware": hardware}}))
     (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {"training": 360.0, "final_evaluation": 90.0}}))
@@ -108,11 +112,12 @@ def test_the_report_lists_what_is_missing(made_up_study):
     assert "| MidNav | 32 | 33 | random_set:k2 (2) |" in text
 
 
-def test_the_compute_section_counts_the_runs_of_each_kind_of_bf16_kernels(made_up_study):
+def test_the_compute_section_counts_the_runs_of_each_kind_of_machine(made_up_study):
     findings, _, text, *_ = made_up_study
-    assert ("18 with float32 kernels on bf16 values (2.2 core-hours); 6 with no network (random actions) "
-            "(0.8 core-hours); 40 with oneDNN's bf16 kernels (5.0 core-hours).") in text
-    assert findings.run_kernels({"task": "MidNav"}) == "fp32"  # 1.0's runs recorded no compute
+    assert ("18 with float32 kernels on bf16 values on AVX2 (2.2 core-hours); 6 with no network (random actions) "
+            "(0.8 core-hours); 20 with oneDNN's bf16 kernels on AMX (2.5 core-hours); 20 with oneDNN's bf16 "
+            "kernels on AVX512 (2.5 core-hours).") in text
+    assert findings.machine_kind({"task": "MidNav"}) == "fp32 on an unrecorded CPU"  # 1.0's runs recorded no compute
 
 
 def test_h1_finds_the_fast_learners(made_up_study):

@@ -133,18 +133,20 @@ def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
     for seed, kernels, training in ((0, None, 32.0), (1, "float32 on bf16 values", 62.0)):
         run_dir = tmp_path / "MidPlan" / "scratch" / f"seed{seed}"
         run_dir.mkdir(parents=True)
-        hardware = {"cpu_bf16": kernels is None, **({"bf16_kernels": kernels} if kernels else {})}
+        hardware = ({"cpu_bf16": True, "cpu_amx": True, "cpu_capability": "AVX512"} if kernels is None  # recorded
+                    else {"cpu_bf16": False, "cpu_amx": False, "cpu_capability": "AVX2", "bf16_kernels": kernels})
         (run_dir / "config.json").write_text(json.dumps({
             "task": "MidPlan", "agent": "scratch", "frames": 1000, "eval_every": 100,
             "compute": {"precision": "bf16", "hardware": hardware}}))
         (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
             "training": training, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
         (run_dir / "results_test.json").write_text(json.dumps({"episodes": [{}] * 40}))
-    assert budget.unit_costs([tmp_path], "onednn")["MidPlan"]["frame"] == 0.01  # the AMX run recorded no kind
-    assert budget.unit_costs([tmp_path], "float32 on bf16 values")["MidPlan"]["frame"] == 0.04
+    amx, avx2 = "oneDNN's bf16 kernels on AMX", "float32 kernels on bf16 values on AVX2"
+    assert budget.unit_costs([tmp_path], amx)["MidPlan"]["frame"] == 0.01  # the AMX run recorded no kernels
+    assert budget.unit_costs([tmp_path], avx2)["MidPlan"]["frame"] == 0.04
     table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, tmp_path)
-    assert "| float32 kernels on bf16 values | MidPlan | 1 | 0.0400 | 2.0 | 1.00 |" in table
-    assert "| oneDNN's bf16 kernels | MidPlan | 1 | 0.0100 | 2.0 | 1.00 |" in table
+    assert f"| {avx2} | MidPlan | 1 | 0.0400 | 2.0 | 1.00 |" in table
+    assert f"| {amx} | MidPlan | 1 | 0.0100 | 2.0 | 1.00 |" in table
     left = len(load_zoo(STUDY / "study.yaml"))  # no run is finished: these have no results_val.json
     assert f"The {left} runs of the file still to go: " in table
 

@@ -81,12 +81,22 @@ def run_kernels(document: dict) -> str:
 KERNEL_NAMES = {"onednn": "oneDNN's bf16 kernels", "float32 on bf16 values": "float32 kernels on bf16 values"}
 
 
-def unit_costs(measured, kernels: str | None = None) -> dict[str, dict[str, float]]:
+def machine_kind(document: dict) -> str:
+    """The kind of machine a run's config.json says it trained on: the kernels its bf16 products ran in
+    (``run_kernels``) and the CPU unit under them. oneDNN's bf16 kernels run on AMX and on AVX-512's
+    bf16 instructions alike, at different speeds, so the unit tells those machines apart."""
+    kernels = run_kernels(document)
+    hardware = document.get("compute", {}).get("hardware", {})
+    unit = "AMX" if hardware.get("cpu_amx") else hardware.get("cpu_capability", "an unrecorded CPU")
+    return f"{KERNEL_NAMES.get(kernels, kernels)} on {unit}"
+
+
+def unit_costs(measured, machine: str | None = None) -> dict[str, dict[str, float]]:
     """Per task: seconds per training frame, per test-curve point and per episode scored (of the runs
-    whose bf16 products ran in ``kernels``, when given: one kind of machine)."""
+    on one kind of machine, ``machine_kind``, when ``machine`` is given)."""
     by_task = defaultdict(list)
     for config, seconds, episodes in _runs(measured):
-        if kernels is not None and run_kernels(config) != kernels:
+        if machine is not None and machine_kind(config) != machine:
             continue
         if config["agent"] != "random_actions" and episodes:
             by_task[config["task"]].append((config, seconds, episodes))
@@ -219,24 +229,25 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
 
 
 def by_machine(runs, costs: dict, done: Path) -> list[str]:
-    """Each kind of machine's unit costs (the study's runs grouped by ``run_kernels``) and what the
+    """Each kind of machine's unit costs (the study's runs grouped by ``machine_kind``) and what the
     runs still to go cost at its rates (a task without runs of that kind: at ``costs``)."""
-    kinds = sorted({run_kernels(c) for c, _, _ in _runs([done]) if c["agent"] != "random_actions"})
+    kinds = sorted({machine_kind(c) for c, _, _ in _runs([done]) if c["agent"] != "random_actions"})
     if not kinds:
         return []
     left = [config for config in runs if not is_finished(config, done)]
-    lines = ["By the kind of bf16 kernels the study's runs trained with (`compute.hardware.bf16_kernels`: one "
-             "kind of machine each):", "", "| kernels | task | runs | s / frame | s / curve point | s / episode |",
+    lines = ["By the kind of machine the study's runs trained on (`compute.hardware`: the kernels of the bf16 "
+             "products, on the CPU's matrix or vector unit):", "",
+             "| machine | task | runs | s / frame | s / curve point | s / episode |",
              "|---|---|---|---|---|---|"]
     remaining = []
     for kind in kinds:
         measured = unit_costs([done], kind)
         for task, unit in measured.items():
-            lines.append(f"| {KERNEL_NAMES.get(kind, kind)} | {task} | {unit['measured_runs']} | {unit['frame']:.4f} | "
+            lines.append(f"| {kind} | {task} | {unit['measured_runs']} | {unit['frame']:.4f} | "
                          f"{unit['curve_point']:.1f} | {unit['episode']:.2f} |")
         rates = {**costs, **measured}
         hours = sum(sum(run_cost(config, rates).values()) for config in left) / 3600
-        remaining.append(f"{hours:.1f} core-hours at the rates of {KERNEL_NAMES.get(kind, kind)}")
+        remaining.append(f"{hours:.1f} core-hours at the rates of {kind}")
     return lines + ["", f"The {len(left)} runs of the file still to go: " + ", ".join(remaining)
                     + " (a task with no run of a kind at the study's rates above).", ""]
 

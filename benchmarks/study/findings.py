@@ -53,11 +53,10 @@ from midbench.scoring import benjamini_hochberg, seed_rank_test
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import (  # noqa: E402
     BUDGET_CORE_HOURS,
-    KERNEL_NAMES,
     SPENT,
     clock_summary,
+    machine_kind,
     read_sweeps,
-    run_kernels,
     run_seconds,
     spent_seconds,
 )
@@ -84,7 +83,7 @@ class Run:
     curves: dict[str, tuple[np.ndarray, np.ndarray]]
     seconds: dict[str, float]
     features: tuple[str, ...]
-    kernels: str  # what its bf16 products ran in (run_kernels)
+    machine: str  # the kind of machine it trained on (machine_kind)
 
 
 @dataclass
@@ -127,7 +126,7 @@ def read_study(zoo: Path, runs: Path) -> Study:
                             else (json.loads((directory / "config.json").read_text()), {}))
         seconds = json.loads((directory / "compute.json").read_text())["wall_seconds"]
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ()),
-                         run_kernels(recorded)))
+                         machine_kind(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
     return Study(expected, found, cmp.collect(results))
 
@@ -529,19 +528,19 @@ def compute_section(study: Study) -> list[str]:
         lines.append(f"{left} runs still to go; at the finished runs' mean that is about "
                      f"{left * spent / len(study.runs):.1f} core-hours more (`python3 benchmarks/study/budget.py` "
                      "projects it per task).")
-    return lines + ["", kernels_summary(study), "", clock_summary(read_sweeps()), ""]
+    return lines + ["", machines_summary(study), "", clock_summary(read_sweeps()), ""]
 
 
-def kernels_summary(study: Study) -> str:
-    """How many runs (and core-hours) trained with each kind of bf16 kernels (PROTOCOL.md, "One
-    learner on every machine"); random actions, which compute nothing, apart."""
+def machines_summary(study: Study) -> str:
+    """How many runs (and core-hours) trained on each kind of machine (PROTOCOL.md, "One learner on
+    every machine"); random actions, which compute nothing, apart."""
     counts: dict[str, list[float]] = {}
     for run in study.runs:
-        kind = "no network (random actions)" if run.config.agent == "random_actions" else run.kernels
+        kind = "no network (random actions)" if run.config.agent == "random_actions" else run.machine
         counts.setdefault(kind, []).append(run_seconds(run.seconds) / 3600)
-    parts = [f"{len(hours)} with {KERNEL_NAMES.get(kind, kind)} ({sum(hours):.1f} core-hours)"
+    parts = [f"{len(hours)} with {kind} ({sum(hours):.1f} core-hours)"
              for kind, hours in sorted(counts.items())]
-    return ("bf16 products by machine (`compute.hardware.bf16_kernels` in each config.json; the same "
+    return ("bf16 products by machine (`compute.hardware` in each config.json; the same "
             "arithmetic, float32 accumulation and one rounding, up to the order of summation): "
             + "; ".join(parts) + ".")
 

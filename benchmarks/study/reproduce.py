@@ -24,7 +24,7 @@ from midbench.baselines.sweep import load_zoo
 from midbench.baselines.train import train_run
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from budget import KERNEL_NAMES, run_kernels  # noqa: E402
+from budget import machine_kind  # noqa: E402
 
 HERE = Path(__file__).parent
 
@@ -41,9 +41,7 @@ def curve_rows(run_dir: Path, frames: int) -> list[str]:
 
 def machine(run_dir: Path) -> str:
     """The CPU and the bf16 kernels (or fp32) a run trained with."""
-    document = json.loads((run_dir / "config.json").read_text())
-    kernels = run_kernels(document)
-    return f"{document['compute']['hardware']['cpu_capability']}, {KERNEL_NAMES.get(kernels, kernels)}"
+    return machine_kind(json.loads((run_dir / "config.json").read_text()))
 
 
 def reproduce(config: RunConfig, points: int, kept: Path, out: Path) -> tuple[bool, list[str]]:
