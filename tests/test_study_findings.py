@@ -120,6 +120,17 @@ def test_the_compute_section_counts_the_runs_of_each_kind_of_machine(made_up_stu
     assert findings.machine_kind({"task": "MidNav"}) == "fp32 on an unrecorded CPU"  # 1.0's runs recorded no compute
 
 
+def test_oneDNN_emulating_bf16_on_avx512_is_another_kind_of_machine():
+    """An AVX-512 CPU without bf16 instructions (Cascade Lake) still gets oneDNN's bf16 kernels, emulated."""
+    findings = _findings()
+
+    def kind(**hardware):
+        return findings.machine_kind({"compute": {"precision": "bf16", "hardware": {
+            "cpu_capability": "AVX512", "cpu_amx": False, "bf16_kernels": "onednn", **hardware}}})
+    assert kind(cpu_bf16=True) == "oneDNN's bf16 kernels on AVX512"
+    assert kind(cpu_bf16=False) == "oneDNN's bf16 kernels on AVX512 without bf16 instructions"
+
+
 def test_h1_finds_the_fast_learners(made_up_study):
     findings, study, text, *_ = made_up_study
     level, speeds = findings.sample_efficiency(study, "MidNav")
