@@ -69,7 +69,7 @@ H1_FRACTION = 0.9
 NAV, EXPLORE = "MidNav", "MidExplore"
 # What the paper reports (its main text and supplement), for the side-by-side table.
 PAPER = {
-    "significant": {"MidNav": "17 of 22", "MidExplore": "4 of 22", "MidPlan": "19 of 22"},
+    "significant": {"MidNav": (17, 22), "MidExplore": (4, 22), "MidPlan": (19, 22)},  # (better, compared)
     "best": {"MidNav": "class_object", "MidExplore": "depth_euclidean"},
     "rho": {"MidNav": 0.93, "MidExplore": 0.85},
 }
@@ -451,6 +451,14 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 
 # --- the paper side by side, compute --------------------------------------------------------------
+def share_differs_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
+    """Two-sided Fisher's exact p-value of the paper's share of agents better than scratch and ours
+    being the same, each count ``(better, compared)``: a yardstick for "the same share", not a test
+    of the agents (they are not independent draws)."""
+    table = [[paper[0], paper[1] - paper[0]], [ours[0], ours[1] - ours[0]]]
+    return float(stats.fisher_exact(table)[1])
+
+
 def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
     def verdict(value, yes: bool | None, finished: tuple[int, int] | None) -> str:
         """``yes``: None where the data cannot say; ``finished``: (done, expected) runs behind a count,
@@ -465,9 +473,11 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
-        rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)", paper,
-                     f"{got['significant']} of {got['compared']}" if got else None,
-                     bool(got) and got["significant"] > 0, got["finished"] if got else None))
+        p = share_differs_p(paper, (got["significant"], got["compared"])) if got else None
+        rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)",
+                     f"{paper[0]} of {paper[1]}",
+                     f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
+                     p is not None and p >= ALPHA, got["finished"] if got else None))
     for task in (NAV, EXPLORE):
         got = h1.get(task)
         if got and not got["informative"]:
@@ -499,7 +509,8 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
              "measured. The paper's tables of features vs scratch hold its single features, pixels, random "
              "projection and blind; the counts here are over the same agents, Benjamini-Hochberg over them alone (the "
-             "H2 tables below hold every agent). \"Reproduced\" is read literally: at least one agent for "
+             "H2 tables below hold every agent). \"Reproduced\" is read literally: a share of agents better "
+             f"than scratch that Fisher's exact test cannot tell from the paper's at {ALPHA:g}, at least one agent for "
              f"\"several\", rho of 0.7 or more for universality, k4 not significantly below the best single "
              f"feature at {ALPHA:g}. A count over a task whose runs have not all landed is marked \"so far\"; best "
              "feature, rank reversal, max-coverage and universality wait for every single feature's runs.", "",
