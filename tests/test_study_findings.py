@@ -100,10 +100,10 @@ def test_a_count_of_agents_better_than_scratch_reproduces_only_the_same_share():
     """The paper's 4 of 22 on exploration is not reproduced by most agents beating scratch, nor its
     19 of 22 on planning by a few; 17 of 22 is matched by 15 of 17."""
     findings = _findings()
-    assert findings.share_differs_p((17, 22), (15, 17)) > findings.ALPHA
-    assert findings.share_differs_p((4, 22), (15, 17)) < 0.001
-    assert findings.share_differs_p((19, 22), (4, 16)) < 0.001
-    assert findings.share_differs_p((5, 10), (5, 10)) == pytest.approx(1.0)
+    assert findings.same_share_p((17, 22), (15, 17)) > findings.ALPHA
+    assert findings.same_share_p((4, 22), (15, 17)) < 0.001
+    assert findings.same_share_p((19, 22), (4, 16)) < 0.001
+    assert findings.same_share_p((5, 10), (5, 10)) == pytest.approx(1.0)
 
 
 def test_a_flat_scratch_curve_gives_no_h1_level():
@@ -164,7 +164,10 @@ def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
 def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_study, tmp_path):
     findings, study, text, _, zoo = made_up_study
     # the paper's tables' agents alone: blind and the six features, not max-coverage, random sets or actions
-    assert "| MidNav: agents of the paper's tables better than scratch (test, Q = 0.2) | 17 of 22 | 6 of 7 (p same share: 1) |" in text
+    counted = "agents of the paper's tables better than scratch (test, Q = 0.2)"
+    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | reproduced so far" in text
+    # 6 of 7 against the paper's 4 of 22: most agents helping contradicts exploration's finding
+    assert f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026) | not reproduced so far" in text
     assert "reproduced so far (32 of 33 runs)" in text  # random_set:k2's last seed is missing
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)

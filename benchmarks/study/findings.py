@@ -451,7 +451,7 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 
 # --- the paper side by side, compute --------------------------------------------------------------
-def share_differs_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
+def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
     """Two-sided Fisher's exact p-value of the paper's share of agents better than scratch and ours
     being the same, each count ``(better, compared)``: a yardstick for "the same share", not a test
     of the agents (they are not independent draws)."""
@@ -473,7 +473,7 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
-        p = share_differs_p(paper, (got["significant"], got["compared"])) if got else None
+        p = same_share_p(paper, (got["significant"], got["compared"])) if got else None
         rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)",
                      f"{paper[0]} of {paper[1]}",
                      f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
