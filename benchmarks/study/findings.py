@@ -459,17 +459,21 @@ def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
     return float(stats.fisher_exact(table)[1])
 
 
-def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
-    def verdict(value, yes: bool | None, finished: tuple[int, int] | None) -> str:
-        """``yes``: None where the data cannot say; ``finished``: (done, expected) runs behind a count,
-        None where the finding waits for all."""
-        if value is None:
-            return "not yet"
-        said = "cannot be measured" if yes is None else "reproduced" if yes else "not reproduced"
-        if finished is None or finished[0] == finished[1]:
-            return said
-        return f"{said} so far ({finished[0]} of {finished[1]} runs)"
+# A row of the side-by-side table: (finding, the paper's, MidBench's or None while it waits, reproduced: True,
+# False or None where the data cannot say, (done, expected) runs behind a count or None where it waits for all).
+Row = tuple[str, str, str | None, bool | None, tuple[int, int] | None]
 
+
+def verdict(got: str | None, yes: bool | None, finished: tuple[int, int] | None) -> str:
+    if got is None:
+        return "not yet"
+    said = "cannot be measured" if yes is None else "reproduced" if yes else "not reproduced"
+    if finished is None or finished[0] == finished[1]:
+        return said
+    return f"{said} so far ({finished[0]} of {finished[1]} runs)"
+
+
+def _count_rows(h2: dict) -> list[Row]:
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
@@ -478,33 +482,55 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
                      f"{paper[0]} of {paper[1]}",
                      f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
                      p is not None and p >= ALPHA, got["finished"] if got else None))
+    return rows
+
+
+def _speed_rows(h1: dict) -> list[Row]:
+    rows = []
     for task in (NAV, EXPLORE):
-        got = h1.get(task)
+        got, name = h1.get(task), f"{task}: agents faster than scratch (H1)"
         if got and not got["informative"]:
-            rows.append((f"{task}: agents faster than scratch (H1)", "several", "scratch's test curve is flat",
-                         None, got["finished"]))
-            continue
-        rows.append((f"{task}: agents faster than scratch (H1)", "several",
-                     f"{got['faster']} of {got['tested']}" if got else None, bool(got) and got["faster"] > 0,
-                     got["finished"] if got else None))
+            rows.append((name, "several", "scratch's test curve is flat", None, got["finished"]))
+        else:
+            rows.append((name, "several", f"{got['faster']} of {got['tested']}" if got else None,
+                         bool(got) and got["faster"] > 0, got["finished"] if got else None))
+    return rows
+
+
+def _best_rows(h2: dict) -> list[Row]:
+    rows = []
     for task, paper in PAPER["best"].items():
         got = (h2.get(task) or {}).get("best")
         rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}", None))
+    return rows
+
+
+def _reversal_rows(h3: dict) -> list[Row]:
     got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
            f"{', '.join(h3['universal']) or 'none'}") if h3 else None
-    rows.append(("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
-                 bool(h3) and h3["reversed"] > 0 and not h3["universal"], None))
-    for task, found in coverage.items():
-        if found["k4"] is None:
-            continue
-        p = found["k4_below_best_p"]
-        rows.append((f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
-                     f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} (p best > k4: {p:.3f})",
-                     p > ALPHA, None))
+    return [("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
+             bool(h3) and h3["reversed"] > 0 and not h3["universal"], None)]
+
+
+def _coverage_rows(coverage: dict) -> list[Row]:
+    return [(f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
+             f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} "
+             f"(p best > k4: {found['k4_below_best_p']:.3f})", found["k4_below_best_p"] > ALPHA, None)
+            for task, found in coverage.items() if found["k4"] is not None]
+
+
+def _rho_rows(rho: dict) -> list[Row]:
+    rows = []
     for task, paper in PAPER["rho"].items():
         got = rho.get(task)
         rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
                      None if got is None else f"{got:.2f}", got is not None and got >= 0.7, None))
+    return rows
+
+
+def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
+    rows = (_count_rows(h2) + _speed_rows(h1) + _best_rows(h2) + _reversal_rows(h3) + _coverage_rows(coverage)
+            + _rho_rows(rho))
     lines = ["## The paper side by side", "",
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
              "measured. The paper's tables of features vs scratch hold its single features, pixels, random "
