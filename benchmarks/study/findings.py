@@ -368,6 +368,44 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 
 # --- max-coverage ---------------------------------------------------------------------------------
+COVERAGE_SETS = ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4")
+
+
+def _same_size_random(agent: str) -> str:
+    return f"random_set:k{agent.split(':k')[-1]}"
+
+
+def _coverage_tests(agents: dict, sets: list[str], best: str) -> dict[tuple[str, str], tuple[float, float, bool]]:
+    """(set, other) -> (p, q, rejected): one-sided seed tests that each set beats the best single feature,
+    the random sets of its size and scratch, BH over them all."""
+    pairs = [(agent, other) for agent in sets for other in (best, _same_size_random(agent), "scratch")
+             if other in agents]
+    ps = [seed_rank_test(cmp.seed_means(agents[a]), cmp.seed_means(agents[o])) for a, o in pairs]
+    adjusted, rejected = benjamini_hochberg(ps, Q)
+    return {pair: found for pair, *found in zip(pairs, ps, adjusted, rejected, strict=True)}
+
+
+def _coverage_row(study: Study, task: str, agent: str, best: str, tests: dict) -> str:
+    means = cmp.seed_means(study.agents(task)[agent])
+    used = sorted({", ".join(r.features) for r in study.runs_of(task, agent)})
+    cells = []
+    for other in (best, _same_size_random(agent), "scratch"):
+        found = tests.get((agent, other))
+        cells.append(f"{_p(found[0])}, {_p(found[1])}{' *' if found[2] else ''}" if found else "")
+    return (f"| {agent} | {cmp._markdown_escape(' / '.join(used))} | {len(means)} | "
+            f"{means.mean():.2f} ({means.std(ddof=1) if len(means) > 1 else math.nan:.2f}) | "
+            + " | ".join(cells) + " |")
+
+
+def _coverage_facts(study: Study, task: str, best: str) -> dict:
+    agents, k4 = study.agents(task), "max_coverage:k4"
+    ran = k4 in agents
+    return {"best": best, "best_return": mean_return(study, task, "test", best),
+            "k4": mean_return(study, task, "test", k4) if ran else None,
+            "k4_below_best_p": (seed_rank_test(cmp.seed_means(agents[best]), cmp.seed_means(agents[k4]))
+                                if ran else None)}
+
+
 def coverage_section(study: Study) -> tuple[list[str], dict]:
     lines = ["## Max-coverage feature sets", "",
              "Each max-coverage set of k features against the best single feature (chosen on val), random sets of "
@@ -377,41 +415,19 @@ def coverage_section(study: Study) -> tuple[list[str], dict]:
     facts = {}
     for task in study.tasks():
         agents = study.agents(task)
-        sets = [a for a in ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4") if a in agents]
+        sets = [a for a in COVERAGE_SETS if a in agents]
         best = top_on_val(study, task, 1) if study.features_complete(task) else []
         if not sets or not best or "scratch" not in agents:
             lines += [f"### {task}", "", "Not yet: needs the max-coverage runs, every single feature's and "
                       "scratch's.", ""]
             continue
-        tests = []
-        for agent in sets:
-            k = agent.split(":k")[1]
-            for other in (best[0], f"random_set:k{k}", "scratch"):
-                if other in agents:
-                    p = seed_rank_test(cmp.seed_means(agents[agent]), cmp.seed_means(agents[other]))
-                    tests.append((agent, other, p))
-        adjusted, rejected = benjamini_hochberg([p for *_, p in tests], Q)
-        verdict = {(a, o): (p, q, s) for (a, o, p), q, s in zip(tests, adjusted, rejected, strict=True)}
+        tests = _coverage_tests(agents, sets, best[0])
+        shown = [*sets, *map(_same_size_random, sets), best[0], "scratch"]
         lines += [f"### {task}", "", "| agent | features | seeds | test return (SD) | p, q vs best single | "
                   "p, q vs random set | p, q vs scratch |", "|---|---|---:|---:|---|---|---|"]
-        for agent in [*sets, *(f"random_set:k{a.split(':k')[1]}" for a in sets), best[0], "scratch"]:
-            if agent not in agents:
-                continue
-            means = cmp.seed_means(agents[agent])
-            used = sorted({", ".join(r.features) for r in study.runs_of(task, agent)})
-            cells = []
-            for other in (best[0], f"random_set:k{agent.split(':k')[-1]}", "scratch"):
-                found = verdict.get((agent, other))
-                cells.append(f"{_p(found[0])}, {_p(found[1])}{' *' if found[2] else ''}" if found else "")
-            lines.append(f"| {agent} | {cmp._markdown_escape(' / '.join(used))} | {len(means)} | "
-                         f"{means.mean():.2f} ({means.std(ddof=1) if len(means) > 1 else math.nan:.2f}) | "
-                         + " | ".join(cells) + " |")
+        lines += [_coverage_row(study, task, agent, best[0], tests) for agent in shown if agent in agents]
         lines.append("")
-        k4 = "max_coverage:k4"
-        facts[task] = {"best": best[0], "k4": mean_return(study, task, "test", k4) if k4 in agents else None,
-                       "best_return": mean_return(study, task, "test", best[0]),
-                       "k4_below_best_p": (seed_rank_test(cmp.seed_means(agents[best[0]]), cmp.seed_means(agents[k4]))
-                                           if k4 in agents else None)}
+        facts[task] = _coverage_facts(study, task, best[0])
     return lines, facts
 
 
