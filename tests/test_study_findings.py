@@ -180,6 +180,26 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert explore_best in partial
 
 
+def test_max_coverage_reproduces_only_where_k4_is_not_below_the_best_single_feature(made_up_study, tmp_path):
+    """k4 above the best single feature on MidNav; below it on every seed on MidExplore, which with three
+    seeds a side is the seed test's smallest p (1/20): significantly below at 0.05, so not reproduced."""
+    findings, study, _, _, zoo = made_up_study
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    for seed in SEEDS:
+        _write_run(runs, "MidNav", "max_coverage:k4", seed, 3.0, 8_000)
+        _write_run(runs, "MidExplore", "max_coverage:k4", seed, 2.0, 8_000)
+    config = json.loads(zoo.read_text())
+    config["agents"].append("max_coverage:k4")
+    (tmp_path / "zoo.yaml").write_text(json.dumps(config))
+    text = findings.report(findings.read_study(tmp_path / "zoo.yaml", runs), tmp_path / "out")
+    row = "max-coverage k4 nearly matches or beats the best single feature | yes |"
+    nav = next(line for line in text.splitlines() if line.startswith(f"| MidNav: {row}"))
+    explore = next(line for line in text.splitlines() if line.startswith(f"| MidExplore: {row}"))
+    assert "vs feature:class_object" in nav and "(p best > k4: 1.000) | reproduced |" in nav
+    assert "vs feature:depth_euclidean" in explore and "(p best > k4: 0.050) | not reproduced |" in explore
+
+
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):
     findings, study, *_ = made_up_study
     returns = findings.building_returns({a: s for a, s in study.agents("MidNav").items()

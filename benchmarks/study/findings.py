@@ -63,7 +63,7 @@ from budget import (  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
-ALPHA = 0.05  # a rank-reversal test's level (the paper's figure)
+ALPHA = 0.05  # the level of the paper's single tests (rank reversal): p <= ALPHA is significant
 TOP = 3
 H1_FRACTION = 0.9
 NAV, EXPLORE = "MidNav", "MidExplore"
@@ -497,7 +497,7 @@ def _count_rows(h2: dict) -> list[Row]:
         rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)",
                      f"{paper[0]} of {paper[1]}",
                      f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
-                     p is not None and p >= ALPHA, got["finished"] if got else None))
+                     p is not None and p > ALPHA, got["finished"] if got else None))
     return rows
 
 
