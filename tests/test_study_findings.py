@@ -128,6 +128,7 @@ def test_the_compute_section_counts_the_runs_of_each_kind_of_machine(made_up_stu
             "(0.8 core-hours); 20 with oneDNN's bf16 kernels on AMX (2.5 core-hours); 20 with oneDNN's bf16 "
             "kernels on AVX512 (2.5 core-hours).") in text
     assert findings.machine_kind({"task": "MidNav"}) == "fp32 on an unrecorded CPU"  # 1.0's runs recorded no compute
+    assert "No sweep clock yet" in text  # the clock beside its runs, not the study's own
 
 
 def test_oneDNN_emulating_bf16_on_avx512_is_another_kind_of_machine():

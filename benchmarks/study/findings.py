@@ -54,6 +54,7 @@ sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import (  # noqa: E402
     BUDGET_CORE_HOURS,
     SPENT,
+    SWEEPS,
     clock_summary,
     machine_kind,
     read_sweeps,
@@ -91,6 +92,7 @@ class Study:
     expected: list[RunConfig]
     runs: list[Run]
     board: cmp.Board  # (task, split) -> agent -> seed -> episodes
+    sweeps: Path  # the sweep's clock beside the runs (run.sh keeps it; absent for runs trained otherwise)
 
     def tasks(self) -> list[str]:
         return list(dict.fromkeys(c.task for c in self.expected))
@@ -128,7 +130,7 @@ def read_study(zoo: Path, runs: Path) -> Study:
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ()),
                          machine_kind(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
-    return Study(expected, found, cmp.collect(results))
+    return Study(expected, found, cmp.collect(results), runs / SWEEPS.name)
 
 
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
@@ -372,7 +374,8 @@ COVERAGE_SETS = ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4")
 
 
 def _same_size_random(agent: str) -> str:
-    return f"random_set:k{agent.split(':k')[-1]}"
+    """``max_coverage:k3`` -> ``random_set:k3``, its control."""
+    return agent.replace("max_coverage:", "random_set:")
 
 
 def _coverage_tests(agents: dict, sets: list[str], best: str) -> dict[tuple[str, str], tuple[float, float, bool]]:
@@ -382,7 +385,7 @@ def _coverage_tests(agents: dict, sets: list[str], best: str) -> dict[tuple[str,
              if other in agents]
     ps = [seed_rank_test(cmp.seed_means(agents[a]), cmp.seed_means(agents[o])) for a, o in pairs]
     adjusted, rejected = benjamini_hochberg(ps, Q)
-    return {pair: found for pair, *found in zip(pairs, ps, adjusted, rejected, strict=True)}
+    return {pair: (p, q, r) for pair, p, q, r in zip(pairs, ps, adjusted, rejected, strict=True)}
 
 
 def _coverage_row(study: Study, task: str, agent: str, best: str, tests: dict) -> str:
@@ -581,7 +584,7 @@ def compute_section(study: Study) -> list[str]:
         lines.append(f"{left} runs still to go; at the finished runs' mean that is about "
                      f"{left * spent / len(study.runs):.1f} core-hours more (`python3 benchmarks/study/budget.py` "
                      "projects it per task).")
-    return lines + ["", machines_summary(study), "", clock_summary(read_sweeps()), ""]
+    return lines + ["", machines_summary(study), "", clock_summary(read_sweeps(study.sweeps)), ""]
 
 
 def machines_summary(study: Study) -> str:
