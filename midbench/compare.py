@@ -169,7 +169,8 @@ def _test_warnings(test: str, task: str, agents, control: str, q: float) -> list
     for floor, names in sorted(weak.items()):  # one line for many agents (a study has dozens)
         who = names[0] if len(names) == 1 else f"{len(names)} agents ({', '.join(names)})"
         warnings.append(f"{task}: {who} vs {control}: the smallest possible p is {floor:.3g} > Q/m = "
-                        f"{q / m:.3g}: significant only if many agents are")
+                        f"{q / m:.3g}, so under Benjamini-Hochberg it is significant only if many other agents "
+                        "are too")
     return warnings
 
 

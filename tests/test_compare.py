@@ -90,6 +90,21 @@ def test_pooled_test_is_labelled_and_too_few_seeds_warned(tmp_path):
     assert "can never be significant" in result.output
 
 
+def test_agents_whose_smallest_p_is_above_q_over_m_are_warned_in_one_line_and_can_still_be_significant(tmp_path):
+    """3 seeds against 3: the seed test's smallest p is 1/20 = 0.05, above Q/m = 0.2/11, yet BH's step-up
+    makes all ten better agents significant together, as the warning says."""
+    agents = {"scratch": -10, "blind": -12, **{f"better{k}": -2 for k in range(10)}}
+    paths = [save(made_up_results("MidNav", a, range(3), m), tmp_path / f"{a}.json") for a, m in agents.items()]
+    board = cmp.collect([load(p) for p in paths])
+    comparison = cmp.compare_task(board[("MidNav", "val")], "MidNav", "val")
+    weak = [w for w in comparison.warnings if "Q/m" in w]
+    assert len(weak) == 1 and weak[0].startswith("MidNav: 11 agents (better0, better1,")
+    assert "the smallest possible p is 0.05 > Q/m = 0.0182" in weak[0]
+    assert weak[0].endswith("significant only if many other agents are too")
+    better = [r for r in comparison.rows if r.agent.startswith("better")]
+    assert len(better) == 10 and all(r.significant and r.p_value == pytest.approx(0.05) for r in better)
+
+
 def test_bad_comparisons_are_refused_with_the_reason(tmp_path, board_files):
     only = save(made_up_results("MidPlan", "semantic", [0, 1], -3), tmp_path / "semantic.json")
     result = CliRunner().invoke(main, ["compare", str(only)])
