@@ -61,7 +61,7 @@ def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale:
     hardware = [{"cpu_bf16": True, "cpu_amx": True, "cpu_capability": "AVX512"},
                 {"cpu_bf16": True, "cpu_amx": False, "cpu_capability": "AVX512", "bf16_kernels": "onednn"},
                 {"cpu_bf16": False, "cpu_amx": False, "cpu_capability": "AVX2",
-                 "bf16_kernels": "float32 on bf16 values"}][seed]
+                 "bf16_kernels": "float32 on bf16 values"}][seed % 3]
     (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "seed": seed, "features": [],
                                                      "compute": {"precision": "bf16", "hardware": hardware}}))
     (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {"training": 360.0, "final_evaluation": 90.0}}))
@@ -119,7 +119,8 @@ def test_a_flat_scratch_curve_gives_no_h1_level():
 def test_the_report_lists_what_is_missing(made_up_study):
     _, study, text, *_ = made_up_study
     assert len(study.runs) == len(study.expected) - 2
-    assert "| MidNav | 32 | 33 | random_set:k2 (2) |" in text
+    assert ("| MidNav | 32 | 39 | random_set:k2 (2); the top three single features' seeds 3 and 4 (6 runs: "
+            "top_three.py adds them once every single feature has finished) |") in text
 
 
 def test_the_compute_section_counts_the_runs_of_each_kind_of_machine(made_up_study):
@@ -154,9 +155,13 @@ def test_h1_finds_the_fast_learners(made_up_study):
 
 def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
     _, _, text, out, _ = made_up_study
-    assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced |" in text
-    assert "| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced |" in text
+    # the top three's seeds 3 and 4 are still to come: 18 of the single features' 24 runs
+    assert ("| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far "
+            "(18 of 24 runs) |") in text
+    assert ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced "
+            "so far (18 of 24 runs) |") in text
     assert "9 of 9 pairs reversed in both directions" in text
+    assert "With 3 seeds a side a seed test's smallest p is 0.05; with 5, 0.00397." in text
     assert "Single features in the top three of both tasks on test: none." in text
     for picture in ("h1_MidNav.png", "h2_MidNav.png", "h3_ranks.png", "universality.png"):
         assert (out / "figures" / picture).stat().st_size > 10_000
@@ -169,7 +174,7 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | reproduced so far" in text
     # 6 of 7 against the paper's 4 of 22: most agents helping contradicts exploration's finding
     assert f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026) | not reproduced so far" in text
-    assert "reproduced so far (32 of 33 runs)" in text  # random_set:k2's last seed is missing
+    assert "reproduced so far (32 of 39 runs)" in text  # random_set:k2's last seed, the top three's seeds 3 and 4
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)
     shutil.rmtree(runs / "MidNav" / "feature-class_object" / "seed2")
@@ -177,7 +182,8 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert "| MidNav: best single feature (test) | class_object | - | not yet |" in partial
     assert "| MidNav: rho main vs other test buildings | 0.93 | - | not yet |" in partial
     assert "Not yet: needs every single feature's runs on both MidNav and MidExplore" in partial
-    explore_best = "| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced |"
+    explore_best = ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | "
+                    "reproduced so far (18 of 24 runs) |")
     assert explore_best in partial
 
 
@@ -197,8 +203,8 @@ def test_max_coverage_reproduces_only_where_k4_is_not_below_the_best_single_feat
     row = "max-coverage k4 nearly matches or beats the best single feature | yes |"
     nav = next(line for line in text.splitlines() if line.startswith(f"| MidNav: {row}"))
     explore = next(line for line in text.splitlines() if line.startswith(f"| MidExplore: {row}"))
-    assert "vs feature:class_object" in nav and "(p best > k4: 1.000) | reproduced |" in nav
-    assert "vs feature:depth_euclidean" in explore and "(p best > k4: 0.050) | not reproduced |" in explore
+    assert "vs feature:class_object" in nav and "(p best > k4: 1.000) | reproduced so far (" in nav
+    assert "vs feature:depth_euclidean" in explore and "(p best > k4: 0.050) | not reproduced so far (" in explore
 
 
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):
@@ -207,7 +213,7 @@ def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp
                                          if a.startswith("feature:")}, "MidNav")
     assert len(returns) == 6
     _, rho = findings.universality_section(study, tmp_path)
-    assert rho["MidNav"] > 0.9 and rho["MidExplore"] > 0.9
+    assert rho["MidNav"]["rho"] > 0.9 and rho["MidExplore"]["rho"] > 0.9
     assert (tmp_path / "figures" / "universality.png").is_file()
 
 
@@ -263,3 +269,41 @@ def test_the_top_three_get_their_extra_seeds_in_the_zoo_file_once(made_up_study,
     assert top_three.chosen(zoo, runs) == {}  # chosen once: a second pass adds nothing
     with pytest.raises(ValueError, match="no '    extra_seeds"):
         top_three.with_extra_seeds("tasks:\n  MidNav: {}\n", {"MidNav": ["feature:normal"]})
+
+
+def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_final(made_up_study, tmp_path):
+    """top_three.py gives MidNav's semantic and MidExplore's geometric top three seeds 3 and 4, which then
+    land far worse on every split. The choice stands (the report's and the shipped policies' top three stay
+    the chosen ones, though others now rank higher on val), and the best feature, rank reversal and
+    universality are final once those seeds are in."""
+    findings, study, _, _, _ = made_up_study
+    top_three, reference = _script("top_three"), _script("reference")
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    zoo = tmp_path / "study.yaml"
+    agents = ", ".join(f'"{a}"' for a in AGENTS)
+    zoo.write_text("frames: 61440\ntasks:\n  MidNav:\n    extra_seeds: {}\n  MidExplore:\n    extra_seeds: {}\n"
+                   f"agents: [{agents}]\nseeds: [0, 1, 2]\nrun: {{eval_every: 6144, final_split: both}}\n")
+    due = top_three.chosen(zoo, runs)
+    assert due == {"MidNav": [f"feature:{f}" for f in SEMANTIC], "MidExplore": [f"feature:{f}" for f in GEOMETRIC]}
+    top_three.write(zoo, due)
+    waiting = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
+    assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far (18 of " \
+           "24 runs) |" in waiting  # the chosen three's seeds 3 and 4 are in the zoo file now, not yet landed
+    for task, chosen, mean in (("MidNav", SEMANTIC, -20.0), ("MidExplore", GEOMETRIC, 0.0)):
+        for feature in chosen:
+            for seed in (3, 4):
+                _write_run(runs, task, f"feature:{feature}", seed, mean, 8_000)
+    landed = findings.read_study(zoo, runs)
+    assert findings.top_on_val(landed, "MidNav") == [f"feature:{f}" for f in SEMANTIC]
+    expected = reference.load_zoo(zoo)
+    merged = reference.merged_results(reference.complete_agents(expected, runs), runs)
+    assert reference.top_features(merged, "MidNav", expected) == [f"feature:{f}" for f in SEMANTIC]
+    text = findings.report(landed, tmp_path / "out")
+    # class_object's five seeds: (3 x 2 + 2 x -20) / 5 = -6.8, below depth_euclidean's -1
+    assert "| MidNav: best single feature (test) | class_object | feature:depth_euclidean | not reproduced |" in text
+    assert "Top three single features on val: MidNav feature:class_object, feature:segment_semantic, " \
+           "feature:class_scene;" in text
+    assert "So far:" not in text and "seeds 3 and 4 (6 runs" not in text
+    assert "| MidNav: rho main vs other test buildings | 0.93 | " in text
+    assert "rho main vs other test buildings | 0.93 | -" not in text

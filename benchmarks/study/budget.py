@@ -42,7 +42,7 @@ from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.evaluate import plan_chunks
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from top_three import EXTRA_RUNS, EXTRA_SEEDS, chosen_before  # noqa: E402
+from reference import EXTRA_RUNS, EXTRA_SEEDS, chosen_top  # noqa: E402
 
 HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
@@ -209,7 +209,7 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
         for phase, seconds in phases.items():
             total[phase] += seconds
         features = [r for r in task_runs if r.agent.startswith("feature:")]
-        if features and not chosen_before(task_runs, task):  # the top three's seeds not in the file yet
+        if features and not chosen_top(task_runs, task):  # the top three's seeds not in the file yet
             pending += EXTRA_RUNS * sum(run_cost(features[0], costs).values())
         unit = costs[task]
         source = f"{unit['measured_runs']} {'study' if unit['source'] == 'study' else 'pilot/search'} runs"

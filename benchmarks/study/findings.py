@@ -17,8 +17,8 @@ first, and a finding whose runs have not landed says so instead of giving a numb
 - **H2, generalization**: ``midbench compare --control scratch --calibrate blind --q 0.2`` on the
   complete test split; the gap between the train buildings' return and the test split's.
 - **H3, no universal feature**: rank reversals between MidNav and MidExplore among each task's top
-  three single features (chosen on val, tested on test; the paper chose and tested on test), and
-  the rank-vs-rank scatter.
+  three single features (chosen on val, once: top_three.py's choice, which then gets seeds 3 and 4;
+  tested on test; the paper chose and tested on test), and the rank-vs-rank scatter.
 - **Max-coverage**: k = 2, 3, 4 against the best single feature (chosen on val), random sets of
   the same size and scratch.
 - **Universality across buildings**: Spearman's rho between the features' returns on the main test
@@ -48,7 +48,7 @@ from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
 from midbench.results import load
-from midbench.scoring import benjamini_hochberg, seed_rank_test
+from midbench.scoring import benjamini_hochberg, min_seed_test_p, seed_rank_test
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import (  # noqa: E402
@@ -61,11 +61,11 @@ from budget import (  # noqa: E402
     run_seconds,
     spent_seconds,
 )
+from reference import EXTRA_RUNS, EXTRA_SEEDS, TOP, chosen_top  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
 ALPHA = 0.05  # the level of the paper's single tests (rank reversal): p <= ALPHA is significant
-TOP = 3
 H1_FRACTION = 0.9
 NAV, EXPLORE = "MidNav", "MidExplore"
 # What the paper reports (its main text and supplement), for the side-by-side table.
@@ -103,17 +103,29 @@ class Study:
     def runs_of(self, task: str, agent: str) -> list[Run]:
         return [r for r in self.runs if r.config.task == task and r.config.agent == agent]
 
+    def landed(self, task: str) -> set[tuple[str, int]]:
+        return {(r.config.agent, r.config.seed) for r in self.runs if r.config.task == task}
+
+    def pending(self, task: str) -> int:
+        """Runs top_three.py will add to the zoo file (the top three single features' extra seeds), until it has."""
+        features = any(c.task == task and is_single_feature(c.agent) for c in self.expected)
+        return EXTRA_RUNS if features and not chosen_top(self.expected, task) else 0
+
     def finished(self, task: str, which=lambda agent: True) -> tuple[int, int]:
-        """(finished, expected) runs of ``task``, of the agents ``which`` accepts."""
+        """(finished, expected) runs of ``task``, of the agents ``which`` accepts (every single feature
+        among them: the runs top_three.py will add count as expected)."""
         expected = [c for c in self.expected if c.task == task and which(c.agent)]
-        done = {(r.config.agent, r.config.seed) for r in self.runs if r.config.task == task}
-        return sum((c.agent, c.seed) in done for c in expected), len(expected)
+        done = self.landed(task)
+        return sum((c.agent, c.seed) in done for c in expected), len(expected) + self.pending(task)
 
     def features_complete(self, task: str) -> bool:
-        """Whether every single-feature run of ``task`` has landed: what "best", "top three" and
-        "universal" need before they mean anything."""
-        done, expected = self.finished(task, is_single_feature)
-        return 0 < expected == done
+        """Whether every single feature's run of ``task`` has landed, the top three's extra seeds
+        aside: what "best", "top three" and "universal" need before they mean anything (and the
+        findings on them stay "so far" until the extra seeds land)."""
+        chosen, done = set(chosen_top(self.expected, task)), self.landed(task)
+        first = [c for c in self.expected if c.task == task and is_single_feature(c.agent)
+                 and not (c.agent in chosen and c.seed in EXTRA_SEEDS)]
+        return bool(first) and all((c.agent, c.seed) in done for c in first)
 
 
 def read_study(zoo: Path, runs: Path) -> Study:
@@ -154,9 +166,11 @@ def single_features(agents) -> list[str]:
 
 
 def top_on_val(study: Study, task: str, count: int = TOP) -> list[str]:
-    """The ``count`` single features with the highest mean val return (chosen on val, never on test)."""
+    """The ``count`` single features with the highest mean val return (chosen on val, never on test),
+    among top_three.py's choice once it has made it (the choice is made once), else among all."""
     val = study.agents(task, "val")
-    return cmp.ranked({a: val[a] for a in single_features(val)})[:count]
+    candidates = chosen_top(study.expected, task) or single_features(val)
+    return cmp.ranked({a: val[a] for a in candidates if a in val})[:count]
 
 
 def _fmt(value, digits: int = 2) -> str:
@@ -174,12 +188,12 @@ def _p(value: float) -> str:
 # --- status ---------------------------------------------------------------------------------------
 def status(study: Study) -> list[str]:
     lines = ["## Status", "", "| task | runs finished | of | still to run |", "|---|---:|---:|---|"]
+    extra = " and ".join(map(str, EXTRA_SEEDS))
     for task in study.tasks():
-        expected = [c for c in study.expected if c.task == task]
-        done = {(r.config.agent, r.config.seed) for r in study.runs if r.config.task == task}
-        seeds: dict[str, list[int]] = {}
-        for c in expected:
-            seeds.setdefault(c.agent, []).append(c.seed)
+        done, seeds = study.landed(task), {}
+        for c in study.expected:
+            if c.task == task:
+                seeds.setdefault(c.agent, []).append(c.seed)
         partly = [f"{a} ({', '.join(str(s) for s in ss if (a, s) not in done)})" for a, ss in seeds.items()
                   if any((a, s) in done for s in ss) and not all((a, s) in done for s in ss)]
         untouched = [a for a, ss in seeds.items() if not any((a, s) in done for s in ss)]
@@ -187,8 +201,10 @@ def status(study: Study) -> list[str]:
             untouched = [f"not started ({len(seeds)} agents)"]
         elif untouched:
             untouched = [f"{len(untouched)} agents not started: {', '.join(untouched)}"]
-        todo = "; ".join(partly + untouched) or "nothing"
-        lines.append(f"| {task} | {len(done)} | {len(expected)} | {cmp._markdown_escape(todo)} |")
+        later = [f"the top three single features' seeds {extra} ({study.pending(task)} runs: top_three.py adds them "
+                 "once every single feature has finished)"] if study.pending(task) else []
+        todo = "; ".join(partly + untouched + later) or "nothing"
+        lines.append(f"| {task} | {len(done)} | {study.finished(task)[1]} | {cmp._markdown_escape(todo)} |")
     return lines + [""]
 
 
@@ -314,7 +330,8 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         significant = [r.agent for r in tables.rows if r.significant]
         best = cmp.ranked({a: agents[a] for a in single_features(agents)}) if study.features_complete(task) else []
         facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1,
-                       "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task)}
+                       "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
+                       "feature_runs": study.finished(task, is_single_feature)}
         lines.append(cmp.to_markdown([comparison]))
         if unstable:
             lines += [f"Blind is at or below r_min ({TASKS[task].r_min:g}) on {task}, so RR_blind is not a usable "
@@ -365,12 +382,24 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
               "|---|---|---:|---:|---|"]
     lines += [f"| {r.agent_a} | {r.agent_b} | {_p(r.p_a)} | {_p(r.p_b)} | {'yes' if r.significant else ''} |"
               for r in reversals]
+    finished = tuple(map(sum, zip(*(study.finished(t, is_single_feature) for t in (NAV, EXPLORE)), strict=True)))
+    if finished[0] < finished[1]:
+        seeds = min(len(study.agents(t)[f]) for t, top in zip((NAV, EXPLORE), tops, strict=True) for f in top)
+        lines += ["", f"So far: {finished[0]} of {finished[1]} single-feature runs, the top three's seeds "
+                  f"{' and '.join(map(str, EXTRA_SEEDS))} among those still to land. With {seeds} seeds a side a "
+                  f"seed test's smallest p is {min_seed_test_p(seeds, seeds):.3g}; with "
+                  f"{seeds + len(EXTRA_SEEDS)}, {min_seed_test_p(*[seeds + len(EXTRA_SEEDS)] * 2):.3g}."]
     return lines + [""], {"tests": len(tests), "at_alpha": sum(p <= ALPHA for p in tests), "pairs": len(reversals),
-                          "reversed": len(both), "universal": universal}
+                          "reversed": len(both), "universal": universal, "finished": finished}
 
 
 # --- max-coverage ---------------------------------------------------------------------------------
 COVERAGE_SETS = ("max_coverage:k2", "max_coverage:k3", "max_coverage:k4")
+
+
+def _in_coverage(agent: str) -> bool:
+    """Whether the max-coverage findings rest on the agent's runs."""
+    return is_single_feature(agent) or agent.startswith(("max_coverage:", "random_set:")) or agent == "scratch"
 
 
 def _same_size_random(agent: str) -> str:
@@ -404,6 +433,7 @@ def _coverage_facts(study: Study, task: str, best: str) -> dict:
     agents, k4 = study.agents(task), "max_coverage:k4"
     ran = k4 in agents
     return {"best": best, "best_return": mean_return(study, task, "test", best),
+            "finished": study.finished(task, _in_coverage),
             "k4": mean_return(study, task, "test", k4) if ran else None,
             "k4_below_best_p": (seed_rank_test(cmp.seed_means(agents[best]), cmp.seed_means(agents[k4]))
                                 if ran else None)}
@@ -459,9 +489,10 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
             continue
         found[task] = building_returns(agents, task)
         rho, p = stats.spearmanr([m for m, _ in found[task].values()], [o for _, o in found[task].values()])
+        finished = study.finished(task, is_single_feature)
         if study.features_complete(task):
-            facts[task] = float(rho)
-        so_far = "" if study.features_complete(task) else " (so far)"
+            facts[task] = {"rho": float(rho), "finished": finished}
+        so_far = "" if finished[0] == finished[1] else " (so far)"
         lines.append(f"| {task} | {len(agents)}{so_far} | {rho:.2f} | {p:.3g} |")
     if found:
         picture = plots.building_scatter(found, out / "figures" / "universality.png")
@@ -520,7 +551,8 @@ def _best_rows(h2: dict) -> list[Row]:
     rows = []
     for task, paper in PAPER["best"].items():
         got = (h2.get(task) or {}).get("best")
-        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}", None))
+        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}",
+                     h2[task]["feature_runs"] if got else None))
     return rows
 
 
@@ -528,13 +560,13 @@ def _reversal_rows(h3: dict) -> list[Row]:
     got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
            f"{', '.join(h3['universal']) or 'none'}") if h3 else None
     return [("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
-             bool(h3) and h3["reversed"] > 0 and not h3["universal"], None)]
+             bool(h3) and h3["reversed"] > 0 and not h3["universal"], h3.get("finished"))]
 
 
 def _coverage_rows(coverage: dict) -> list[Row]:
     return [(f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
              f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} "
-             f"(p best > k4: {found['k4_below_best_p']:.3f})", found["k4_below_best_p"] > ALPHA, None)
+             f"(p best > k4: {found['k4_below_best_p']:.3f})", found["k4_below_best_p"] > ALPHA, found["finished"])
             for task, found in coverage.items() if found["k4"] is not None]
 
 
@@ -543,7 +575,8 @@ def _rho_rows(rho: dict) -> list[Row]:
     for task, paper in PAPER["rho"].items():
         got = rho.get(task)
         rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
-                     None if got is None else f"{got:.2f}", got is not None and got >= 0.7, None))
+                     None if got is None else f"{got['rho']:.2f}", got is not None and got["rho"] >= 0.7,
+                     got and got["finished"]))
     return rows
 
 
@@ -557,8 +590,11 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
              "H2 tables below hold every agent). \"Reproduced\" is read literally: a share of agents better "
              f"than scratch that Fisher's exact test cannot tell from the paper's at {ALPHA:g}, at least one agent for "
              f"\"several\", rho of 0.7 or more for universality, k4 not significantly below the best single "
-             f"feature at {ALPHA:g}. A count over a task whose runs have not all landed is marked \"so far\"; best "
-             "feature, rank reversal, max-coverage and universality wait for every single feature's runs.", "",
+             f"feature at {ALPHA:g}. A finding whose runs have not all landed is marked \"so far\", with the runs it "
+             "rests on: a count, the task's; the others, the single features' (and for max-coverage the sets' and "
+             f"scratch's), the top three's seeds {' and '.join(map(str, EXTRA_SEEDS))} among them before top_three.py "
+             "adds them. Best feature, rank reversal, max-coverage and universality wait for every single feature's "
+             "first seeds.", "",
              "| finding | paper | MidBench | |", "|---|---|---|---|"]
     lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes, finished)} |"
               for name, paper, got, yes, finished in rows]
@@ -624,7 +660,8 @@ def main() -> None:
     study = read_study(args.zoo, args.runs)
     text = report(study, args.out)
     (args.out / "README.md").write_text(text)
-    print(f"wrote {args.out / 'README.md'} ({len(study.runs)} of {len(study.expected)} runs)")
+    expected = len(study.expected) + sum(map(study.pending, study.tasks()))
+    print(f"wrote {args.out / 'README.md'} ({len(study.runs)} of {expected} runs)")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,9 @@ from midbench.results import Results, load, merge, save
 HERE = Path(__file__).parent
 REFERENCE = HERE.parents[1] / "baselines" / "reference"
 ALL_SEEDS_AGENTS = ("scratch", "blind")  # the challenge boards' control and calibration; the top three: seed 0
-TOP = 3
+TOP = 3  # a task's top single features, chosen on val once all have finished ...
+EXTRA_SEEDS = [3, 4]  # ... get these seeds too (top_three.py adds them to the zoo file: the choice is made once)
+EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
 
 
 def complete_agents(expected: list[RunConfig], runs: Path) -> dict[tuple[str, str], list[RunConfig]]:
@@ -77,10 +79,19 @@ def write_results(merged: dict[tuple, Results], target: Path) -> list[Path]:
     return written
 
 
+def chosen_top(expected: list[RunConfig], task: str) -> list[str]:
+    """The task's top three as top_three.py chose them: the single features the zoo file gives the
+    extra seeds; [] before it has."""
+    return sorted({c.agent for c in expected
+                   if c.task == task and c.agent.startswith("feature:") and c.seed in EXTRA_SEEDS})
+
+
 def top_features(merged: dict[tuple, Results], task: str, expected: list[RunConfig]) -> list[str]:
     """The task's top single features on val (:func:`midbench.compare.ranked`, as the findings
-    choose them); [] until every single feature of the task has finished."""
-    features = {c.agent for c in expected if c.task == task and c.agent.startswith("feature:")}
+    choose them), among all of them until top_three.py has chosen, among its choice after (whose
+    val means move with their extra seeds); [] until each of those has finished."""
+    features = (chosen_top(expected, task)
+                or {c.agent for c in expected if c.task == task and c.agent.startswith("feature:")})
     if not features or any((task, f, "val") not in merged for f in features):
         return []
     return ranked(collect([merged[task, f, "val"] for f in features])[task, "val"])[:TOP]

@@ -22,18 +22,11 @@ from pathlib import Path
 from midbench.baselines.sweep import load_zoo
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from reference import TOP, complete_agents, merged_results, top_features  # noqa: E402
+from reference import EXTRA_SEEDS, chosen_top, complete_agents, merged_results, top_features  # noqa: E402
 
 HERE = Path(__file__).parent
-EXTRA_SEEDS = [3, 4]
-EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
 TASK_KEY = re.compile(r"^  (\w+):")  # a task under the zoo file's ``tasks:``
 EXTRA_SEEDS_LINE = re.compile(r"^(    extra_seeds: \{)(.*?)(\}.*)$")
-
-
-def chosen_before(configs, task: str) -> bool:
-    """Whether the zoo's runs already give the task's top three their extra seeds."""
-    return any(c.task == task and c.agent.startswith("feature:") and c.seed in EXTRA_SEEDS for c in configs)
 
 
 def chosen(zoo: Path, runs: Path) -> dict[str, list[str]]:
@@ -43,7 +36,7 @@ def chosen(zoo: Path, runs: Path) -> dict[str, list[str]]:
     merged = merged_results(complete, runs)
     due = {}
     for task in dict.fromkeys(c.task for c in expected):
-        if chosen_before(expected, task):
+        if chosen_top(expected, task):
             continue
         top = top_features(merged, task, expected)
         if top:
@@ -59,7 +52,8 @@ def with_extra_seeds(text: str, due: dict[str, list[str]]) -> str:
             task = key.group(1)
         elif (found := EXTRA_SEEDS_LINE.match(line)) and task in due:
             added = ", ".join(f'"{feature}": {EXTRA_SEEDS}' for feature in due[task])
-            lines[number] = f"{found.group(1)}{found.group(2)}, {added}{found.group(3)}\n"
+            given = ", ".join(filter(None, (found.group(2).strip(), added)))  # an empty {} gains no comma
+            lines[number] = f"{found.group(1)}{given}{found.group(3)}\n"
             missing.discard(task)
     if missing:
         raise ValueError(f"no '    extra_seeds: {{...}}' line under {sorted(missing)} in the zoo file's tasks")
