@@ -376,7 +376,10 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
               f"For each pair (a from MidNav's, b from MidExplore's), two one-sided seed tests on the test split: "
               f"a beats b on MidNav, b beats a on MidExplore. {sum(p <= ALPHA for p in tests)} of {len(tests)} tests "
               f"at {ALPHA:g}; {len(both)} of {len(reversals)} pairs reversed in both directions. Single features in "
-              f"the top three of both tasks on test: {', '.join(universal) or 'none'}.", "",
+              f"the top three of both tasks on test: {', '.join(universal) or 'none'}. (The paper's figure speaks of "
+              "60 pairwise tests between the three best features of each task without saying how they add up to "
+              "60; its supplement's table tests features against the other task's best, BH at Q = 0.2, on ten "
+              "seeds. These are the 3 x 3 pairs in both directions.)", "",
               f"![ranks]({picture.relative_to(out)})", "",
               "| MidNav's | MidExplore's | p (better on MidNav) | p (better on MidExplore) | reversed |",
               "|---|---|---:|---:|---|"]
