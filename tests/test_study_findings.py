@@ -307,3 +307,5 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     assert "So far:" not in text and "seeds 3 and 4 (6 runs" not in text
     assert "| MidNav: rho main vs other test buildings | 0.93 | " in text
     assert "rho main vs other test buildings | 0.93 | -" not in text
+    rho_row = next(line for line in text.splitlines() if line.startswith("| MidNav: rho main vs other"))
+    assert rho_row.endswith("| reproduced |")  # final: no "so far" once the extra seeds are in

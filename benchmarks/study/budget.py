@@ -42,7 +42,7 @@ from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.evaluate import plan_chunks
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from reference import EXTRA_RUNS, EXTRA_SEEDS, chosen_top  # noqa: E402
+from reference import EXTRA_RUNS, EXTRA_SEEDS, runs_to_add  # noqa: E402
 
 HERE = Path(__file__).parent
 MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
@@ -208,9 +208,9 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
                 phases[phase] += seconds
         for phase, seconds in phases.items():
             total[phase] += seconds
-        features = [r for r in task_runs if r.agent.startswith("feature:")]
-        if features and not chosen_top(task_runs, task):  # the top three's seeds not in the file yet
-            pending += EXTRA_RUNS * sum(run_cost(features[0], costs).values())
+        if added := runs_to_add(task_runs, task):  # the top three's seeds, not in the file yet
+            feature = next(r for r in task_runs if r.agent.startswith("feature:"))
+            pending += added * sum(run_cost(feature, costs).values())
         unit = costs[task]
         source = f"{unit['measured_runs']} {'study' if unit['source'] == 'study' else 'pilot/search'} runs"
         lines.append(f"| {task} | {len(task_runs)} | {source} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "

@@ -61,7 +61,7 @@ from budget import (  # noqa: E402
     run_seconds,
     spent_seconds,
 )
-from reference import EXTRA_RUNS, EXTRA_SEEDS, TOP, chosen_top  # noqa: E402
+from reference import EXTRA_SEEDS, TOP, chosen_top, runs_to_add  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
@@ -108,8 +108,7 @@ class Study:
 
     def pending(self, task: str) -> int:
         """Runs top_three.py will add to the zoo file (the top three single features' extra seeds), until it has."""
-        features = any(c.task == task and is_single_feature(c.agent) for c in self.expected)
-        return EXTRA_RUNS if features and not chosen_top(self.expected, task) else 0
+        return runs_to_add(self.expected, task)
 
     def finished(self, task: str, which=lambda agent: True) -> tuple[int, int]:
         """(finished, expected) runs of ``task``, of the agents ``which`` accepts (every single feature
@@ -385,13 +384,15 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
               "|---|---|---:|---:|---|"]
     lines += [f"| {r.agent_a} | {r.agent_b} | {_p(r.p_a)} | {_p(r.p_b)} | {'yes' if r.significant else ''} |"
               for r in reversals]
-    finished = tuple(map(sum, zip(*(study.finished(t, is_single_feature) for t in (NAV, EXPLORE)), strict=True)))
+    counts = [study.finished(task, is_single_feature) for task in (NAV, EXPLORE)]
+    finished = (sum(done for done, _ in counts), sum(expected for _, expected in counts))
     if finished[0] < finished[1]:
-        seeds = min(len(study.agents(t)[f]) for t, top in zip((NAV, EXPLORE), tops, strict=True) for f in top)
+        seeds = min(len(study.agents(task)[f]) for task, top in zip((NAV, EXPLORE), tops, strict=True) for f in top)
+        more = seeds + len(EXTRA_SEEDS)
         lines += ["", f"So far: {finished[0]} of {finished[1]} single-feature runs, the top three's seeds "
                   f"{' and '.join(map(str, EXTRA_SEEDS))} among those still to land. With {seeds} seeds a side a "
-                  f"seed test's smallest p is {min_seed_test_p(seeds, seeds):.3g}; with "
-                  f"{seeds + len(EXTRA_SEEDS)}, {min_seed_test_p(*[seeds + len(EXTRA_SEEDS)] * 2):.3g}."]
+                  f"seed test's smallest p is {min_seed_test_p(seeds, seeds):.3g}; with {more}, "
+                  f"{min_seed_test_p(more, more):.3g}."]
     return lines + [""], {"tests": len(tests), "at_alpha": sum(p <= ALPHA for p in tests), "pairs": len(reversals),
                           "reversed": len(both), "universal": universal, "finished": finished}
 

@@ -86,6 +86,13 @@ def chosen_top(expected: list[RunConfig], task: str) -> list[str]:
                    if c.task == task and c.agent.startswith("feature:") and c.seed in EXTRA_SEEDS})
 
 
+def runs_to_add(expected: list[RunConfig], task: str) -> int:
+    """The runs top_three.py will add to the task (its top three's extra seeds): none once it has
+    chosen, nor for a task without single features."""
+    features = any(c.task == task and c.agent.startswith("feature:") for c in expected)
+    return EXTRA_RUNS if features and not chosen_top(expected, task) else 0
+
+
 def top_features(merged: dict[tuple, Results], task: str, expected: list[RunConfig]) -> list[str]:
     """The task's top single features on val (:func:`midbench.compare.ranked`, as the findings
     choose them), among all of them until top_three.py has chosen, among its choice after (whose
