@@ -63,6 +63,7 @@ def _write_run(root: Path, task: str, agent: str, seed: int, mean: float, scale:
                 {"cpu_bf16": False, "cpu_amx": False, "cpu_capability": "AVX2",
                  "bf16_kernels": "float32 on bf16 values"}][seed % 3]
     (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "seed": seed, "features": [],
+                                                     "frames": 61440, "eval_every": 6144,
                                                      "compute": {"precision": "bf16", "hardware": hardware}}))
     (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {"training": 360.0, "final_evaluation": 90.0}}))
 
@@ -128,6 +129,9 @@ def test_the_compute_section_counts_the_runs_of_each_kind_of_machine(made_up_stu
     assert ("18 with float32 kernels on bf16 values on AVX2 (2.2 core-hours); 6 with no network (random actions) "
             "(0.8 core-hours); 20 with oneDNN's bf16 kernels on AMX (2.5 core-hours); 20 with oneDNN's bf16 "
             "kernels on AVX512 (2.5 core-hours).") in text
+    # 64 runs of 450 s spent; still to go: random_set:k2's seed 2 on both tasks and the top three's extra seeds
+    assert "Expected cost of the study: the 8.0 core-hours its 64 finished runs spent" in text
+    assert "for the 2 runs of the file still to go and the top three's seeds not in it yet" in text
     assert findings.machine_kind({"task": "MidNav"}) == "fp32 on an unrecorded CPU"  # 1.0's runs recorded no compute
     assert "No sweep clock yet" in text  # the clock beside its runs, not the study's own
 

@@ -151,6 +151,40 @@ def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
     assert f"The {left} runs of the file still to go: " in table
 
 
+def test_the_expected_cost_adds_what_finished_runs_spent_to_the_runs_to_go_at_one_machine_s_rates(tmp_path):
+    """The median rates price a run trained on a slow machine as if on a fast one; what it spent is
+    counted as spent, and only the runs still to go are priced, at the machine's rates asked for."""
+    budget = _script("budget")
+    amx, avx2 = "oneDNN's bf16 kernels on AMX", "float32 kernels on bf16 values on AVX2"
+    for seed, hardware, training in ((0, {"cpu_amx": True, "cpu_capability": "AVX512", "bf16_kernels": "onednn"},
+                                      3600.0),
+                                     (1, {"cpu_amx": False, "cpu_capability": "AVX2", "cpu_bf16": False,
+                                          "bf16_kernels": "float32 on bf16 values"}, 36000.0)):
+        run_dir = tmp_path / "MidPlan" / "scratch" / f"seed{seed}"
+        run_dir.mkdir(parents=True)
+        (run_dir / "config.json").write_text(json.dumps({
+            "task": "MidPlan", "agent": "scratch", "frames": 61440, "eval_every": 6144,
+            "compute": {"precision": "bf16", "hardware": hardware}}))
+        (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+            "training": training, "test_curve_evaluation": 0.0, "final_evaluation": 1800.0}}))
+        for split in ("test", "val"):  # the study's runs score both splits: these two are finished
+            (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * 300}))
+    assert budget.machine_kind(json.loads((tmp_path / "MidPlan/scratch/seed1/config.json").read_text())) == avx2
+    runs = load_zoo(STUDY / "study.yaml")
+    costs = budget.task_costs(budget.MEASURED, tmp_path)
+    text = budget.expected_cost(runs, costs, tmp_path, 1.0, amx)
+    spent = (3600 + 1800 + 36000 + 1800) / 3600
+    rates = {**costs, **budget.unit_costs([tmp_path], amx)}
+    left = [r for r in runs if not (r.task == "MidPlan" and r.agent == "scratch" and r.seed < 2)]
+    to_go = (sum(sum(budget.run_cost(r, rates).values()) for r in left) + budget.pending_seconds(runs, rates)) / 3600
+    assert f"the {spent:.1f} core-hours its 2 finished runs spent" in text
+    assert f"plus {to_go:.1f} for the {len(runs) - 2} runs of the file still to go" in text
+    assert f"at the rates of {amx}: **{spent + to_go:.1f} core-hours**" in text
+    assert f"**{spent + to_go + 1.0:.1f}, " in text
+    median = budget.expected_cost(runs, costs, tmp_path, 1.0)  # the runs to go at the two runs' median rates
+    assert "at the median rates of the study's runs" in median and median != text
+
+
 def test_spent_compute_counts_the_test_curves_once(tmp_path):
     budget = _script("budget")
     run_dir = _run(tmp_path, "scratch", 0)

@@ -17,7 +17,9 @@ second search round, their committed copies here), each figure a median over the
 thread with a second process beside it (as the study runs), so the sum is core-seconds. ``--spent``
 adds up ``compute.json`` under the given directories (the search and pilot: what the budget has
 already paid); what the study's own runs under ``--done`` have spent so far is counted apart, with
-the runs trained again for a lost checkpoint (``retrained.json``, reference.py).
+the runs trained again for a lost checkpoint (``retrained.json``, reference.py). The median rates
+price every run as if on one machine; the expected cost of the study is therefore what its finished
+runs spent, on whatever machines they trained on, plus the runs still to go at this machine's rates.
 
 A run's seconds leave out the work that never became a kept run: the part of a run in flight since
 its last checkpoint when a sweep was stopped, a whole run in flight on a machine that went away, a
@@ -38,6 +40,7 @@ from collections import defaultdict
 from datetime import datetime, timezone
 from pathlib import Path
 
+from midbench.baselines.config import run_directory
 from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.evaluate import plan_chunks
 
@@ -199,7 +202,7 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
     lines = [f"# What {zoo.name} costs (core-hours, projected per task from the runs in 'from')", "",
              "| task | runs | from | s / frame | s / curve point | s / episode | training | test curves | "
              "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|---|"]
-    total, pending = defaultdict(float), 0.0
+    total = defaultdict(float)
     for task in dict.fromkeys(r.task for r in runs):
         phases = defaultdict(float)
         task_runs = [r for r in runs if r.task == task]
@@ -208,27 +211,64 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
                 phases[phase] += seconds
         for phase, seconds in phases.items():
             total[phase] += seconds
-        if added := runs_to_add(task_runs, task):  # the top three's seeds, not in the file yet
-            feature = next(r for r in task_runs if r.agent.startswith("feature:"))
-            pending += added * sum(run_cost(feature, costs).values())
         unit = costs[task]
         source = f"{unit['measured_runs']} {'study' if unit['source'] == 'study' else 'pilot/search'} runs"
         lines.append(f"| {task} | {len(task_runs)} | {source} | {unit['frame']:.4f} | {unit['curve_point']:.1f} | "
                      f"{unit['episode']:.2f} | {phases['training'] / 3600:.1f} | {phases['test_curves'] / 3600:.1f} | "
                      f"{phases['final_evaluation'] / 3600:.1f} | {sum(phases.values()) / 3600:.1f} |")
+    pending = pending_seconds(runs, costs)
     study = (sum(total.values()) + pending) / 3600
     already = spent_seconds(spent) / 3600
     lines += [f"| all | {len(runs)} | | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
               f"{total['final_evaluation'] / 3600:.1f} | {sum(total.values()) / 3600:.1f} |", "",
               f"Not in the file yet: each task's top three features' seeds "
               f"{' and '.join(map(str, EXTRA_SEEDS))}, {EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours "
-              f"more. The study: {study:.1f} core-hours.", "",
+              f"more. The study at these rates, every run priced as if on one machine: {study:.1f} core-hours.", "",
               f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} "
-              f"core-hours. Study and spent together: {study + already:.1f} core-hours against the budget of "
-              f"{BUDGET_CORE_HOURS:g} ({(study + already) / BUDGET_CORE_HOURS:.2f} x)."]
-    lines.append(f"The study's runs under {done} have spent {spent_seconds([done]) / 3600:.1f} core-hours so far.")
-    lines += ["", *by_machine(runs, costs, done), clock_summary(read_sweeps())]
+              "core-hours.", "",
+              expected_cost(runs, costs, done, already, this_machine(runs)), "",
+              *by_machine(runs, costs, done), clock_summary(read_sweeps())]
     return "\n".join(lines) + "\n"
+
+
+def pending_seconds(runs, rates: dict) -> float:
+    """Projected core-seconds of the runs top_three.py will add (the top three's seeds 3 and 4), priced
+    as one of the task's feature runs; none once the choice is in the zoo file."""
+    seconds = 0.0
+    for task in dict.fromkeys(r.task for r in runs):
+        task_runs = [r for r in runs if r.task == task]
+        if added := runs_to_add(task_runs, task):
+            feature = next(r for r in task_runs if r.agent.startswith("feature:"))
+            seconds += added * sum(run_cost(feature, rates).values())
+    return seconds
+
+
+def this_machine(runs) -> str:
+    """``machine_kind`` of this machine for the zoo's precision, as its runs' config.json would record it."""
+    from midbench.precision import hardware
+
+    return machine_kind({"compute": {"precision": runs[0].precision, "hardware": hardware()}})
+
+
+def expected_cost(runs, costs: dict, done: Path, already: float, machine: str | None = None) -> str:
+    """What the study will really cost: what its finished runs spent, on whatever machines they trained
+    on, plus the runs still to go at the rates of ``machine`` (a ``machine_kind``; default the median
+    ``costs``). The median rates price every run as if on one machine, which is wrong for the runs
+    already paid for on slower or faster ones."""
+    landed = [config for config in runs if is_finished(config, done)]
+    priced = sum(sum(run_cost(config, costs).values()) for config in landed) / 3600
+    spent = spent_seconds([run_directory(done, c.task, c.agent, c.seed, c.variant) for c in landed]) / 3600
+    rates = {**costs, **unit_costs([done], machine)} if machine else costs
+    left = [config for config in runs if not is_finished(config, done)]
+    to_go = (sum(sum(run_cost(config, rates).values()) for config in left) + pending_seconds(runs, rates)) / 3600
+    total = spent + to_go
+    where = f"the rates of {machine}" if machine else "the median rates of the study's runs"
+    return (f"Expected cost of the study: the {spent:.1f} core-hours its {len(landed)} finished runs spent (the "
+            f"median rates of the study's runs price them at {priced:.1f}: the difference is the machines they "
+            f"trained on), plus {to_go:.1f} for the {len(left)} runs of the file still to go and the top three's "
+            f"seeds not in it yet, at {where}: **{total:.1f} core-hours**. With search, pilot and runs set aside: "
+            f"**{total + already:.1f}, {(total + already) / BUDGET_CORE_HOURS:.2f} x the budget of "
+            f"{BUDGET_CORE_HOURS:g}**.")
 
 
 def by_machine(runs, costs: dict, done: Path) -> list[str]:

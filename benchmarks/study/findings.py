@@ -53,13 +53,16 @@ from midbench.scoring import benjamini_hochberg, min_seed_test_p, seed_rank_test
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import (  # noqa: E402
     BUDGET_CORE_HOURS,
+    MEASURED,
     SPENT,
     SWEEPS,
     clock_summary,
+    expected_cost,
     machine_kind,
     read_sweeps,
     run_seconds,
     spent_seconds,
+    task_costs,
 )
 from reference import EXTRA_SEEDS, TOP, chosen_top, runs_to_add  # noqa: E402
 
@@ -92,7 +95,7 @@ class Study:
     expected: list[RunConfig]
     runs: list[Run]
     board: cmp.Board  # (task, split) -> agent -> seed -> episodes
-    sweeps: Path  # the sweep's clock beside the runs (run.sh keeps it; absent for runs trained otherwise)
+    directory: Path  # the runs (<task>/<agent>/seed<k>); beside them the sweep's clock (sweeps.csv, run.sh)
 
     def tasks(self) -> list[str]:
         return list(dict.fromkeys(c.task for c in self.expected))
@@ -141,7 +144,7 @@ def read_study(zoo: Path, runs: Path) -> Study:
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ()),
                          machine_kind(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
-    return Study(expected, found, cmp.collect(results), runs / SWEEPS.name)
+    return Study(expected, found, cmp.collect(results), runs)
 
 
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
@@ -612,7 +615,6 @@ def compute_section(study: Study) -> list[str]:
             by_phase[phase] = by_phase.get(phase, 0.0) + seconds
     spent = spent_seconds([run.directory for run in study.runs]) / 3600  # with runs trained again
     before = spent_seconds(SPENT) / 3600
-    left = len(study.expected) - len(study.runs)
     lines = ["## Compute", "",
              "Wall seconds of one torch thread a run, two runs at a time (`compute.json`), so core-seconds; "
              "training includes its test-curve evaluations (also shown apart).", "",
@@ -620,11 +622,11 @@ def compute_section(study: Study) -> list[str]:
              + ", ".join(f"{phase.replace('_', ' ')} {s / 3600:.1f}" for phase, s in sorted(by_phase.items()))
              + f"). Search, pilot and runs set aside (PROTOCOL.md): {before:.1f}. Together {spent + before:.1f} of "
              f"the {BUDGET_CORE_HOURS:g} budgeted."]
-    if left and study.runs:
-        lines.append(f"{left} runs still to go; at the finished runs' mean that is about "
-                     f"{left * spent / len(study.runs):.1f} core-hours more (`python3 benchmarks/study/budget.py` "
-                     "projects it per task).")
-    return lines + ["", machines_summary(study), "", clock_summary(read_sweeps(study.sweeps)), ""]
+    if study.runs and len(study.runs) < len(study.expected) + sum(map(study.pending, study.tasks())):
+        costs = task_costs(MEASURED, study.directory)
+        lines += ["", expected_cost(study.expected, costs, study.directory, before)
+                  + " (`python3 benchmarks/study/budget.py` prices the runs to go per task and per machine.)"]
+    return lines + ["", machines_summary(study), "", clock_summary(read_sweeps(study.directory / SWEEPS.name)), ""]
 
 
 def machines_summary(study: Study) -> str:
