@@ -113,6 +113,10 @@ class Study:
         """Runs top_three.py will add to the zoo file (the top three single features' extra seeds), until it has."""
         return runs_to_add(self.expected, task)
 
+    def expected_runs(self) -> int:
+        """Every run the study will have: the zoo file's and those top_three.py will add."""
+        return len(self.expected) + sum(map(self.pending, self.tasks()))
+
     def finished(self, task: str, which=lambda agent: True) -> tuple[int, int]:
         """(finished, expected) runs of ``task``, of the agents ``which`` accepts (every single feature
         among them: the runs top_three.py will add count as expected)."""
@@ -622,7 +626,7 @@ def compute_section(study: Study) -> list[str]:
              + ", ".join(f"{phase.replace('_', ' ')} {s / 3600:.1f}" for phase, s in sorted(by_phase.items()))
              + f"). Search, pilot and runs set aside (PROTOCOL.md): {before:.1f}. Together {spent + before:.1f} of "
              f"the {BUDGET_CORE_HOURS:g} budgeted."]
-    if study.runs and len(study.runs) < len(study.expected) + sum(map(study.pending, study.tasks())):
+    if study.runs and len(study.runs) < study.expected_runs():
         costs = task_costs(MEASURED, study.directory)
         lines += ["", expected_cost(study.expected, costs, study.directory, before)
                   + " (`python3 benchmarks/study/budget.py` prices the runs to go per task and per machine.)"]
@@ -666,8 +670,7 @@ def main() -> None:
     study = read_study(args.zoo, args.runs)
     text = report(study, args.out)
     (args.out / "README.md").write_text(text)
-    expected = len(study.expected) + sum(map(study.pending, study.tasks()))
-    print(f"wrote {args.out / 'README.md'} ({len(study.runs)} of {expected} runs)")
+    print(f"wrote {args.out / 'README.md'} ({len(study.runs)} of {study.expected_runs()} runs)")
 
 
 if __name__ == "__main__":
