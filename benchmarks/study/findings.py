@@ -206,7 +206,7 @@ def status(study: Study) -> list[str]:
         if len(untouched) == len(seeds):
             untouched = [f"not started ({len(seeds)} agents)"]
         elif untouched:
-            untouched = [f"{len(untouched)} agents not started: {', '.join(untouched)}"]
+            untouched = [f"{len(untouched)} agent{'s' * (len(untouched) > 1)} not started: {', '.join(untouched)}"]
         later = [f"the top three single features' seeds {extra} ({study.pending(task)} runs: top_three.py adds them "
                  "once every single feature has finished)"] if study.pending(task) else []
         todo = "; ".join(partly + untouched + later) or "nothing"
