@@ -181,6 +181,10 @@ def test_the_expected_cost_adds_what_finished_runs_spent_to_the_runs_to_go_at_on
     assert f"plus {to_go:.1f} for the {len(runs) - 2} runs of the file still to go" in text
     assert f"at the rates of {amx}: **{spent + to_go:.1f} core-hours**" in text
     assert f"**{spent + to_go + 1.0:.1f}, " in text
+    slow = next(r for r in runs if (r.task, r.agent, r.seed) == ("MidPlan", "scratch", 1))
+    priced = sum(budget.run_cost(slow, costs).values()) / 3600
+    assert (f"{avx2}: 1 finished, spent {(36000 + 1800) / 3600:.1f}, priced at {priced:.1f}"
+            in budget.spent_by_machine(runs, costs, tmp_path))
     median = budget.expected_cost(runs, costs, tmp_path, 1.0)  # the runs to go at the two runs' median rates
     assert "at the median rates of the study's runs" in median and median != text
 

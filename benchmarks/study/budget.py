@@ -255,11 +255,12 @@ def expected_cost(runs, costs: dict, done: Path, already: float, machine: str | 
     on, plus the runs still to go at the rates of ``machine`` (a ``machine_kind``; default the median
     ``costs``). The median rates price every run as if on one machine, which is wrong for the runs
     already paid for on slower or faster ones."""
-    landed = [config for config in runs if is_finished(config, done)]
+    finished = [is_finished(config, done) for config in runs]
+    landed = [config for config, done_ in zip(runs, finished, strict=True) if done_]
+    left = [config for config, done_ in zip(runs, finished, strict=True) if not done_]
     priced = sum(sum(run_cost(config, costs).values()) for config in landed) / 3600
-    spent = spent_seconds([run_directory(done, c.task, c.agent, c.seed, c.variant) for c in landed]) / 3600
+    spent = spent_seconds([_directory(done, config) for config in landed]) / 3600
     rates = {**costs, **unit_costs([done], machine)} if machine else costs
-    left = [config for config in runs if not is_finished(config, done)]
     to_go = (sum(sum(run_cost(config, rates).values()) for config in left) + pending_seconds(runs, rates)) / 3600
     total = spent + to_go
     where = f"the rates of {machine}" if machine else "the median rates of the study's runs"
@@ -269,6 +270,26 @@ def expected_cost(runs, costs: dict, done: Path, already: float, machine: str | 
             f"seeds not in it yet, at {where}: **{total:.1f} core-hours**. With search, pilot and runs set aside: "
             f"**{total + already:.1f}, {(total + already) / BUDGET_CORE_HOURS:.2f} x the budget of "
             f"{BUDGET_CORE_HOURS:g}**.")
+
+
+def _directory(done: Path, config) -> Path:
+    return run_directory(done, config.task, config.agent, config.seed, config.variant)
+
+
+def spent_by_machine(runs, costs: dict, done: Path) -> str:
+    """What the finished runs trained on each kind of machine spent, against what the median rates
+    (``costs``) price them at: where the expected cost and the median projection part."""
+    by_kind = defaultdict(list)
+    for config in runs:
+        if is_finished(config, done):
+            recorded = json.loads((_directory(done, config) / "config.json").read_text())
+            by_kind[machine_kind(recorded)].append(config)
+    parts = []
+    for kind, configs in sorted(by_kind.items()):
+        spent = spent_seconds([_directory(done, c) for c in configs]) / 3600
+        priced = sum(sum(run_cost(c, costs).values()) for c in configs) / 3600
+        parts.append(f"{kind}: {len(configs)} finished, spent {spent:.1f}, priced at {priced:.1f}")
+    return "The finished runs by machine, core-hours spent against the median rates' price: " + "; ".join(parts) + "."
 
 
 def by_machine(runs, costs: dict, done: Path) -> list[str]:
@@ -291,7 +312,8 @@ def by_machine(runs, costs: dict, done: Path) -> list[str]:
         rates = {**costs, **measured}
         hours = sum(sum(run_cost(config, rates).values()) for config in left) / 3600
         remaining.append(f"{hours:.1f} core-hours at the rates of {kind}")
-    return lines + ["", f"The {len(left)} runs of the file still to go: " + ", ".join(remaining)
+    return lines + ["", spent_by_machine(runs, costs, done), "",
+                    f"The {len(left)} runs of the file still to go: " + ", ".join(remaining)
                     + " (a task with no run of a kind at the study's rates above).", ""]
 
 
