@@ -9,12 +9,12 @@
 frames: 61440
 tasks:
   MidNav:
-    extra_seeds: {scratch: [3, 4], blind: [3, 4]}
+    extra_seeds: {scratch: [3, 4], blind: [3, 4], "feature:edge_texture": [3, 4], "feature:curvature": [3, 4], "feature:inpainting": [3, 4]}
   MidExplore:
-    extra_seeds: {scratch: [3, 4], blind: [3, 4]}
+    extra_seeds: {scratch: [3, 4], blind: [3, 4], "feature:depth_euclidean": [3, 4], "feature:reshading": [3, 4], "feature:depth_zbuffer": [3, 4]}
   MidPlan:
     ppo: {learning_rate: 1.0e-3, n_steps: 256, n_epochs: 4}
-    extra_seeds: {scratch: [3, 4], blind: [3, 4]}
+    extra_seeds: {scratch: [3, 4], blind: [3, 4], "feature:depth_euclidean": [3, 4], "feature:depth_zbuffer": [3, 4], "feature:normal": [3, 4]}
 agents: [scratch, blind, random_projection, pixels, random_actions,
          "feature:autoencoding", "feature:class_object", "feature:class_scene", "feature:curvature",
          "feature:denoising", "feature:depth_euclidean", "feature:depth_zbuffer", "feature:edge_occlusion",
