@@ -124,8 +124,9 @@ def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has
     assert costs["MidPlan"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1,
                                 "source": "study"}
     assert costs["MidNav"]["source"] == "measured"  # no study run of MidNav under tmp_path
-    assert "| MidPlan | 97 | 1 study runs |" in budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT,
-                                                               tmp_path)
+    planned = sum(run.task == "MidPlan" for run in load_zoo(STUDY / "study.yaml"))  # grows with top_three.py
+    assert f"| MidPlan | {planned} | 1 study runs |" in budget.table(STUDY / "study.yaml", budget.MEASURED,
+                                                                     budget.SPENT, tmp_path)
 
 
 def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
