@@ -85,7 +85,21 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, budget.HERE / "runs")
     assert f"| all | {len(runs)} |" in table
     if top_three_seeds < 18:  # some task's top three still to come: projected apart
-        assert "top three features' seeds 3 and 4, 6 runs a task" in table
+        assert "Not in the file yet: the top three features' seeds 3 and 4 of " in table
+    else:
+        assert "top three features' seeds 3 and 4 are in the file" in table
+        assert "Not in the file yet" not in table
+
+
+def test_the_budget_says_which_tasks_top_three_are_still_to_be_added():
+    budget = _script("budget")
+    runs = load_zoo(STUDY / "study.yaml")
+    assert "are in the file" in budget.top_three_line(runs, 0.0)
+    # MidPlan before top_three.py chose its top three: its extra seeds are priced apart
+    before = [r for r in runs if not (r.task == "MidPlan" and r.agent.startswith("feature:") and r.seed > 2)]
+    line = budget.top_three_line(before, 1800.0)
+    assert line == ("Not in the file yet: the top three features' seeds 3 and 4 of MidPlan, 6 runs a task: "
+                    "0.5 core-hours more.")
 
 
 def test_another_agent_runs_under_the_studys_protocol():

@@ -221,14 +221,24 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
     already = spent_seconds(spent) / 3600
     lines += [f"| all | {len(runs)} | | | | | {total['training'] / 3600:.1f} | {total['test_curves'] / 3600:.1f} | "
               f"{total['final_evaluation'] / 3600:.1f} | {sum(total.values()) / 3600:.1f} |", "",
-              f"Not in the file yet: each task's top three features' seeds "
-              f"{' and '.join(map(str, EXTRA_SEEDS))}, {EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours "
-              f"more. The study at these rates, every run priced as if on one machine: {study:.1f} core-hours.", "",
+              f"{top_three_line(runs, pending)} The study at these rates, every run priced as if on one machine: "
+              f"{study:.1f} core-hours.", "",
               f"Spent outside the study's runs (search, pilot, runs set aside; `compute.json`): {already:.1f} "
               "core-hours.", "",
               expected_cost(runs, costs, done, already, this_machine(runs)), "",
               *by_machine(runs, costs, done), clock_summary(read_sweeps())]
     return "\n".join(lines) + "\n"
+
+
+def top_three_line(runs, pending: float) -> str:
+    """Whether the top three's extra seeds are still to be added (and what they would cost) or in the file."""
+    seeds = " and ".join(map(str, EXTRA_SEEDS))
+    to_choose = [task for task in dict.fromkeys(r.task for r in runs)
+                 if runs_to_add([r for r in runs if r.task == task], task)]
+    if not to_choose:
+        return f"Each task's top three features' seeds {seeds} are in the file (top_three.py): the table holds them."
+    return (f"Not in the file yet: the top three features' seeds {seeds} of {', '.join(to_choose)}, "
+            f"{EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more.")
 
 
 def pending_seconds(runs, rates: dict) -> float:
