@@ -86,7 +86,7 @@ def main() -> int:
     args = parser.parse_args()
     due = chosen(args.zoo, args.runs)
     if not due:
-        print("nothing to add: no task has all its single features finished and no choice made yet")
+        print("nothing to add: every task's top three are chosen already, or its single features have not all finished")
         return 1
     for task, features in due.items():
         print(f"{task}: top three on val: {', '.join(features)} -> seeds {EXTRA_SEEDS}")
