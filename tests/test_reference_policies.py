@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from midbench.baselines.config import run_directory
+from midbench.baselines.sweep import load_zoo
 from midbench.cli import main
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
@@ -36,6 +38,16 @@ def replayed_policies() -> list[tuple[str, str]]:
 
 def test_scratch_and_blind_policies_ship_for_every_task():
     assert {(task, agent) for task in TASKS for agent in ("scratch", "blind")} <= set(shipped_policies())
+
+
+def test_each_tasks_top_three_features_ship_once_the_study_has_chosen_them():
+    """top_three.py gives a task's top three single features seeds 3 and 4 in study.yaml; their seed 0
+    policies ship (reference.py exports them, or trains them again with --retrain)."""
+    chosen = {(r.task, run_directory(Path(), r.task, r.agent, 0).parent.name)
+              for r in load_zoo(ROOT / "benchmarks" / "study" / "study.yaml")
+              if r.agent.startswith("feature:") and r.seed > 2}
+    assert sorted(task for task, _ in chosen) == sorted(list(TASKS) * 3)  # the study has chosen on every task
+    assert chosen <= set(shipped_policies())
 
 
 @pytest.mark.slow
