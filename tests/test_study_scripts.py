@@ -100,6 +100,10 @@ def test_the_budget_says_which_tasks_top_three_are_still_to_be_added():
     line = budget.top_three_line(before, 1800.0)
     assert line == ("Not in the file yet: the top three features' seeds 3 and 4 of MidPlan, 6 runs a task: "
                     "0.5 core-hours more.")
+    costs = budget.unit_costs(budget.MEASURED)
+    feature = next(r for r in before if r.task == "MidPlan" and r.agent.startswith("feature:"))
+    assert budget.pending_seconds(runs, costs) == 0
+    assert budget.pending_seconds(before, costs) == pytest.approx(6 * sum(budget.run_cost(feature, costs).values()))
 
 
 def test_another_agent_runs_under_the_studys_protocol():

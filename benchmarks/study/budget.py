@@ -233,24 +233,24 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
 def top_three_line(runs, pending: float) -> str:
     """Whether the top three's extra seeds are still to be added (and what they would cost) or in the file."""
     seeds = " and ".join(map(str, EXTRA_SEEDS))
-    to_choose = [task for task in dict.fromkeys(r.task for r in runs)
-                 if runs_to_add([r for r in runs if r.task == task], task)]
+    to_choose = tasks_to_choose(runs)
     if not to_choose:
         return f"Each task's top three features' seeds {seeds} are in the file (top_three.py): the table holds them."
     return (f"Not in the file yet: the top three features' seeds {seeds} of {', '.join(to_choose)}, "
             f"{EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more.")
 
 
+def tasks_to_choose(runs) -> dict[str, list]:
+    """Each task whose top three top_three.py has still to add (:func:`reference.runs_to_add`): its runs."""
+    by_task = {task: [r for r in runs if r.task == task] for task in dict.fromkeys(r.task for r in runs)}
+    return {task: task_runs for task, task_runs in by_task.items() if runs_to_add(task_runs, task)}
+
+
 def pending_seconds(runs, rates: dict) -> float:
     """Projected core-seconds of the runs top_three.py will add (the top three's seeds 3 and 4), priced
     as one of the task's feature runs; none once the choice is in the zoo file."""
-    seconds = 0.0
-    for task in dict.fromkeys(r.task for r in runs):
-        task_runs = [r for r in runs if r.task == task]
-        if added := runs_to_add(task_runs, task):
-            feature = next(r for r in task_runs if r.agent.startswith("feature:"))
-            seconds += added * sum(run_cost(feature, rates).values())
-    return seconds
+    return sum(EXTRA_RUNS * sum(run_cost(next(r for r in task_runs if r.agent.startswith("feature:")), rates).values())
+               for task_runs in tasks_to_choose(runs).values())
 
 
 def this_machine(runs) -> str:
