@@ -159,7 +159,21 @@ class MidBenchPolicy(MultiInputActorCriticPolicy):
     AtariNet towers' weights are channels_last (set after SB3's orthogonal initialisation, so both
     precisions start from the same weights; the small feature readout is faster in the default
     layout), and the heads are :class:`Float32Head`, so a caller may hold one autocast region over
-    many calls (``MidBenchPPO`` does over a rollout) without the heads leaving float32."""
+    many calls (``MidBenchPPO`` does over a rollout) without the heads leaving float32.
+
+    One observation path: every entry point (``forward``, ``evaluate_actions``, ``get_distribution``,
+    ``predict_values``, ``predict``/``_predict``) reaches the towers through :meth:`extract_features`,
+    so images are scaled exactly once in either precision: by SB3's ``preprocess_obs`` in fp32, by
+    the extractor in bf16. (SB3's own ``get_distribution`` and ``predict_values`` call the base
+    class's ``extract_features``, which preprocesses; in bf16 that scaled images twice, and the
+    study-2.0 board was scored on black frames: issue 37.) In bf16 the policy is also built with
+    ``normalize_images=False``, so any SB3 path that still preprocesses only casts images to float:
+    the extractor's one scaling is then the same numbers (0-255 are exact in bf16)."""
+
+    def __init__(self, *args, **kwargs):
+        if (kwargs.get("features_extractor_kwargs") or {}).get("precision") == "bf16":
+            kwargs["normalize_images"] = False  # the bf16 extractor scales images itself
+        super().__init__(*args, **kwargs)
 
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
@@ -172,7 +186,16 @@ class MidBenchPolicy(MultiInputActorCriticPolicy):
             self.action_net, self.value_net = Float32Head(self.action_net), Float32Head(self.value_net)
 
     def extract_features(self, obs, features_extractor=None):
+        """The one way from observations to the 512 features (see the class docstring)."""
         extractor = self.features_extractor if features_extractor is None else features_extractor
         if getattr(extractor, "precision", "fp32") == "fp32":
             return super().extract_features(obs, features_extractor)
         return extractor(obs)
+
+    def get_distribution(self, obs):
+        features = self.extract_features(obs, self.pi_features_extractor)
+        return self._get_action_dist_from_latent(self.mlp_extractor.forward_actor(features))
+
+    def predict_values(self, obs):
+        features = self.extract_features(obs, self.vf_features_extractor)
+        return self.value_net(self.mlp_extractor.forward_critic(features))
