@@ -214,7 +214,7 @@ def _train_locked(config: RunConfig, run_dir: Path, progress: bool) -> Path:
     config_path.write_text(json.dumps(document, indent=1) + "\n")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     stopwatch = Stopwatch(run_dir / "compute.json")
-    agent = ZooAgent(None, spec) if not spec.trains else _learn(config, spec, encoder, run_dir, progress, stopwatch)
+    agent = ZooAgent(None, spec, seed=config.seed) if not spec.trains else _learn(config, spec, encoder, run_dir, progress, stopwatch)
     name = results_agent_name(config, encoder)
     for split, path in zip(config.final_splits, results_paths, strict=True):
         if not path.is_file():
@@ -275,7 +275,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
     if resumed and model.num_timesteps < config.frames:
         stopwatch.resumed_at_frames.append(int(model.num_timesteps))
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
-    agent = ZooAgent(model, spec, encoder)
+    agent = ZooAgent(model, spec, encoder, seed=config.seed)
     # its envs serve every test-curve point
     test_runner = policy_runner(agent, results_agent_name(config, encoder), config.task, "test")
 

@@ -6,7 +6,10 @@ agents encode the frames of all slots in one batch, then the last 4 observations
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
 Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
 otherwise, with the agent's own random generator, reseeded at the start of every batch of episodes
-from those episodes' first frames: an evaluation gives the same episodes in one process or many.
+from the run's seed and those episodes' first frames: an evaluation gives the same episodes in one
+process or many, and two seeds of an agent are two samples (for ``random_actions``, whose policy is
+the same for every seed, the seed is all that tells them apart; study-2.0's three seeds of it were
+one sample, issue 37).
 """
 
 from __future__ import annotations
@@ -34,10 +37,11 @@ from .vec import FrameStacker
 class ZooAgent:
     """A trained zoo policy as a harness agent (``act_batch``): it sees what it trained on (blind
     zeros, encoded features, the 4-frame stack) and samples its actions with a generator seeded from
-    the first observations of a batch, so an evaluation is reproducible (``deterministic``: argmax)."""
+    the run's ``seed`` and the first observations of a batch, so an evaluation is reproducible and
+    each seed samples its own actions (``deterministic``: argmax)."""
 
-    def __init__(self, model, spec, encoder=None, deterministic: bool = False):
-        self.model, self.spec, self.encoder = model, spec, encoder
+    def __init__(self, model, spec, encoder=None, deterministic: bool = False, seed: int = 0):
+        self.model, self.spec, self.encoder, self.seed = model, spec, encoder, seed
         self.resolution = getattr(encoder, "resolution", DEFAULT_RESOLUTION)  # the frames it trained on
         self.deterministic = deterministic
         self.stacker = FrameStacker()
@@ -46,9 +50,10 @@ class ZooAgent:
         self._frozen = None  # (the model's weights it was copied from, the acting policy)
 
     def _reseed(self, observations: dict) -> None:
-        seed = zlib.crc32(np.ascontiguousarray(observations["rgb"]).tobytes())
-        self.generator.manual_seed(seed)
-        self.rng = np.random.default_rng(seed)
+        frames = zlib.crc32(np.ascontiguousarray(observations["rgb"]).tobytes())
+        sequence = np.random.SeedSequence([self.seed, frames])
+        self.generator.manual_seed(int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1)))
+        self.rng = np.random.default_rng(sequence)
 
     def act_batch(self, observations: dict, episode_starts: np.ndarray):
         if np.all(episode_starts):
@@ -119,7 +124,7 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
         raise ValueError(f"{run_dir}: its config names the features {config.get('features')}, but {spec.name} "
                          f"is now {list(spec.features)}")
     if spec.kind == "random_actions":
-        return ZooAgent(None, spec)
+        return ZooAgent(None, spec, seed=config["seed"])
     checkpoint = run_dir / "model.zip"
     if not checkpoint.is_file():
         raise ValueError(f"{run_dir} has no trained model (model.zip); finish or resume its training first")
@@ -133,7 +138,7 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
     if encoder is not None and encoder.encoder_file is not None and encoder.encoder_file.sha256 != trained_with:
         raise ValueError(f"{run_dir}: its encoder file {spec.encoder} changed since the run trained (SHA-256 "
                          f"{str(trained_with)[:12]} then, {encoder.encoder_file.sha256[:12]} now)")
-    return ZooAgent(model, spec, encoder, deterministic)
+    return ZooAgent(model, spec, encoder, deterministic, seed=config["seed"])
 
 
 SHIPPED_FILES = ("config.json", "curves.csv", "compute.json")

@@ -159,6 +159,17 @@ def test_random_actions_train_nothing(tmp_path):
     assert not (tmp_path / "MidPlan" / "random_actions" / "seed1" / "model.zip").exists()
 
 
+def test_each_seed_of_random_actions_is_its_own_sample_and_reproducible(tmp_path):
+    def actions(seed: int, out: str) -> list:
+        config = RunConfig(**{**_tiny_run(tmp_path, agent="random_actions", task="MidNav").__dict__, "seed": seed})
+        records = load(train_run(config, tmp_path / out, progress=False), allow_partial=True).episodes
+        return [(r["return"], r["length"]) for r in records]
+
+    first = [actions(seed, "a") for seed in (0, 1, 2)]
+    assert len({tuple(a) for a in first}) == 3  # three seeds: three samples (study-2.0's were one)
+    assert actions(1, "b") == first[1]  # a seed is the same episodes again
+
+
 def test_a_final_split_of_both_scores_test_then_val(tmp_path):
     config = _tiny_run(tmp_path, agent="random_actions", final_split="both")
     assert config.final_splits == ("test", "val")

@@ -1,5 +1,6 @@
 """The results schema round-trips and refuses tampered, foreign, incomplete and malformed files."""
 
+import dataclasses
 import json
 
 import orjson
@@ -7,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from midbench.cli import main
-from midbench.results import Results, ResultsError, checksum, expected_episodes, load, parse, save
+from midbench.results import Results, ResultsError, checksum, expected_episodes, load, merge, parse, save
 
 from scoring_helpers import made_up_results
 
@@ -45,7 +46,8 @@ def test_tampered_file_fails_its_checksum(saved):
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda d: d.update(benchmark_version="1.0"), "benchmark version 1.0; this MidBench is version 2.0"),
+    (lambda d: d.update(benchmark_version="1.0"), "benchmark version 1.0; this MidBench is version 2.1"),
+    (lambda d: d.update(benchmark_version="2.0"), "benchmark version 2.0; this MidBench is version 2.1"),
     (lambda d: d.update(split_hash="0" * 64), "another MidPlan val split"),
     (lambda d: d.update(split="train"), "split 'train' is not allowed"),
     (lambda d: d.update(schema="other/2"), "schema 'other/2'"),
@@ -154,3 +156,7 @@ def test_one_agents_per_seed_files_merge_into_one_and_mismatches_are_refused(tmp
         refused = CliRunner().invoke(main, ["merge-results", *map(str, arguments)])
         assert refused.exit_code == 1 and message in refused.output, refused.output
     assert load(per_seed[1]).seeds == [0]  # the refused --out was left as it was
+    seed0 = load(per_seed[1])
+    copy = dataclasses.replace(seed0, episodes=[{**e, "seed": 3} for e in seed0.episodes], seeds=[3])
+    with pytest.raises(ResultsError, match="seeds 0 and 3 of feature:normal have the same episodes"):
+        merge([seed0, copy])  # seed 0's episodes again, named seed 3: one sample, not two
