@@ -22,6 +22,12 @@ SUCCESS_DISTANCE = 0.5  # m (paper)
 NAV_DISTANCE = {"train": (1.0, 3.0), "val": (1.5, 3.5), "test": (1.5, 3.5)}  # agent-crate, m (released code)
 PLAN_GOAL_MEAN, PLAN_GOAL_STD = 5.0, math.sqrt(2.0)  # paper: N(mu = 5 m, sigma^2 = 2 m^2)
 PLAN_MIN_DISTANCE = 1.0
+# Benchmark 2.1: a goal the shortest path reaches with at most this detour (geodesic to the goal's
+# disk over its straight-line distance to the disk). Local planning is local: in 2.0 half of the
+# val goals lay behind walls with detours over 1.5x, which no memoryless policy can plan
+# (benchmarks/plan_calibration/README.md).
+PLAN_MAX_DETOUR = 1.25
+PLAN_STARTS, PLAN_BEARINGS = 40, 24  # tries per drawn distance: starts, and goal bearings per start
 CRATE_CLEARANCE = CRATE_SIZE / math.sqrt(2) + 0.05  # the crate's half diagonal plus a margin
 
 
@@ -89,25 +95,39 @@ def sample_explore(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
 
 
 def sample_plan(rng, sim: Simulator, split: str, episode_id: str) -> Episode:
-    """MidPlan: a reachable goal at a distance drawn from N(5 m, sigma^2 = 2 m^2).
+    """MidPlan: a goal at a distance drawn from N(5 m, sigma^2 = 2 m^2), on reachable floor, whose
+    shortest path is at most :data:`PLAN_MAX_DETOUR` times the straight line (benchmark 2.1).
 
     The distance is drawn first and then realised by trying starts and bearings, so buildings
-    with little room for far goals do not skew the distance distribution toward short goals.
+    with little room for far goals do not skew the distance distribution toward short goals. One
+    distance field from each start screens all its bearings (the grid's graph is undirected, so the
+    start's field at the goal's disk is the disk's field at the start).
     """
     grid = sim.navgrid
     for _ in range(50):
         distance = rng.normal(PLAN_GOAL_MEAN, PLAN_GOAL_STD)
         if distance < PLAN_MIN_DISTANCE:
             continue
-        for _ in range(200):
+        longest = PLAN_MAX_DETOUR * (distance - SUCCESS_DISTANCE)
+        for _ in range(PLAN_STARTS):
             start = sample_start(rng, sim)
-            angle = rng.uniform(-math.pi, math.pi)
-            goal = np.array([start.x + distance * math.cos(angle), start.y + distance * math.sin(angle)])
-            if grid.fits_at(goal):
-                geodesic = geodesic_to(sim, start, grid.disk_mask(goal, SUCCESS_DISTANCE))
-                if math.isfinite(geodesic):
-                    return Episode(episode_id, start.as_array().tolist(), goal.tolist(), 0.0, geodesic)
+            from_start = grid.distance_field(_cell_mask(grid, start))
+            for angle in rng.uniform(-math.pi, math.pi, PLAN_BEARINGS):
+                goal = np.array([start.x + distance * math.cos(angle), start.y + distance * math.sin(angle)])
+                if not grid.fits_at(goal):
+                    continue
+                disk = grid.disk_mask(goal, SUCCESS_DISTANCE)
+                if np.min(from_start[disk], initial=math.inf) <= longest + CELL:
+                    geodesic = geodesic_to(sim, start, disk)  # the episode's own record, as SPL reads it
+                    if geodesic <= longest:
+                        return Episode(episode_id, start.as_array().tolist(), goal.tolist(), 0.0, geodesic)
     raise RuntimeError(f"no MidPlan episode found in building {sim.scene.name!r}")
+
+
+def _cell_mask(grid, pose: Pose) -> np.ndarray:
+    mask = np.zeros(grid.shape, bool)
+    mask[grid.to_cell([pose.x, pose.y])] = True
+    return mask
 
 
 SAMPLERS = {"MidNav": sample_nav, "MidExplore": sample_explore, "MidPlan": sample_plan}

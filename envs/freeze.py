@@ -34,7 +34,7 @@ from .simulator import Simulator
 from .tasks import TASKS
 from .textures import make_crate_texture, make_texture, texture_names
 
-BENCHMARK_VERSION = "2.0"
+BENCHMARK_VERSION = "2.1"
 FAMILY_OF_TASK = {spec.name: spec.family for spec in TASKS.values()}
 VISION_BUILDINGS = 64  # per family
 # Total episode-region area (m^2) per family and split (paper for train and test).

@@ -11,8 +11,9 @@ the Euclidean distance to the goal (m) and theta its bearing from the heading (l
 (within 0.5 m), -0.05 every step, -0.25 for each collision (paper). Calibration floor r_min = -20.
 
 **Episode** The goal lies at a distance drawn from N(5 m, sigma^2 = 2 m^2) (paper), at least 1 m,
-on reachable floor; val and test use frozen episode lists. It terminates on success and is
-truncated after 400 steps.
+on reachable floor, with a shortest path at most 1.25 times the straight line to its 0.5 m disk
+(benchmark 2.1: the planning is local, see ``envs/episodes.py``); val and test use frozen episode
+lists. It terminates on success and is truncated after 400 steps.
 
 **Info** success, distance_to_goal, geodesic_distance, spl, collisions, path_length, building,
 episode_id, pose [x, y, yaw].

@@ -21,7 +21,7 @@ from .tasks import TASKS as TASK_TABLE
 SPLITS = RL_SPLITS
 TASKS = tuple(TASK_TABLE)
 # The SHA-256 of envs/data/splits.json; `midbench make-splits` prints the new value.
-MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"
+MANIFEST_SHA256 = "b71ec66559a39cdc2a835bd8a3e41682d998dd258df25a65a272d561c83b9fc0"
 
 
 class FrozenDataError(RuntimeError):

@@ -6,17 +6,18 @@ import shutil
 import subprocess
 import sys
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from midbench.envs import splits
 from midbench.envs.buildings import BuildingSpec, data_path, sha256_file
-from midbench.envs.episodes import NAV_DISTANCE, SUCCESS_DISTANCE, crate_distance
+from midbench.envs.episodes import NAV_DISTANCE, PLAN_MAX_DETOUR, SUCCESS_DISTANCE, crate_distance
 from midbench.envs.meshes import scene_from_spec
 from midbench.envs.simulator import Simulator
 
 # Pinned here as well as in the package: changing the frozen data takes two deliberate edits.
-FROZEN_MANIFEST_SHA256 = "46200bf4f46f3d4cf5fae4ad4daccf53428c1694efea33815f4e02b55e7eb630"
+FROZEN_MANIFEST_SHA256 = "b71ec66559a39cdc2a835bd8a3e41682d998dd258df25a65a272d561c83b9fc0"
 
 
 def test_manifest_is_the_pinned_one():
@@ -118,11 +119,23 @@ def test_frozen_episodes_are_valid(task):
                         assert lo <= math.hypot(e.goal[0] - x, e.goal[1] - y) <= hi
                         assert crate_distance([x, y], np.array(e.goal), e.goal_yaw) > SUCCESS_DISTANCE
                     if task == "MidPlan":
-                        assert sim.navgrid.fits_at(e.goal) and math.hypot(e.goal[0] - x, e.goal[1] - y) >= 1.0
+                        distance = math.hypot(e.goal[0] - x, e.goal[1] - y)
+                        assert sim.navgrid.fits_at(e.goal) and distance >= 1.0
+                        assert e.geodesic_distance <= PLAN_MAX_DETOUR * (distance - SUCCESS_DISTANCE)  # 2.1: local
                     if task != "MidExplore":
                         assert math.isfinite(e.geodesic_distance) and e.geodesic_distance > 0
             finally:
                 sim.close()
+
+
+def test_midplan_training_episodes_are_as_local_as_the_frozen_ones():
+    env = gym.make("midbench:MidPlan-v0", split="train")
+    for seed in range(12):
+        env.reset(seed=seed)
+        e = env.unwrapped.episode
+        straight = math.dist(e.start[:2], e.goal) - SUCCESS_DISTANCE
+        assert 0 < e.geodesic_distance <= PLAN_MAX_DETOUR * straight
+    env.close()
 
 
 def test_plan_goal_distances_follow_the_papers_distribution():
