@@ -14,6 +14,7 @@ import pytest
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from midbench import precision as numerics
 from midbench.baselines.agents import parse_agent
 from midbench.baselines.config import PPOConfig, RunConfig
 from midbench.baselines.frame_encoder import FrameEncoder
@@ -27,17 +28,17 @@ from midbench.features.bank import shipped_bank
 from pathlib import Path
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "encoders"
-PPO = PPOConfig(n_envs=2, n_steps=16, batch_size=32, n_epochs=1)
+PPO = PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1)
 KINDS = ["scratch", "blind", "random_projection", "pixels", "feature:normal", "max_coverage:k2",
          f"encoder:{Path(__file__).resolve().parents[1] / 'benchmarks' / 'encoder_files' / 'normal_vector.py'}"]
 BF16_LOGITS = 0.05  # bf16 rounds each product to 8 bits: on logits of a few units, a few hundredths
 
 
-def _model(task: str, agent: str, precision: str):
-    config = RunConfig(task=task, agent=agent, seed=0, precision=precision, device="cpu", ppo=PPO)
+def _model(task: str, agent: str, precision: str, ppo: PPOConfig = PPO):
+    config = RunConfig(task=task, agent=agent, seed=0, precision=precision, device="cpu", ppo=ppo)
     spec = parse_agent(agent, seed=0)
     encoder = FrameEncoder(spec, 0, shipped_bank(), precision) if spec.encodes else None
-    venv = make_training_env(task, spec, encoder, PPO.n_envs, 0, channels_last_images=precision == "bf16")
+    venv = make_training_env(task, spec, encoder, ppo.n_envs, 0, channels_last_images=precision == "bf16")
     return _new_model(config, venv), spec
 
 
@@ -137,17 +138,25 @@ def test_every_entry_point_sees_what_the_update_sees_in_both_precisions(task, ag
 
 
 def test_a_trained_zoo_agent_acts_on_its_training_observations_as_it_trained():
-    """PPO's update and the harness's acting path give one distribution on the rollout's own
-    observations, and it is not uniform: the agent learnt something."""
-    model, spec = _model("MidNav", "scratch", "bf16")
-    model.learning_rate, model.ent_coef = 3e-3, 0.0
-    model.lr_schedule = lambda _: 3e-3
-    model.learn(total_timesteps=4 * PPO.n_steps * PPO.n_envs)
-    observations = {k: torch.as_tensor(v.reshape(-1, *v.shape[2:]))
-                    for k, v in model.rollout_buffer.observations.items()}
+    """A policy fitted on its own rollout's observations through ``evaluate_actions`` (PPO's update
+    path) to an action that depends on the image acts the same through the harness's acting path:
+    not uniform, and the action it learnt. (With images scaled twice, every frame was black to the
+    acting path and it chose one action for all.)"""
+    model, spec = _model("MidNav", "scratch", "bf16", PPOConfig(n_envs=2, n_steps=16, batch_size=32, n_epochs=1))
+    observations = _observations(model)
+    brightness = observations["rgb"][..., -3:].float().mean((1, 2, 3))  # the newest frame's
+    taught = (brightness > brightness.median()).long()  # bright views: forward; dark: turn left
+    optimizer = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
+    with numerics.matrix_kernels("bf16", "cpu"):
+        for _ in range(60):
+            _, log_prob, _ = model.policy.evaluate_actions(observations, taught)
+            optimizer.zero_grad()
+            (-log_prob.mean()).backward()
+            optimizer.step()
     log_probs, _ = _reference(model.policy, observations)
     with torch.no_grad():
         acted = ZooAgent(model, spec).acting_policy().get_distribution(observations).distribution.logits
     assert torch.equal(acted, log_probs)
     entropy = -(log_probs.exp() * log_probs).sum(1)
-    assert float(entropy.mean()) < np.log(3) - 0.05, float(entropy.mean())
+    assert float(entropy.mean()) < np.log(3) - 0.5, float(entropy.mean())
+    assert float((acted.argmax(1) == taught).float().mean()) >= 0.8
