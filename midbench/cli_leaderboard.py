@@ -16,8 +16,18 @@ DEFAULT_DB = "leaderboard.sqlite"
 
 
 def reference_results() -> Path:
-    """The reference baseline results shipped in ``baselines/reference`` (the board starts with them)."""
+    """The reference baseline results shipped in ``baselines/reference`` (the board starts with them).
+    It may hold none: the reference study study-2.1 fills it as its agents finish (issue 37; its
+    README.md), and a store without reference files loads all the same, its boards without reference
+    entries."""
     return Path(str(resources.files("midbench.baselines"))) / "reference"
+
+
+NO_SHIPPED_POLICIES = (
+    "no reference policies ship yet (the reference study study-2.1 is in progress, issue 37: "
+    "baselines/reference/README.md), so nothing was queued. To verify policies of your own, export "
+    "trained runs (midbench.baselines.zoo_agent.export_run, or `python3 benchmarks/study/reference.py "
+    "--runs RUNS --target DIR`) as DIR/policies/<task>/<agent>/seed<k>/ and pass --policies DIR/policies.")
 
 
 def _store(db: str, reference: Path | None = None):
@@ -58,6 +68,10 @@ def serve(db, host, port, daily_cap, verified_cap, reference):
         if cap is not None:
             store.set_cap(name, cap)
     app = create_app(store)
+    if not any((reference or reference_results()).glob("*.json")):
+        click.echo(f"no reference results in {reference or reference_results()} (none ship until the reference "
+                   "study study-2.1's agents land, issue 37): the boards have no reference blind or scratch, so no "
+                   "RR_blind and no significance tests; --reference DIR takes results files of your own")
     click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {store.daily_cap} test submissions and "
                f"{store.cap('verified_daily_cap')} verified evaluations a user a day); Ctrl+C stops it")
     sys.stdout.flush()  # before uvicorn's own lines, also when stdout is a file
@@ -137,7 +151,8 @@ def challenge_init(db, directory, secret_file):
 @leaderboard.command("verify-reference")
 @click.option("--db", default=DEFAULT_DB, show_default=True)
 @click.option("--policies", type=click.Path(file_okay=False, exists=True, path_type=Path),
-              help="Exported reference runs, <task>/<agent>/seed<k>/ (default: baselines/reference/policies).")
+              help="Exported reference runs, <task>/<agent>/seed<k>/ (default: baselines/reference/policies, "
+                   "which holds none until study-2.1's agents land).")
 def verify_reference(db, policies):
     """Queue the benchmark's reference policies for verified evaluations on this server's challenge
     split (as the store's reference user, outside the daily cap): their entries are the challenge
@@ -145,9 +160,13 @@ def verify_reference(db, policies):
     from midbench.leaderboard.queue import JobQueue, agent_archive
     from midbench.leaderboard.store import SubmissionError
 
+    shipped = policies is None
     policies = policies or reference_results() / "policies"
     agent_file = reference_results().parent / "reference_agent.py"  # midbench/baselines/
     found = sorted(p for p in policies.glob("*/*") if p.is_dir() and any(p.glob("seed*/config.json")))
+    if not found and shipped:  # none ship until study-2.1's agents land: a normal state, not an error
+        click.echo(NO_SHIPPED_POLICIES)
+        return
     if not found:
         raise click.ClickException(f"no exported reference runs under {policies} (<task>/<agent>/seed<k>/)")
     queue = JobQueue(_store(db))

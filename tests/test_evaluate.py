@@ -55,10 +55,11 @@ def test_example_agents_run_and_write_loadable_results(tmp_path):
     assert result.exit_code == 0, result.output
     results = load(out, allow_partial=True)
     assert results.agent == "uniform_random" and results.seeds == [0, 2] and len(results.episodes) == 12
-    from midbench.cli_leaderboard import reference_results
     from midbench.compare import collect
-    board = collect([results, *(load(p) for p in reference_results().glob("MidNav_*_val.json"))])
-    assert {"uniform_random", "random_actions"} <= set(board[("MidNav", "val")])  # its own name: no clash
+
+    from scoring_helpers import made_up_results
+    board = collect([results, made_up_results("MidNav", "random_actions", [0, 1, 2], -9.0)])  # the zoo's agent
+    assert set(board[("MidNav", "val")]) == {"uniform_random", "random_actions"}  # its own name: no clash
     assert all(e["success"] in (True, False) and e["coverage_m2"] is None for e in results.episodes)
     scripted = evaluate(EXAMPLES / "scripted_agent.py", "MidExplore", "val", episodes_per_building=1, progress=False)
     assert all(e["coverage_m2"] > 0 and e["success"] is None and e["length"] == 1000 for e in scripted.episodes)

@@ -37,12 +37,17 @@ def _body(task, agent, seeds=(0, 1, 2), mean=-5.0, split="val", rng_seed=0) -> b
     return json.dumps(results.to_document()).encode()
 
 
-def _reference_dir(directory: Path, agents=(("scratch", -6.5), ("blind", -7.5)), tasks=("MidNav", "MidPlan")) -> Path:
-    """Made-up reference results (what the reference study ships in baselines/reference)."""
+def _reference_dir(directory: Path, agents=(("scratch", -6.5), ("blind", -7.5)), tasks=("MidNav", "MidPlan"),
+                   splits=("val",)) -> Path:
+    """Made-up reference results (what the reference study ships in baselines/reference, as its
+    agents land: none ship while study-2.1 runs)."""
     directory.mkdir(parents=True, exist_ok=True)
     for task in tasks:
+        offset = 0.0 if TASKS[task].goal_reaching else 10.0  # MidExplore's returns are never below 0
         for agent, mean in agents:
-            save(made_up_results(task, agent, [0, 1, 2], mean, rng_seed=7), directory / f"{task}_{agent}_val.json")
+            for split in splits:
+                save(made_up_results(task, agent, [0, 1, 2], mean + offset, split=split, rng_seed=7),
+                     directory / f"{task}_{agent.replace(':', '-')}_{split}.json")
     return directory
 
 
@@ -84,8 +89,8 @@ def store_and_token(board_db, tmp_path):
 
 
 @pytest.fixture
-def server(board_db, store_and_token):
-    running = Server(board_db, daily_cap=2)
+def server(board_db, store_and_token, tmp_path):
+    running = Server(board_db, daily_cap=2, reference=tmp_path / "reference")  # the store's own reference
     yield running
     running.kill()
 
@@ -270,10 +275,9 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         driver.save_screenshot(str(tmp_path / "board.png"))
         print(f"screenshot: {tmp_path / 'board.png'}")
         rows = driver.find_elements(By.CSS_SELECTOR, "#board tbody tr")
-        shipped = len(list(reference_results().glob("MidNav_*_val.json")))  # what the served store loads too
-        assert len(rows) == 4 + 2 + shipped  # ours, the fixture's reference scratch and blind, the shipped ones
+        assert len(rows) == 4 + 2  # ours, and the fixture's reference scratch and blind
         cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
-        ours = [k for k, c in enumerate(cells) if c[2].text.startswith("alice")]  # the shipped entries may lead
+        ours = [k for k, c in enumerate(cells) if c[2].text.startswith("alice")]
         assert cells[ours[0]][1].text == HOSTILE_NAME[:80]  # our best, shown as text
         assert "sig" in rows[ours[0]].get_attribute("class")
         headers = [h.text for h in driver.find_elements(By.CSS_SELECTOR, "#board th")]
@@ -307,8 +311,7 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         index = driver.find_element(By.TAG_NAME, "table").text
         assert all(task in index for task in ("MidNav", "MidExplore", "MidPlan")) and "test" in index
         assert f"MidNav {len(rows)} entries" in index  # its val board, as above
-        if not list(reference_results().glob("MidExplore_*_test.json")):
-            assert "no entries yet" in index
+        assert "no entries yet" in index  # MidExplore's boards: no reference results, no submission
     finally:
         driver.quit()
 
@@ -317,7 +320,7 @@ def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(tmp
     db, reference = tmp_path / "blind-only.sqlite", _reference_dir(tmp_path / "blind-only", agents=(("blind", -7.5),),
                                                                     tasks=("MidPlan",))
     token = Store(str(db), reference).add_user("alice")
-    server = Server(db, reference=reference)  # not the shipped reference, which has every task's scratch
+    server = Server(db, reference=reference)  # blind alone, not the shipped reference directory
     try:
         assert server.submit(_body("MidPlan", "feature:normal", mean=-5), token).status_code == 201
         board = httpx.get(server.url + "/api/boards/MidPlan/val").json()
@@ -419,22 +422,41 @@ def test_submit_command_to_a_server_and_to_a_local_store(server, store_and_token
 
 
 def test_a_new_board_starts_with_the_reference_baselines(tmp_path):
-    reference = sorted(reference_results().glob("*.json"))
-    assert reference, "baselines/reference holds no results"
-    store = Store(str(tmp_path / "fresh.sqlite"), reference_results())
-    assert len(store.submission_ids()) == len(reference)
-    assert Store(str(tmp_path / "fresh.sqlite"), reference_results()).submission_ids() == store.submission_ids()
-    tasks = {json.loads(p.read_text())["task"] for p in reference}
-    assert {b["task"] for b in store.boards()} == tasks
-    assert all(e["user"] == "midbench-baselines" for b in store.boards() for e in b["entries"])
+    directory = _reference_dir(tmp_path / "reference", tasks=sorted(TASKS))
+    reference = sorted(directory.glob("*.json"))
+    store = Store(str(tmp_path / "fresh.sqlite"), directory)
+    assert len(store.submission_ids()) == len(reference) == 2 * len(TASKS)
+    assert Store(str(tmp_path / "fresh.sqlite"), directory).submission_ids() == store.submission_ids()  # once
+    assert {(b["task"], b["split"]) for b in store.boards()} == {(task, "val") for task in TASKS}
+    assert all(e["user"] == "midbench-baselines" and e["reference"] for b in store.boards() for e in b["entries"])
+
+
+def test_a_store_starts_from_the_shipped_reference_directory_and_an_empty_one_is_a_board_without_entries(tmp_path):
+    """None ship while the reference study study-2.1 runs (baselines/reference/README.md): a store
+    from an empty reference directory opens, has no boards, exports its pages and takes submissions,
+    ranked by mean return, each board saying that the reference blind has not landed."""
+    shipped = sorted(reference_results().glob("*.json"))
+    assert len(Store(str(tmp_path / "shipped.sqlite"), reference_results()).submission_ids()) == len(shipped)
+    (tmp_path / "empty").mkdir()
+    store = Store(str(tmp_path / "empty.sqlite"), tmp_path / "empty")
+    assert store.submission_ids() == [] and store.boards() == []
+    export_site(store, tmp_path / "site")
+    assert (tmp_path / "site" / "index.html").read_text().count("no entries yet") == 2 * len(TASKS)  # val, test
+    store.submit(store.add_user("alice"), _body("MidNav", "feature:normal"))
+    [entry] = store.board("MidNav", "val")["entries"]
+    assert entry["rr_blind"] is None and not entry["reference"]
+    assert any("No reference blind entry yet" in n for n in store.board("MidNav", "val")["notes"])
 
 
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_every_tasks_reference_test_board_is_calibrated_and_tested_against_scratch(task, tmp_path):
-    boards = {(b["task"], b["split"]): b for b in Store(str(tmp_path / "fresh.sqlite"), reference_results()).boards()}
-    assert (task, "test") in boards, f"baselines/reference has no {task} test results"
+    directory = _reference_dir(tmp_path / "reference", agents=(("scratch", -6.5), ("blind", -7.5),
+                                                                ("feature:normal", -3.0)), tasks=(task,),
+                               splits=("test", "val"))
+    boards = {(b["task"], b["split"]): b for b in Store(str(tmp_path / "fresh.sqlite"), directory).boards()}
+    assert set(boards) == {(task, "test"), (task, "val")}
     entries = {e["agent"]: e for e in boards[task, "test"]["entries"]}
-    assert {"scratch", "blind"} <= set(entries)
+    assert set(entries) == {"scratch", "blind", "feature:normal"}
     metric = TASKS[task].metrics[0]
     for agent, entry in entries.items():
         assert entry[metric] is not None and entry["rr_blind"] is not None, agent
@@ -457,6 +479,8 @@ def test_serve_says_where_it_listens_and_logs_each_request(tmp_path):
             time.sleep(0.3)
         text = log.read_text()
         assert f"MidBench leaderboard on http://127.0.0.1:{port}/" in text
+        # the shipped reference directory (none ship while study-2.1 runs): said when it holds no results
+        assert ("no reference results in " in text) == (not list(reference_results().glob("*.json"))), text
         assert "GET /index.html" in text and "200" in text
     finally:
         os.killpg(process.pid, signal.SIGKILL)

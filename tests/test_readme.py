@@ -1,8 +1,10 @@
 """The README's snippets, extracted from the README itself so it cannot drift: every Python block
 runs, every `midbench ...` command of a shell block parses against the real command line
-(command names, options, choices and types), without running it, and the commands on the shipped
-reference results run, on every task."""
+(command names, options, choices and types), without running it, and the commands on reference
+results run, on every task, on reference results the test makes (none ship while the reference
+study study-2.1 runs: the README's commands name files the user makes, `reference/<task>_*`)."""
 
+import fnmatch
 import glob
 import json
 import re
@@ -15,12 +17,16 @@ import click
 import pytest
 from click.testing import CliRunner
 
+from midbench.baselines.agents import directory_name
 from midbench.cli import main
 from midbench.envs.tasks import TASKS
+from midbench.results import save
+
+from scoring_helpers import made_up_results
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-REFERENCE = "baselines/reference/MidNav_"  # the README's commands on the shipped results name MidNav
+REFERENCE = "reference/MidNav_"  # the README's commands on reference results (the user's own) name MidNav
 USERS_RUNS = "runs/"
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=\S*$")
 
@@ -56,20 +62,32 @@ def midbench_commands() -> list[tuple[int, list[str]]]:
 
 
 def reference_commands() -> list[tuple[int, list[str]]]:
-    """The README's commands on the shipped reference results alone (not those that add a user's
-    own runs to them: those only parse)."""
+    """The README's commands on reference results alone (not those that make them from a user's
+    runs or add runs to them: those only parse)."""
     return [(line, words) for line, words in midbench_commands()
             if any(w.startswith(REFERENCE) for w in words) and not any(w.startswith(USERS_RUNS) for w in words)]
 
 
 def _on_task(arguments: list[str], task: str) -> list[str]:
-    """``arguments`` for ``task``, with the shipped files' patterns expanded as the shell would."""
+    """``arguments`` for ``task``, with the reference files' patterns expanded as the shell would (in
+    the working directory)."""
     words = []
     for word in (w.replace("MidNav", task) for w in arguments):
-        matches = sorted(glob.glob(str(ROOT / word))) if word.startswith("baselines/reference/") else [word]
-        assert matches, f"{word} matches no shipped reference results file"
+        matches = sorted(glob.glob(word)) if word.startswith(REFERENCE.split("/")[0] + "/") else [word]
+        assert matches, f"{word} matches no reference results file"
         words += matches
     return words
+
+
+def _reference_results(directory: Path, task: str) -> None:
+    """Made-up reference results of ``task`` as the README makes them (`merge-results --out`): every
+    seed of scratch, blind and a feature agent on the complete test split."""
+    directory.mkdir()
+    goal = TASKS[task].goal_reaching  # MidExplore's returns are coverage, never below 0
+    for agent, mean in (("scratch", -6.0 if goal else 2.0), ("blind", -7.0 if goal else 1.8),
+                        ("feature:normal", -3.0 if goal else 3.0)):
+        save(made_up_results(task, agent, [0, 1, 2], mean, split="test"),
+             directory / f"{task}_{directory_name(agent)}_test.json")
 
 
 def _unparsed(context: click.Context) -> list[str]:
@@ -105,7 +123,8 @@ def test_every_readme_command_parses(line, arguments):
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_the_readmes_commands_on_the_reference_results_run_on_every_task(task, tmp_path, monkeypatch):
     assert len(reference_commands()) >= 2
-    monkeypatch.chdir(tmp_path)  # where rr.png lands
+    monkeypatch.chdir(tmp_path)  # where the reference results are, and rr.png lands
+    _reference_results(tmp_path / REFERENCE.split("/")[0], task)
     for line, arguments in reference_commands():
         words = _on_task(arguments, task)
         result = CliRunner().invoke(main, words)
@@ -115,6 +134,18 @@ def test_the_readmes_commands_on_the_reference_results_run_on_every_task(task, t
             assert "control" in rows["scratch"].split() and "blind" in rows, result.output
         else:
             assert (tmp_path / words[words.index("--out") + 1]).stat().st_size > 10_000
+
+
+def test_the_readme_makes_the_reference_results_its_commands_read():
+    """Its `merge-results --out reference/...` lines write files that its commands on reference
+    results read (scratch and blind, the control and calibration), and nothing else."""
+    made = [words[words.index("--out") + 1] for _, words in midbench_commands()
+            if words[0] == "merge-results" and "--out" in words
+            and words[words.index("--out") + 1].startswith(REFERENCE)]
+    assert sorted(made) == [f"{REFERENCE}blind_test.json", f"{REFERENCE}scratch_test.json"]
+    for line, words in reference_commands():
+        patterns = [w for w in words if w.startswith(REFERENCE)]
+        assert patterns and all(fnmatch.fnmatch(path, pattern) for pattern in patterns for path in made), line
 
 
 @pytest.mark.parametrize("line, text", code_blocks("python"), ids=lambda v: str(v) if isinstance(v, int) else None)

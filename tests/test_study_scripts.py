@@ -1,5 +1,6 @@
 """The reference study's scripts (benchmarks/study/): keeping finished runs in the repository and
-restoring them, and the compute projection from the committed pilot and study runs."""
+restoring them, and the compute projection from measured and study runs (made up here: study-2.0's
+committed pilot, search and study runs were removed, issue 37, and study-2.1's have not landed)."""
 
 import importlib.util
 import json
@@ -31,6 +32,31 @@ def _run(root: Path, agent: str, seed: int, splits=("test", "val")) -> Path:
     for split in splits:
         (run_dir / f"results_{split}.json").write_text(json.dumps({"split": split, "episodes": []}))
     return run_dir
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory) -> list[Path]:
+    """Measured runs of every task (what budget.MEASURED names: a pilot's), one scratch and one
+    feature agent a task, 0.01 s a frame, 2 s a curve point, 1 s an episode; and a random_actions run,
+    which is not measured (it trains nothing)."""
+    root = tmp_path_factory.mktemp("measured")
+    for task in ("MidNav", "MidExplore", "MidPlan"):
+        for agent in ("scratch", "feature:normal", "random_actions"):
+            run_dir = root / task / agent.replace(":", "-") / "seed1001"
+            run_dir.mkdir(parents=True)
+            (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": agent, "frames": 10000,
+                                                             "eval_every": 1000}))
+            (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+                "training": 122.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
+            (run_dir / "results_val.json").write_text(json.dumps({"episodes": [{}] * 40}))
+    return [root]
+
+
+def test_the_budget_says_what_to_measure_when_no_runs_measure_a_task(tmp_path):
+    """study-2.0's pilot and search runs, the budget's measured runs, were removed: no traceback, the reason."""
+    budget = _script("budget")
+    with pytest.raises(SystemExit, match=r"no measured runs of MidExplore, MidNav, MidPlan under .*give --measured"):
+        budget.table(STUDY / "study.yaml", [tmp_path / "none"], [], tmp_path / "none")
 
 
 def _tiny_zoo(tmp_path: Path) -> list:
@@ -66,9 +92,10 @@ def test_collect_keeps_finished_runs_small_files_and_restores_them(tmp_path):
     assert not (kept / "MidNav" / "random_actions" / "seed0" / "curves.csv").exists()
 
 
-def test_the_budget_projection_counts_every_run_of_the_study():
+def test_the_budget_projection_counts_every_run_of_the_study(measured, tmp_path):
     budget = _script("budget")
-    costs = budget.unit_costs(budget.MEASURED)
+    costs = budget.unit_costs(measured)
+    assert costs["MidNav"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 2}
     assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
     runs = load_zoo(STUDY / "study.yaml")
     top_three_seeds = sum(r.agent.startswith("feature:") and r.seed > 2 for r in runs)  # top_three.py adds them
@@ -82,8 +109,8 @@ def test_the_budget_projection_counts_every_run_of_the_study():
     assert cost["training"] == pytest.approx(nav.frames * costs["MidNav"]["frame"])
     random_actions = next(r for r in runs if r.agent == "random_actions")
     assert budget.run_cost(random_actions, costs)["training"] == 0
-    table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, budget.HERE / "runs")
-    assert f"| all | {len(runs)} |" in table
+    table = budget.table(STUDY / "study.yaml", measured, [], tmp_path / "no_study_runs_yet")
+    assert f"| all | {len(runs)} |" in table and "| MidNav | " in table and " | 2 pilot/search runs | " in table
     if top_three_seeds < 18:  # some task's top three still to come: projected apart
         assert "Not in the file yet: the top three features' seeds 3 and 4 of " in table
     else:
@@ -91,7 +118,7 @@ def test_the_budget_projection_counts_every_run_of_the_study():
         assert "Not in the file yet" not in table
 
 
-def test_the_budget_says_which_tasks_top_three_are_still_to_be_added():
+def test_the_budget_says_which_tasks_top_three_are_still_to_be_added(measured):
     budget = _script("budget")
     runs = load_zoo(STUDY / "study.yaml")
     assert "are in the file" in budget.top_three_line(runs, 0.0)
@@ -100,7 +127,7 @@ def test_the_budget_says_which_tasks_top_three_are_still_to_be_added():
     line = budget.top_three_line(before, 1800.0)
     assert line == ("Not in the file yet: the top three features' seeds 3 and 4 of MidPlan, 6 runs a task: "
                     "0.5 core-hours more.")
-    costs = budget.unit_costs(budget.MEASURED)
+    costs = budget.unit_costs(measured)
     feature = next(r for r in before if r.task == "MidPlan" and r.agent.startswith("feature:"))
     assert budget.pending_seconds(runs, costs) == 0
     assert budget.pending_seconds(before, costs) == pytest.approx(6 * sum(budget.run_cost(feature, costs).values()))
@@ -108,7 +135,7 @@ def test_the_budget_says_which_tasks_top_three_are_still_to_be_added():
 
 def test_another_agent_runs_under_the_studys_protocol():
     """`midbench sweep benchmarks/study/study.yaml --agents encoder:... --tasks ...`: a user's encoder
-    trained exactly as the shipped reference scratch and blind were (frames, PPO per task, learner)."""
+    trained exactly as the reference study's scratch and blind are (frames, PPO per task, learner)."""
     encoder = "encoder:examples/encoders/small_cnn.py"
     study = {(r.task, r.agent, r.seed): r for r in load_zoo(STUDY / "study.yaml")}
     mine = load_zoo(STUDY / "study.yaml", agents=[encoder, "scratch"], tasks=["MidPlan"])
@@ -128,7 +155,7 @@ def test_another_agent_runs_under_the_studys_protocol():
     assert nothing.exit_code == 2 and "'--agents': names nothing" in nothing.output
 
 
-def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(tmp_path):
+def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(measured, tmp_path):
     budget = _script("budget")
     run_dir = tmp_path / "MidPlan" / "scratch" / "seed0"
     run_dir.mkdir(parents=True)
@@ -138,16 +165,15 @@ def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has
         "training": 32.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
     for split, episodes in (("test", 30), ("val", 10)):  # the final evaluation scored both splits
         (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * episodes}))
-    costs = budget.task_costs(budget.MEASURED, tmp_path)
+    costs = budget.task_costs(measured, tmp_path)
     assert costs["MidPlan"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1,
                                 "source": "study"}
     assert costs["MidNav"]["source"] == "measured"  # no study run of MidNav under tmp_path
     planned = sum(run.task == "MidPlan" for run in load_zoo(STUDY / "study.yaml"))  # grows with top_three.py
-    assert f"| MidPlan | {planned} | 1 study runs |" in budget.table(STUDY / "study.yaml", budget.MEASURED,
-                                                                     budget.SPENT, tmp_path)
+    assert f"| MidPlan | {planned} | 1 study runs |" in budget.table(STUDY / "study.yaml", measured, [], tmp_path)
 
 
-def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
+def test_the_projection_reports_each_kind_of_machine_s_rates_apart(measured, tmp_path):
     budget = _script("budget")
     for seed, kernels, training in ((0, None, 32.0), (1, "float32 on bf16 values", 62.0)):
         run_dir = tmp_path / "MidPlan" / "scratch" / f"seed{seed}"
@@ -163,14 +189,15 @@ def test_the_projection_reports_each_kind_of_machine_s_rates_apart(tmp_path):
     amx, avx2 = "oneDNN's bf16 kernels on AMX", "float32 kernels on bf16 values on AVX2"
     assert budget.unit_costs([tmp_path], amx)["MidPlan"]["frame"] == 0.01  # the AMX run recorded no kernels
     assert budget.unit_costs([tmp_path], avx2)["MidPlan"]["frame"] == 0.04
-    table = budget.table(STUDY / "study.yaml", budget.MEASURED, budget.SPENT, tmp_path)
+    table = budget.table(STUDY / "study.yaml", measured, [], tmp_path)
     assert f"| {avx2} | MidPlan | 1 | 0.0400 | 2.0 | 1.00 |" in table
     assert f"| {amx} | MidPlan | 1 | 0.0100 | 2.0 | 1.00 |" in table
     left = len(load_zoo(STUDY / "study.yaml"))  # no run is finished: these have no results_val.json
     assert f"The {left} runs of the file still to go: " in table
 
 
-def test_the_expected_cost_adds_what_finished_runs_spent_to_the_runs_to_go_at_one_machine_s_rates(tmp_path):
+def test_the_expected_cost_adds_what_finished_runs_spent_to_the_runs_to_go_at_one_machine_s_rates(measured,
+                                                                                                    tmp_path):
     """The median rates price a run trained on a slow machine as if on a fast one; what it spent is
     counted as spent, and only the runs still to go are priced, at the machine's rates asked for."""
     budget = _script("budget")
@@ -190,7 +217,7 @@ def test_the_expected_cost_adds_what_finished_runs_spent_to_the_runs_to_go_at_on
             (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * 300}))
     assert budget.machine_kind(json.loads((tmp_path / "MidPlan/scratch/seed1/config.json").read_text())) == avx2
     runs = load_zoo(STUDY / "study.yaml")
-    costs = budget.task_costs(budget.MEASURED, tmp_path)
+    costs = budget.task_costs(measured, tmp_path)
     text = budget.expected_cost(runs, costs, tmp_path, 1.0, amx)
     spent = (3600 + 1800 + 36000 + 1800) / 3600
     rates = {**costs, **budget.unit_costs([tmp_path], amx)}

@@ -284,6 +284,27 @@ def test_reference_policies_become_the_challenge_board_s_reference_entries(tmp_p
     assert board["calibration"] is not None  # the challenge board's own reference blind
 
 
+def test_verify_reference_says_when_no_reference_policies_ship(tmp_path):
+    """None ship while the reference study study-2.1 runs: `verify-reference` with the shipped
+    directory says so and how to make them, queues nothing and succeeds; an empty --policies DIR
+    of the operator's own is an error."""
+    from midbench.cli_leaderboard import reference_results
+
+    shipped = sorted(p for p in (reference_results() / "policies").glob("*/*") if any(p.glob("seed*/config.json")))
+    db = tmp_path / "board.sqlite"
+    result = CliRunner().invoke(main, ["leaderboard", "verify-reference", "--db", str(db)])
+    assert result.exit_code == 0, result.output
+    queued = [line for line in result.output.splitlines() if ": queued as job " in line]
+    assert len(queued) == len(shipped), result.output
+    if not shipped:
+        assert result.output.startswith("no reference policies ship yet") and "--policies DIR" in result.output
+        assert "export_run" in result.output and JobQueue(Store(str(db))).job(1) is None
+    (tmp_path / "empty").mkdir()
+    result = CliRunner().invoke(main, ["leaderboard", "verify-reference", "--db", str(db), "--policies",
+                                       str(tmp_path / "empty")])
+    assert result.exit_code == 1 and "no exported reference runs under" in result.output, result.output
+
+
 def test_reference_jobs_are_the_reference_user_s_and_outside_the_daily_cap(tmp_path):
     store = Store(str(tmp_path / "board.sqlite"))
     jobs = JobQueue(store)

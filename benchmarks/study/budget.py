@@ -5,8 +5,9 @@
 
 For each task of the zoo file (default ``study.yaml``), the cost of one run is built from the
 study's own finished runs of that task (``--done``, default the committed copies under ``runs/``)
-once it has any, and before that from the ``--measured`` runs (default: the pilot's and MidPlan's
-second search round, their committed copies here), each figure a median over them:
+once it has any, and before that from the ``--measured`` runs (default: the study-2.1 pilot's, as
+``report.py`` keeps them in ``pilot_2.1/``; study-2.0's pilot and search runs, the earlier default,
+were removed with it: PROTOCOL.md, "Withdrawn: study-2.0"), each figure a median over them:
 
 - training: frames x (training seconds - test-curve seconds) / frames of the measured runs;
 - test curves: the measured seconds per curve point x the run's points (frames / eval_every + 1);
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import statistics
 import sys
@@ -48,10 +50,12 @@ sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from reference import EXTRA_RUNS, EXTRA_SEEDS, runs_to_add  # noqa: E402
 
 HERE = Path(__file__).parent
-MEASURED = [HERE / "pilot_MidNav", HERE / "pilot_MidExplore", HERE / "search_MidPlan_2" / "lr1e-3_long"]
-SPENT = [HERE / "search", HERE / "search_MidPlan_2", HERE / "pilot_MidPlan_paper", HERE / "pilot_MidNav",
-         HERE / "pilot_MidExplore", HERE / "pilot_MidPlan",
-         HERE / "set_aside"]  # set_aside: study runs left out of the study (PROTOCOL.md), paid all the same
+# The runs a task's costs are measured on until the study has its own: study-2.1's pilot (report.py keeps its
+# runs' small files in pilot_2.1/); and what the budget paid outside the study's runs: that pilot and the runs
+# set aside (study runs left out of the study, PROTOCOL.md). study-2.0's pilot, search and set-aside runs (the
+# earlier defaults) were removed with it.
+MEASURED = [HERE / "pilot_2.1"]
+SPENT = [HERE / "pilot_2.1", HERE / "set_aside"]
 SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
@@ -119,11 +123,16 @@ def unit_costs(measured, machine: str | None = None) -> dict[str, dict[str, floa
     return costs
 
 
+@functools.cache
+def _episodes_scored(task: str, split: str, episodes_per_building: int | None) -> int:
+    """The episodes a final evaluation of one seed scores (the frozen lists, read once a process)."""
+    return sum(len(c.indices) for c in plan_chunks(task, split, [0], episodes_per_building=episodes_per_building))
+
+
 def run_cost(config, costs: dict) -> dict[str, float]:
     """Projected core-seconds of one run of the zoo, by phase."""
     unit = costs[config.task]
-    episodes = sum(len(c.indices) for split in config.final_splits
-                   for c in plan_chunks(config.task, split, [0], episodes_per_building=config.final_episodes))
+    episodes = sum(_episodes_scored(config.task, split, config.final_episodes) for split in config.final_splits)
     trains = config.agent != "random_actions"
     return {"training": trains * config.frames * unit["frame"],
             "test_curves": trains * (config.frames // config.eval_every + 1) * unit["curve_point"],
@@ -198,7 +207,10 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
     costs = task_costs(measured, done)
     missing = sorted({r.task for r in runs} - set(costs))
     if missing:
-        raise SystemExit(f"no measured runs of {', '.join(missing)} under {', '.join(map(str, measured))}")
+        raise SystemExit(f"no measured runs of {', '.join(missing)} under {', '.join(map(str, measured)) or '(none)'}, "
+                         f"nor study runs under {done}, to price them from: give --measured DIR ... with finished "
+                         "runs of those tasks (e.g. the study-2.1 pilot's: report.py keeps them in "
+                         "benchmarks/study/pilot_2.1/); study-2.0's pilot and search runs were removed (PROTOCOL.md)")
     lines = [f"# What {zoo.name} costs (core-hours, projected per task from the runs in 'from')", "",
              "| task | runs | from | s / frame | s / curve point | s / episode | training | test curves | "
              "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -330,8 +342,10 @@ def by_machine(runs, costs: dict, done: Path) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("zoo", type=Path, nargs="?", default=HERE / "study.yaml")
-    parser.add_argument("--measured", type=Path, nargs="+", default=MEASURED)
-    parser.add_argument("--spent", type=Path, nargs="+", default=SPENT)
+    parser.add_argument("--measured", type=Path, nargs="+", default=MEASURED,
+                        help="finished runs to measure each task's costs on until the study has its own")
+    parser.add_argument("--spent", type=Path, nargs="+", default=SPENT,
+                        help="runs outside the study whose compute the budget has paid (search, pilot, set aside)")
     parser.add_argument("--done", type=Path, default=HERE / "runs",
                         help="the study's finished runs (its --out directory, or the committed copies)")
     parser.add_argument("--clock", metavar="STARTED", help="record the sweep started at STARTED as running now")

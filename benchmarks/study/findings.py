@@ -628,8 +628,13 @@ def compute_section(study: Study) -> list[str]:
              f"the {BUDGET_CORE_HOURS:g} budgeted."]
     if study.runs and len(study.runs) < study.expected_runs():
         costs = task_costs(MEASURED, study.directory)
-        lines += ["", expected_cost(study.expected, costs, study.directory, before)
-                  + " (`python3 benchmarks/study/budget.py` prices the runs to go per task and per machine.)"]
+        unpriced = [task for task in study.tasks() if task not in costs]
+        if unpriced:  # no study run of the task yet, and no measured one (budget.MEASURED) to price it from
+            lines += ["", f"The expected cost waits for a finished run of {', '.join(unpriced)} (the study's, or a "
+                      "measured one: `python3 benchmarks/study/budget.py --measured DIR`)."]
+        else:
+            lines += ["", expected_cost(study.expected, costs, study.directory, before)
+                      + " (`python3 benchmarks/study/budget.py` prices the runs to go per task and per machine.)"]
     return lines + ["", machines_summary(study), "", clock_summary(read_sweeps(study.directory / SWEEPS.name)), ""]
 
 

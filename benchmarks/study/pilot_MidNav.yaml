@@ -1,3 +1,5 @@
+# study-2.0's (withdrawn, issue 37: PROTOCOL.md, "Withdrawn: study-2.0"): its runs and reports were
+# removed; the file is kept as the configuration it ran.
 # The study's pilot on MidNav (issue 12): how many frames F before blind and scratch have clearly left
 # their starting level on the train building, and a feature agent (the paper's best for this task)
 # separates from scratch. PPO: the search's choice (search_choice.json). One pilot seed (1001: not a study

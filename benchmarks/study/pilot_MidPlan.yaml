@@ -1,3 +1,5 @@
+# study-2.0's (withdrawn, issue 37: PROTOCOL.md, "Withdrawn: study-2.0"): its runs and reports were
+# removed; the file is kept as the configuration it ran.
 # The study's pilot on MidPlan (issue 12): at the study's budget (61,440 frames) and the PPO point
 # MidPlan's second search round chose (search_MidPlan_2_choice.json: lr 1e-3, 256 steps x 4
 # epochs), does a feature agent separate from scratch? Blind is left out: at every point of the

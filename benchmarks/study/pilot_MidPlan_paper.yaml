@@ -1,3 +1,5 @@
+# study-2.0's (withdrawn, issue 37: PROTOCOL.md, "Withdrawn: study-2.0"): its runs and reports were
+# removed; the file is kept as the configuration it ran.
 # The study's first pilot on MidPlan (issue 12), with the PPO values round one of the search picked
 # (the paper's; no point had left the floor, so the pick was the rule's, not evidence): does blind
 # leave r_min = -20 on the train building, and by how many frames? It did not by 327,680 frames

@@ -54,7 +54,7 @@ def reproduce(config: RunConfig, points: int, kept: Path, out: Path) -> tuple[bo
     lines = [f"{config.task} {config.agent} seed {config.seed}, the first {short.frames} frames "
              f"(kept: {machine(kept_dir)}; again: {machine(again_dir)})", "frames,split | kept | again"]
     for kept_row, again_row in zip(kept_rows, again_rows, strict=True):
-        frames, split, kept_return, _ = kept_row.split(",")
+        frames, split, kept_return = kept_row.split(",")[:3]  # frames,split,mean_return,... (more columns since)
         mark = "" if kept_row == again_row else "   <- differs"
         lines.append(f"{frames},{split} | {kept_return} | {again_row.split(',')[2]}{mark}")
     identical = kept_rows == again_rows
@@ -74,8 +74,13 @@ def main() -> int:
     matches = [c for c in load_zoo(args.zoo) if (c.task, c.agent, c.seed) == (args.task, args.agent, args.seed)]
     if not matches:
         raise SystemExit(f"{args.zoo} has no run {args.task} {args.agent} seed {args.seed}")
+    config = matches[0]
+    kept_dir = run_directory(args.kept, config.task, config.agent, config.seed, config.variant)
+    if not (kept_dir / "curves.csv").is_file():  # before training: nothing to compare with
+        raise SystemExit(f"no kept run to compare with at {kept_dir} (its curves.csv): give --kept DIR (the "
+                         "committed runs, benchmarks/study/runs/, hold none until study-2.1's runs land)")
     with tempfile.TemporaryDirectory() as out:
-        identical, lines = reproduce(matches[0], args.points, args.kept, Path(out))
+        identical, lines = reproduce(config, args.points, args.kept, Path(out))
     print("\n".join(lines))
     return 0 if identical else 1
 

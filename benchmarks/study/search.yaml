@@ -1,3 +1,5 @@
+# study-2.0's (withdrawn, issue 37: PROTOCOL.md, "Withdrawn: study-2.0"): its runs and reports were
+# removed; the file is kept as the configuration it ran.
 # The reference study's hyperparameter search (issue 12), the paper's way: "for each task ... a
 # hyperparameter search optimized for the scratch baseline; we then fix this setting and reuse it
 # for every feature". Scratch only, one search seed (1000: not a study seed), short runs, scored on

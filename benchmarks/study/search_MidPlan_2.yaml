@@ -1,3 +1,5 @@
+# study-2.0's (withdrawn, issue 37: PROTOCOL.md, "Withdrawn: study-2.0"): its runs and reports were
+# removed; the file is kept as the configuration it ran.
 # The second round of the MidPlan search (issue 12). Round one (search.yaml, 81,920 frames) left
 # every point at the floor on val, and the pilot then found blind with the paper's values still at
 # r_min after 327,680 frames (pilot.md). So: the points that moved the train return in round one

@@ -2,6 +2,10 @@
 # tasks of benchmark 2.0, 61,440 frames a run, three seeds (five for scratch and blind; each task's
 # top three features get seeds 3 and 4 after round one, chosen on val), every seed scored on the
 # complete test split and on val. PPO: the search's choice per task (search.md, search_MidPlan_2.md).
+# Withdrawn (issue 37; PROTOCOL.md, "Withdrawn: study-2.0"): study-2.0 ran this file with the
+# observation-path bug (black images at evaluation and in PPO's value bootstrap); its runs, results,
+# policies and reports were removed. The choices in it rest on those runs: MidPlan's PPO point (from
+# study-2.0's search) and each task's top three features' seeds 3 and 4 (chosen on its val results).
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/study.yaml --out runs/study --workers 2 > study.log 2>&1 &
 #   python3 benchmarks/study/budget.py                    # what it costs, projected from the pilot
 # Feature agents use the shipped bank (the 2.0 bank trained at 6,000 steps): their configs record
