@@ -7,9 +7,11 @@ and :class:`~.config.RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>
   and ``compute``: the precision and device the run resolved to and the hardware it saw;
 - ``model.zip``: the latest checkpoint (written atomically every ``checkpoint_every`` frames and at
   the end); a killed run resumes from it;
-- ``curves.csv``: ``frames,split,mean_return,episodes``: the mean return of the training
-  episodes that ended since the last point (``train``, train buildings) and of the first
-  ``eval_episodes`` frozen episodes of the main test building (``test``), every ``eval_every`` frames;
+- ``curves.csv``: ``frames,split,mean_return,episodes,success,mean_length``: the mean return,
+  success rate (blank on MidExplore) and episode length of the training episodes that ended since
+  the last point (``train``, train buildings) and of the first ``eval_episodes`` frozen episodes of
+  the main test building (``test``), every ``eval_every`` frames (runs before study-2.1 have the
+  first four columns only);
 - ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
   episodes of the split, or the first ``final_episodes`` of each building), one file a split of
   ``final_split`` (``both``: test and val);
@@ -99,7 +101,7 @@ def run_precision(config_document: dict) -> str:
 class Curves:
     """``curves.csv`` rows, rewritten whole at each checkpoint; rows past the checkpoint are dropped on resume."""
 
-    FIELDS = ("frames", "split", "mean_return", "episodes")
+    FIELDS = ("frames", "split", "mean_return", "episodes", "success", "mean_length")
 
     def __init__(self, path: Path, up_to_frames: int | None = None):
         self.path, self.rows = path, []
@@ -107,10 +109,15 @@ class Curves:
             with path.open() as f:
                 self.rows = [r for r in csv.DictReader(f) if int(r["frames"]) <= up_to_frames]
 
-    def add(self, frames: int, split: str, returns: list[float]) -> None:
-        if returns:
-            self.rows.append({"frames": frames, "split": split, "mean_return": float(np.mean(returns)),
-                              "episodes": len(returns)})
+    def add(self, frames: int, split: str, episodes: list[dict]) -> None:
+        """One point from episodes' ``return``, ``length`` and ``success`` (None where the task has none)."""
+        if episodes:
+            successes = [e["success"] for e in episodes if e.get("success") is not None]
+            self.rows.append({"frames": frames, "split": split,
+                              "mean_return": float(np.mean([e["return"] for e in episodes])),
+                              "episodes": len(episodes),
+                              "success": float(np.mean(successes)) if successes else "",
+                              "mean_length": float(np.mean([e["length"] for e in episodes]))})
 
     def write(self) -> None:
         temporary = self.path.with_suffix(".csv.partial")
@@ -283,14 +290,15 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
         def _on_training_start(self):
             self.bar = tqdm(total=config.frames, initial=self.num_timesteps, unit="frame", disable=not progress,
                             desc=f"{results_agent_name(config, encoder)} on {config.task} seed {config.seed}")
-            self.train_returns, self.next_eval = [], _next_multiple(self.num_timesteps, config.eval_every)
+            self.train_episodes, self.next_eval = [], _next_multiple(self.num_timesteps, config.eval_every)
             self.next_checkpoint = _next_multiple(self.num_timesteps, config.checkpoint_every)
             if self.num_timesteps == 0:
                 self._evaluate()
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            self.train_returns += [info["episode"]["r"] for info in self.locals["infos"] if "episode" in info]
+            self.train_episodes += [{"return": info["episode"]["r"], "length": info["episode"]["l"],
+                                     "success": info.get("success")} for info in self.locals["infos"] if "episode" in info]
             if self.num_timesteps >= self.next_eval:
                 self._evaluate()
                 self.next_eval += config.eval_every
@@ -303,12 +311,12 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
 
         def _evaluate(self):
             self.last_eval = self.num_timesteps
-            curves.add(self.num_timesteps, "train", self.train_returns)
-            self.train_returns = []
+            curves.add(self.num_timesteps, "train", self.train_episodes)
+            self.train_episodes = []
             with stopwatch.timing("test_curve_evaluation"):
                 records = evaluate_policy(test_runner, config.seed, config.eval_episodes,
                                           buildings=splits.buildings(config.task, "test")[:1])
-            curves.add(self.num_timesteps, "test", [r["return"] for r in records])
+            curves.add(self.num_timesteps, "test", records)
             self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
 
         def _on_training_end(self):

@@ -1,6 +1,7 @@
 """Learning curves attached to a leaderboard entry: a run directory's ``curves.csv`` (``midbench
-train`` writes it: ``frames,split,mean_return,episodes``; ``train`` rows are the training episodes'
-returns, ``test`` rows the main test building's first episodes), checked, and drawn.
+train`` writes it: ``frames,split,mean_return,episodes`` and, since study-2.1, ``success,mean_length``;
+``train`` rows are the training episodes' returns, ``test`` rows the main test building's first
+episodes), checked, and drawn (the returns).
 
 Like the results file they belong to, curves are self-reported: the board shows them as the
 submitter's, they do not enter any statistic.
@@ -13,6 +14,7 @@ import io
 import math
 
 FIELDS = ["frames", "split", "mean_return", "episodes"]
+OPTIONAL_FIELDS = ["success", "mean_length"]  # written since study-2.1; not stored
 SPLITS = ("train", "test")
 MAX_CURVE_BYTES = 1024 * 1024
 MAX_CURVE_ROWS = 10_000
@@ -33,9 +35,9 @@ def parse_curves(text: bytes | str) -> list[dict]:
         except UnicodeDecodeError:
             raise CurvesError("the curves are not UTF-8 text (a curves.csv of a run directory is)") from None
     reader = csv.DictReader(io.StringIO(text))
-    if reader.fieldnames != FIELDS:
-        raise CurvesError(f"the curves' header is {reader.fieldnames}; allowed: {','.join(FIELDS)} "
-                          "(a run directory's curves.csv)")
+    if reader.fieldnames not in (FIELDS, FIELDS + OPTIONAL_FIELDS):
+        raise CurvesError(f"the curves' header is {reader.fieldnames}; allowed: {','.join(FIELDS)}, optionally "
+                          f"followed by {','.join(OPTIONAL_FIELDS)} (a run directory's curves.csv)")
     rows, last = [], {}
     for number, row in enumerate(reader, 2):
         if number - 1 > MAX_CURVE_ROWS:

@@ -1,7 +1,9 @@
 """The baseline zoo: agent names, policy towers, stacking, PPO runs that write, resume and skip,
 sweeps (local pool and a local Ray instance), and stable-baselines3 on every env."""
 
+import csv
 import hashlib
+import io
 import json
 import os
 import signal
@@ -129,7 +131,9 @@ def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_
     stored = json.loads((run_dir / "config.json").read_text())
     assert stored["features"] == ["normal"] and stored["ppo"]["n_envs"] == 2
     curves = (run_dir / "curves.csv").read_text().splitlines()
-    assert curves[0] == "frames,split,mean_return,episodes"
+    assert curves[0] == "frames,split,mean_return,episodes,success,mean_length"
+    for row in csv.DictReader(io.StringIO("\n".join(curves))):  # MidPlan: a success rate and a length per point
+        assert 0 <= float(row["success"]) <= 1 and 1 <= float(row["mean_length"]) <= 400
     assert [line.split(",")[:2] for line in curves[1:] if ",test," in line] == [["0", "test"], ["128", "test"],
                                                                                  ["256", "test"]]
     results = load(results_path, allow_partial=True)
