@@ -4,7 +4,12 @@
 Debian's ``bubblewrap``): a read-only view of the system, the Python installation and MidBench's
 own source (nothing else of the host: no data directory, no secret, no home), the agent's
 directory read-only at ``/agent``, a private size-limited ``/tmp``, no network, its own PID, IPC
-and user namespaces, and it dies with the process that started it. The harness keeps the
+and user namespaces, and it dies with the process that started it. It holds as root too: every capability is
+dropped (``--cap-drop ALL``: no remounting a read-only bind writable), bwrap itself runs with an
+empty environment (it is pid 1 inside, and ``/proc/1/environ`` is readable), and what is mounted
+is an explicit list, never the working directory or the rest of ``sys.path``; a reply is read
+against its deadline byte by byte, so an agent writing into the reply pipe cannot hang the harness.
+Not yet: a seccomp filter (issue 38). The harness keeps the
 environments and the feature bank on its side and talks to the agent only through the agent
 protocol (:mod:`midbench.sandbox_host` answers inside): it sends observations and reads back
 actions, as JSON, so nothing the agent writes is ever unpickled or executed by the harness.
@@ -27,6 +32,7 @@ import resource
 import select
 import shutil
 import signal
+import site
 import struct
 import subprocess
 import sys
@@ -46,6 +52,7 @@ EPISODE_STARTS = "__episode_starts__"  # the array of act_batch's second argumen
 MAX_REPLY_BYTES = 1 << 20  # a reply is a few actions; anything larger is an agent misbehaving
 SYSTEM_DIRECTORIES = ("/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin", "/etc/alternatives")
 SYSTEM_FILES = ("/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/localtime", "/etc/passwd", "/etc/group")
+BWRAP_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}  # bwrap's own (the agent's is set inside: --clearenv, --setenv)
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,21 @@ def _read_exactly(stream, count: int) -> bytes:
             raise EOFError("the other side closed the stream")
         data += chunk
     return data
+
+
+class _ReaderBefore:
+    """A pipe read (``read(n)``: at most n bytes) that raises TimeoutError once ``deadline``
+    (``time.monotonic()``) passes: a sandboxed agent that writes part of a reply into the host's
+    pipe must not leave the harness waiting for the rest for ever."""
+
+    def __init__(self, fd: int, deadline: float):
+        self.fd, self.deadline = fd, deadline
+
+    def read(self, count: int) -> bytes:
+        left = self.deadline - time.monotonic()
+        if left <= 0 or not select.select([self.fd], [], [], left)[0]:
+            raise TimeoutError
+        return os.read(self.fd, count)
 
 
 def read_message(stream, max_bytes: int | None = None) -> tuple[dict, dict[str, np.ndarray]]:
@@ -128,9 +150,11 @@ def _source_directories() -> list[Path]:
 
 
 def _python_directories() -> list[Path]:
-    """The interpreter's installation and every directory on its import path."""
+    """The interpreter's installation: its prefixes (the standard library), its site-packages and
+    its executable's directory. Not the rest of ``sys.path``: that holds the working directory under
+    ``python -m`` (a repository, ``.git`` and all) and whatever else the caller put there."""
     found = {Path(sys.base_prefix), Path(sys.prefix), Path(sys.executable).resolve().parent}
-    found |= {Path(p) for p in sys.path if p and Path(p).is_dir()}
+    found |= {Path(p) for p in site.getsitepackages() if Path(p).is_dir()}
     return sorted(p.resolve() for p in found)
 
 
@@ -141,7 +165,7 @@ def mounted_directories() -> list[Path]:
 
 def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable) -> list[str]:
     """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent."""
-    command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv",
+    command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv", "--cap-drop", "ALL",
                "--proc", "/proc", "--dev", "/dev", "--size", str(limits.tmp_bytes), "--tmpfs", "/tmp"]
     for directory in SYSTEM_DIRECTORIES:
         command += ["--ro-bind-try", directory, directory]
@@ -243,8 +267,9 @@ class SandboxedAgentFile:
         self._stderr = bytearray()
         self._what: str | None = None  # the call in progress, as the harness names it
         self._started = time.monotonic()
+        # bwrap itself is pid 1 inside, and /proc/1/environ shows its environment: give it nothing to leak
         self._process = subprocess.Popen(bwrap_command(self.path.parent, limits), stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=BWRAP_ENVIRONMENT,
                                          preexec_fn=self._limit_child, start_new_session=True)
         self._drain = threading.Thread(target=self._keep_output, daemon=True)
         self._drain.start()
@@ -288,14 +313,13 @@ class SandboxedAgentFile:
         try:
             write_message(self._process.stdin, header, arrays)
             deadline = min(time.monotonic() + seconds, self._started + self.limits.wall_seconds)
-            ready, _, _ = select.select([self._process.stdout], [], [], max(0.0, deadline - time.monotonic()))
-            if not ready:
-                over = time.monotonic() >= self._started + self.limits.wall_seconds
-                self.close()
-                limit = (f"the run passed its wall-time limit of {self.limits.wall_seconds:g} s" if over
-                         else f"no answer to {header['op']} within {seconds:g} s")
-                raise AgentError(f"{self.path}: {limit}")
-            reply, _ = read_message(self._process.stdout, MAX_REPLY_BYTES)
+            reply, _ = read_message(_ReaderBefore(self._process.stdout.fileno(), deadline), MAX_REPLY_BYTES)
+        except TimeoutError:
+            over = time.monotonic() >= self._started + self.limits.wall_seconds
+            self.close()
+            limit = (f"the run passed its wall-time limit of {self.limits.wall_seconds:g} s" if over
+                     else f"no (complete) answer to {header['op']} within {seconds:g} s")
+            raise AgentError(f"{self.path}: {limit}") from None
         except (EOFError, BrokenPipeError, ValueError) as error:
             reason = self._death(error)  # before close, which removes the cgroups it reads
             self.close()

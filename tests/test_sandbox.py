@@ -138,3 +138,61 @@ def test_the_sandbox_benchmark_times_both_ways():
     row = sandbox_overhead(EXAMPLES / "random_agent.py", "MidNav", episodes=1, repeats=1)
     assert row["in_process_ms"] > 0 and row["sandboxed_ms"] > 0
     assert row["ratio"] == pytest.approx(row["sandboxed_ms"] / row["in_process_ms"])
+
+
+def test_the_agent_has_no_capabilities_and_cannot_remount_a_read_only_mount(tmp_path):
+    """As root (as CI runs) bwrap used to keep root's capabilities inside: ten lines of ctypes
+    remounted a read-only bind writable (issue 38). The agent tries it on its own directory."""
+    escaped = tmp_path / "agent" / "escaped.txt"
+    body = ("import ctypes, os\n"
+            "capabilities = [l for l in open('/proc/self/status') if l.startswith('CapEff')][0].split()[1]\n"
+            "libc = ctypes.CDLL(None, use_errno=True)\n"
+            "MS_REMOUNT, MS_BIND = 32, 4096\n"
+            "remounted = libc.mount(None, b'/agent', None, MS_REMOUNT | MS_BIND, None)\n"
+            "try:\n    open('/agent/escaped.txt', 'w').write('x')\nexcept OSError:\n    pass\n"
+            "print('capabilities', capabilities, 'remount', remounted, flush=True)")
+    with SandboxedAgentFile(_agent(tmp_path, body), SMALL) as source:
+        _records(source, episodes=1)
+    assert "capabilities 0000000000000000 remount -1" in source.output()  # read once closed: all of it
+    assert not escaped.exists()
+
+
+def test_the_sandbox_shows_no_secret_of_the_worker_s_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("MIDBENCH_TEST_CANARY", "canary-token-do-not-leak")
+    body = ("import glob\nfound = []\n"
+            "for path in glob.glob('/proc/*/environ'):\n"
+            "    try:\n        found.append(open(path, 'rb').read())\n    except OSError:\n        pass\n"
+            "print('environments', len(found), b'canary-token' in b''.join(found), flush=True)")
+    with SandboxedAgentFile(_agent(tmp_path, body), SMALL) as source:
+        _records(source, episodes=1)
+    seen = source.output().split("environments ")[1].split()
+    assert int(seen[0]) >= 2 and seen[1] == "False"  # pid 1 (bwrap) and the agent's own: no canary
+
+
+def test_the_working_directory_and_the_rest_of_sys_path_are_not_mounted(tmp_path, monkeypatch):
+    """Under ``python -m`` (and with Ray) the caller's working directory is on sys.path; the sandbox
+    used to mount every entry of it: an operator's folder, its store and tokens with it."""
+    operator = tmp_path / "operator"
+    operator.mkdir()
+    (operator / "tokens.txt").write_text("alice: secret-token")
+    monkeypatch.chdir(operator)
+    monkeypatch.syspath_prepend(str(operator))
+    path = _agent(tmp_path, "", f"print(open({str(operator / 'tokens.txt')!r}).read())\nreturn 0")
+    with SandboxedAgentFile(path, SMALL) as source, pytest.raises(AgentError, match="FileNotFoundError"):
+        _records(source)
+    assert "secret-token" not in source.output()
+
+
+def test_half_a_reply_written_into_the_reply_pipe_fails_the_agent_within_its_start_limit(tmp_path):
+    """An agent that finds the host's reply pipe (fstat on its descriptors) and writes a length it
+    never fills used to leave the harness reading for ever."""
+    body = ("import os, stat, struct\n"
+            "for fd in range(3, 20):\n"
+            "    try:\n"
+            "        if stat.S_ISFIFO(os.fstat(fd).st_mode):\n"
+            "            os.write(fd, struct.pack('<Q', 1000))\n"
+            "    except OSError:\n        pass\n")
+    started = time.monotonic()
+    with pytest.raises(AgentError, match="no \\(complete\\) answer to load within 5 s"):
+        SandboxedAgentFile(_agent(tmp_path, body), Limits(**{**SMALL.__dict__, "start_seconds": 5}))
+    assert time.monotonic() - started < 30
