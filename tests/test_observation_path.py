@@ -9,10 +9,11 @@ weights are scaled up, so the action distribution is far from uniform and moves 
 (an untrained head starts almost uniform, where a wrongly scaled image would go unseen).
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
 
 from midbench import precision as numerics
 from midbench.baselines.agents import parse_agent
@@ -25,7 +26,7 @@ from midbench.baselines.zoo_agent import ZooAgent
 from midbench.envs.tasks import TASKS
 from midbench.features.bank import shipped_bank
 
-from pathlib import Path
+from rollout_helpers import collect_rollout
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "encoders"
 PPO = PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1)
@@ -44,14 +45,7 @@ def _model(task: str, agent: str, precision: str, ppo: PPOConfig = PPO):
 
 def _observations(model) -> dict:
     """A rollout's observations of the task's training env, as the update reads them."""
-    class Nothing(BaseCallback):
-        def _on_step(self):
-            return True
-
-    model._setup_learn(model.n_steps * model.n_envs, None)
-    callback = Nothing()
-    callback.init_callback(model)
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    collect_rollout(model)
     return next(model.rollout_buffer.get(model.n_steps * model.n_envs)).observations
 
 

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
 from midbench import precision as numerics
@@ -24,6 +23,8 @@ from midbench.baselines.train import _new_model, train_run
 from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import ZooAgent, load_run
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
+
+from rollout_helpers import collect_rollout
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
@@ -43,17 +44,6 @@ def _model(task: str, agent: str, precision: str, bank_dir, seed: int = 0):
     encoder = FrameEncoder(spec, seed, bank_dir, precision) if spec.encodes else None
     venv = make_training_env(task, spec, encoder, SMALL_PPO.n_envs, seed, channels_last_images=precision == "bf16")
     return _new_model(config, venv)
-
-
-def _collect(model) -> None:
-    class Nothing(BaseCallback):
-        def _on_step(self):
-            return True
-
-    model._setup_learn(model.n_steps * model.n_envs, None)
-    callback = Nothing()
-    callback.init_callback(model)
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
 
 
 def test_precision_and_device_choices():
@@ -160,7 +150,7 @@ def test_one_batch_gives_the_same_loss_and_gradients_in_both_precisions(task, ag
     fp32, bf16 = _model(task, agent, "fp32", bank_dir), _model(task, agent, "bf16", bank_dir)
     for a, b in zip(fp32.policy.state_dict().values(), bf16.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b)  # the same seed gives the same initial weights in both layouts
-    _collect(fp32)  # real observations of the task
+    collect_rollout(fp32)  # real observations of the task
     data = next(fp32.rollout_buffer.get(64))
     advantages = (data.advantages - data.advantages.mean()) / (data.advantages.std() + 1e-8)
     actions = data.actions.long().flatten()
@@ -187,7 +177,7 @@ def test_ppo_ratios_are_exactly_one_before_the_first_update_in_bf16(agent, bank_
     worst = {}
     for precision in ("fp32", "bf16"):
         model = _model("MidPlan", agent, precision, bank_dir)
-        _collect(model)
+        collect_rollout(model)
         if precision == "bf16":
             model._recompute_old_log_probs()  # what MidBenchPPO.train does first
         with torch.no_grad():
@@ -267,7 +257,7 @@ def test_a_bf16_agent_acts_with_a_frozen_copy_made_again_when_training_changes_t
     assert all(p.dtype == torch.bfloat16 for p in acting.features_extractor.parameters())
     assert all(p.dtype == torch.float32 for p in model.policy.parameters())  # training's weights untouched
     assert agrees() and agent.acting_policy() is acting  # the same weights: the same copy
-    _collect(model)
+    collect_rollout(model)
     model.train()  # PPO's update: fused Adam moves the weights in place
     assert agent.acting_policy() is not acting and agrees()
     fp32 = ZooAgent(_model("MidPlan", "feature:depth_zbuffer", "fp32", bank_dir), parse_agent("feature:depth_zbuffer"))

@@ -1,6 +1,6 @@
 # The study-2.1 learner search (issue 37, item 3), to run if the pilot (pilot_2.1.yaml) shows that
-# scratch does not fit its train building. Its first 100k frames on MidNav did not: the train return
-# peaked at about 66 % success (40k frames) and fell back to about 45 % by 100k. The paper's way:
+# scratch does not fit its train building. Its first 200k frames on MidNav did not: the train
+# success levelled off at about 0.55-0.65 from 40k frames on (two seeds). The paper's way:
 # a search for scratch, then the setting fixed for every agent; scored on every frozen val episode,
 # never on test; 2 search seeds a point (2001, 2002: neither study nor pilot seeds). Each point's
 # runs go to <out>/<point>/.
