@@ -5,11 +5,11 @@ The agent does what the training env did, in the same order: blind zeros the fra
 agents encode the frames of all slots in one batch, then the last 4 observations are stacked
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
 Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
-otherwise, with the agent's own random generator, reseeded at the start of every batch of episodes
-from the run's seed and those episodes' first frames: an evaluation gives the same episodes in one
-process or many, and two seeds of an agent are two samples (for ``random_actions``, whose policy is
-the same for every seed, the seed is all that tells them apart; study-2.0's three seeds of it were
-one sample, issue 37).
+otherwise, each episode with a random stream of its own, seeded at its start from the run's seed
+and the episode's first frame: an evaluation gives the same episodes in one process or many and
+whatever the batch (the slot an episode runs in does not decide its random numbers), and two seeds
+of an agent are two samples (for ``random_actions``, whose policy is the same for every seed, the
+seed is all that tells them apart; study-2.0's three seeds of it were one sample, issue 37).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from midbench import precision as numerics
+from midbench.envs.base import ACTION_MEANINGS
 from midbench.envs.tasks import DEFAULT_RESOLUTION
 from midbench.features.observation import encode_observations
 
@@ -33,33 +34,35 @@ from .agents import parse_agent
 from .frame_encoder import FrameEncoder
 from .vec import FrameStacker
 
+ACTIONS = len(ACTION_MEANINGS)  # every task's Discrete(3)
+
 
 class ZooAgent:
     """A trained zoo policy as a harness agent (``act_batch``): it sees what it trained on (blind
-    zeros, encoded features, the 4-frame stack) and samples its actions with a generator seeded from
-    the run's ``seed`` and the first observations of a batch, so an evaluation is reproducible and
-    each seed samples its own actions (``deterministic``: argmax)."""
+    zeros, encoded features, the 4-frame stack) and samples each episode's actions from a stream
+    seeded by the run's ``seed`` and the episode's first frame (``deterministic``: argmax)."""
 
     def __init__(self, model, spec, encoder=None, deterministic: bool = False, seed: int = 0):
         self.model, self.spec, self.encoder, self.seed = model, spec, encoder, seed
         self.resolution = getattr(encoder, "resolution", DEFAULT_RESOLUTION)  # the frames it trained on
         self.deterministic = deterministic
         self.stacker = FrameStacker()
-        self.rng = np.random.default_rng(0)
-        self.generator = torch.Generator()
+        self.streams: list[np.random.Generator] = []  # one an episode slot, restarted with its episode
         self._frozen = None  # (the model's weights it was copied from, the acting policy)
 
-    def _reseed(self, observations: dict) -> None:
-        frames = zlib.crc32(np.ascontiguousarray(observations["rgb"]).tobytes())
-        sequence = np.random.SeedSequence([self.seed, frames])
-        self.generator.manual_seed(int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1)))
-        self.rng = np.random.default_rng(sequence)
+    def _uniforms(self, observations: dict, episode_starts: np.ndarray) -> np.ndarray:
+        """One uniform number a slot, from the stream of the episode it runs (a new episode: a new stream)."""
+        if len(self.streams) != len(episode_starts):
+            self.streams = [None] * len(episode_starts)  # the batch changes size only when all episodes start
+        for i in np.flatnonzero(episode_starts):
+            frame = zlib.crc32(np.ascontiguousarray(observations["rgb"][i]).tobytes())
+            self.streams[i] = np.random.default_rng([self.seed, frame])
+        return np.array([stream.random() for stream in self.streams])
 
     def act_batch(self, observations: dict, episode_starts: np.ndarray):
-        if np.all(episode_starts):
-            self._reseed(observations)
+        uniforms = self._uniforms(observations, episode_starts)
         if self.spec.kind == "random_actions":
-            return self.rng.integers(3, size=len(episode_starts))
+            return np.minimum((uniforms * ACTIONS).astype(int), ACTIONS - 1)
         if self.spec.kind == "blind":
             observations = {**observations, "rgb": np.zeros_like(observations["rgb"])}
         elif self.encoder is not None:
@@ -71,7 +74,8 @@ class ZooAgent:
             probabilities = policy.get_distribution(tensors).distribution.probs
         if self.deterministic:
             return probabilities.argmax(1).cpu().numpy()
-        return torch.multinomial(probabilities.cpu(), 1, generator=self.generator)[:, 0].numpy()
+        cumulative = probabilities.cpu().double().cumsum(1).numpy()  # inverse CDF at each slot's uniform
+        return np.minimum((cumulative < uniforms[:, None]).sum(1), ACTIONS - 1)
 
     def acting_policy(self):
         """The model's policy, or in bf16 a frozen copy of it: the towers' weights stored in bf16 (what

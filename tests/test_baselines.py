@@ -29,6 +29,7 @@ from midbench.baselines.train import train_run
 from midbench.baselines.vec import STACK_ORDER, FrameStacker, make_training_env
 from midbench.cli import main
 from midbench.features.networks import Encoder
+from midbench.envs import splits
 from midbench.results import load
 
 TINY_PPO = PPOConfig(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
@@ -172,6 +173,26 @@ def test_each_seed_of_random_actions_is_its_own_sample_and_reproducible(tmp_path
     first = [actions(seed, "a") for seed in (0, 1, 2)]
     assert len({tuple(a) for a in first}) == 3  # three seeds: three samples (study-2.0's were one)
     assert actions(1, "b") == first[1]  # a seed is the same episodes again
+
+
+@pytest.mark.parametrize("agent", ["random_actions", "scratch"])
+def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent):
+    """Each episode samples from a stream of its own (the run's seed and its first frame), so the
+    harness's lockstep batch, its slots and its size decide nothing: what lets a final evaluation
+    step more episodes at once without changing its results."""
+    from midbench.baselines.train import _new_model, evaluate_policy, policy_runner
+    from midbench.baselines.zoo_agent import ZooAgent
+
+    spec = parse_agent(agent)
+    config = RunConfig(task="MidPlan", agent=agent, seed=3, precision="fp32", device="cpu", ppo=TINY_PPO)
+    model = None if agent == "random_actions" else _new_model(config, make_training_env("MidPlan", spec, None, 2, 3))
+    building = splits.buildings("MidPlan", "val")[:1]
+    found = []
+    for batch in (3, 1):
+        runner = policy_runner(ZooAgent(model, spec, seed=3), agent, "MidPlan", "val", batch=batch)
+        found.append(evaluate_policy(runner, 3, 3, buildings=building))
+        runner.close()
+    assert found[0] == found[1] and len(found[0]) == 3
 
 
 def test_a_final_split_of_both_scores_test_then_val(tmp_path):
