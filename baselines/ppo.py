@@ -35,9 +35,20 @@ class RolloutBuffer(DictRolloutBuffer):
         return torch.as_tensor(array, device=self.device)
 
 
+# what each update leaves in ``last_update``: our name -> stable-baselines3's logger key (and sign)
+UPDATE_STATISTICS = {"entropy": ("train/entropy_loss", -1.0), "value_loss": ("train/value_loss", 1.0),
+                     "policy_gradient_loss": ("train/policy_gradient_loss", 1.0),
+                     "approx_kl": ("train/approx_kl", 1.0), "clip_fraction": ("train/clip_fraction", 1.0),
+                     "explained_variance": ("train/explained_variance", 1.0)}
+
+
 class MidBenchPPO(PPO):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, rollout_buffer_class=RolloutBuffer, **kwargs)
+        self.last_update: tuple[int, dict[str, float]] | None = None  # (frames, statistics) of the latest update
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "last_update"]
 
     @property
     def precision(self) -> str:
@@ -52,6 +63,9 @@ class MidBenchPPO(PPO):
             self._recompute_old_log_probs()
         with numerics.matrix_kernels(self.precision, self.device.type):  # the backward's products too
             super().train()
+        logged = self.logger.name_to_value
+        self.last_update = (self.num_timesteps, {name: sign * float(logged[key])
+                                                 for name, (key, sign) in UPDATE_STATISTICS.items()})
 
     @torch.no_grad()
     def _recompute_old_log_probs(self) -> None:

@@ -12,6 +12,10 @@ and :class:`~.config.RunConfig`. A run directory ``OUT/<task>/<agent>/seed<seed>
   the last point (``train``, train buildings) and of the first ``eval_episodes`` frozen episodes of
   the main test building (``test``), every ``eval_every`` frames (runs before study-2.1 have the
   first four columns only);
+- ``learner.csv``: ``frames`` and, for each of PPO's updates, its statistics as stable-baselines3
+  computes them (:data:`~.ppo.UPDATE_STATISTICS`: the policy's mean entropy, the value loss, the
+  approximate KL, the clipped fraction, the value's explained variance): a collapsing entropy or a
+  value that explains nothing shows here before it shows in the curves (runs before study-2.1 have none);
 - ``results_<split>.json``: the final evaluation in the scoring harness's format (all frozen
   episodes of the split, or the first ``final_episodes`` of each building), one file a split of
   ``final_split`` (``both``: test and val);
@@ -54,7 +58,7 @@ from midbench.results import Results, save
 from .agents import parse_agent
 from .config import RunConfig, run_directory
 from .frame_encoder import FrameEncoder
-from .ppo import MidBenchPPO
+from .ppo import UPDATE_STATISTICS, MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
 
 
@@ -98,16 +102,40 @@ def run_precision(config_document: dict) -> str:
     return config_document.get("compute", {}).get("precision", "fp32")
 
 
-class Curves:
-    """``curves.csv`` rows, rewritten whole at each checkpoint; rows past the checkpoint are dropped on resume."""
+class FramesTable:
+    """A run's CSV of rows keyed by ``frames``, rewritten whole at each checkpoint; on resume the rows
+    up to the checkpoint are kept and those past it dropped."""
 
-    FIELDS = ("frames", "split", "mean_return", "episodes", "success", "mean_length")
+    FIELDS: tuple[str, ...] = ("frames",)
 
     def __init__(self, path: Path, up_to_frames: int | None = None):
         self.path, self.rows = path, []
         if up_to_frames is not None and path.is_file():
             with path.open() as f:
                 self.rows = [r for r in csv.DictReader(f) if int(r["frames"]) <= up_to_frames]
+
+    def write(self) -> None:
+        temporary = self.path.with_suffix(".csv.partial")
+        with temporary.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        os.replace(temporary, self.path)
+
+
+class LearnerLog(FramesTable):
+    """``learner.csv``: one row for each of PPO's updates."""
+
+    FIELDS = ("frames", *UPDATE_STATISTICS)
+
+    def add(self, frames: int, statistics: dict[str, float]) -> None:
+        self.rows.append({"frames": frames, **statistics})
+
+
+class Curves(FramesTable):
+    """``curves.csv``: the train and test points."""
+
+    FIELDS = ("frames", "split", "mean_return", "episodes", "success", "mean_length")
 
     def add(self, frames: int, split: str, episodes: list[dict]) -> None:
         """One point from episodes' ``return``, ``length`` and ``success`` (None where the task has none)."""
@@ -118,14 +146,6 @@ class Curves:
                               "episodes": len(episodes),
                               "success": float(np.mean(successes)) if successes else "",
                               "mean_length": float(np.mean([e["length"] for e in episodes]))})
-
-    def write(self) -> None:
-        temporary = self.path.with_suffix(".csv.partial")
-        with temporary.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        os.replace(temporary, self.path)
 
 
 class Stopwatch:
@@ -282,6 +302,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
     if resumed and model.num_timesteps < config.frames:
         stopwatch.resumed_at_frames.append(int(model.num_timesteps))
     curves = Curves(run_dir / "curves.csv", model.num_timesteps if resumed else None)
+    learner = LearnerLog(run_dir / "learner.csv", model.num_timesteps if resumed else None)
     agent = ZooAgent(model, spec, encoder, seed=config.seed)
     # its envs serve every test-curve point
     test_runner = policy_runner(agent, results_agent_name(config, encoder), config.task, "test")
@@ -295,6 +316,11 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             if self.num_timesteps == 0:
                 self._evaluate()
 
+        def _on_rollout_start(self):  # the update before this rollout is done
+            if self.model.last_update is not None:
+                learner.add(*self.model.last_update)
+                self.model.last_update = None
+
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
             self.train_episodes += [{"return": info["episode"]["r"], "length": info["episode"]["l"],
@@ -305,6 +331,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             if self.num_timesteps >= self.next_checkpoint:
                 _save_model(self.model, checkpoint)
                 curves.write()
+                learner.write()
                 stopwatch.write()
                 self.next_checkpoint += config.checkpoint_every
             return True
@@ -320,6 +347,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
 
         def _on_training_end(self):
+            self._on_rollout_start()
             if getattr(self, "last_eval", None) != self.num_timesteps:
                 self._evaluate()
             self.bar.close()
@@ -330,6 +358,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             model.learn(total_timesteps=remaining, callback=Progress(), reset_num_timesteps=not resumed)
     _save_model(model, checkpoint)
     curves.write()
+    learner.write()
     venv.close()
     test_runner.close()
     return agent

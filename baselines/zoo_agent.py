@@ -145,7 +145,7 @@ def load_run(run_dir: str | Path, deterministic: bool = False, bank_dir=None, de
     return ZooAgent(model, spec, encoder, deterministic, seed=config["seed"])
 
 
-SHIPPED_FILES = ("config.json", "curves.csv", "compute.json")
+SHIPPED_FILES = ("config.json", "curves.csv", "learner.csv", "compute.json")
 
 
 def export_run(run_dir: str | Path, out_dir: str | Path) -> Path:

@@ -4,11 +4,15 @@ Importing this package registers the three environments with gymnasium:
 
     import gymnasium as gym
     env = gym.make("midbench:MidNav-v0")   # the "midbench:" prefix imports this package
+
+It also tells glibc's allocator to keep freed memory for reuse (:mod:`midbench.allocator`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
 from gymnasium.envs.registration import register, registry
+
+from midbench.allocator import keep_freed_memory
 
 try:
     __version__ = version("midbench")
@@ -16,6 +20,8 @@ except PackageNotFoundError:  # running from a source tree that was not installe
     __version__ = "0.0.0"
 
 from midbench.envs.tasks import TASKS
+
+keep_freed_memory()  # why: midbench/allocator.py
 
 ENV_IDS = tuple(spec.env_id for spec in TASKS.values())
 

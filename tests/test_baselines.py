@@ -5,6 +5,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import signal
 import subprocess
@@ -137,6 +138,11 @@ def test_a_run_writes_config_curves_checkpoint_results_and_is_not_run_twice(tmp_
         assert 0 <= float(row["success"]) <= 1 and 1 <= float(row["mean_length"]) <= 400
     assert [line.split(",")[:2] for line in curves[1:] if ",test," in line] == [["0", "test"], ["128", "test"],
                                                                                  ["256", "test"]]
+    updates = list(csv.DictReader(io.StringIO((run_dir / "learner.csv").read_text())))
+    rollout = TINY_PPO.n_envs * TINY_PPO.n_steps
+    assert [int(u["frames"]) for u in updates] == list(range(rollout, 257, rollout))  # one row an update
+    assert all(0 < float(u["entropy"]) <= math.log(3) and float(u["value_loss"]) >= 0
+               and 0 <= float(u["clip_fraction"]) <= 1 for u in updates)
     results = load(results_path, allow_partial=True)
     assert results.agent == "feature:normal" and results.seeds == [1] and len(results.episodes) == 3
     spent = json.loads((run_dir / "compute.json").read_text())["wall_seconds"]
@@ -260,6 +266,9 @@ def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, agent, directory, re
     frames = [int(line.split(",")[0]) for line in (run_dir / "curves.csv").read_text().splitlines()[1:]
               if ",test," in line]
     assert frames == sorted(set(frames)) and frames[0] == 0 and frames[-1] >= 1024
+    updates = [int(line.split(",")[0]) for line in (run_dir / "learner.csv").read_text().splitlines()[1:]]
+    # one row an update, none twice: the rollout in flight at the kill was lost with it, so its update never ran
+    assert updates == sorted(set(updates)) and all(u % (2 * 128) == 0 for u in updates) and updates[-1] >= 1024
 
 
 def test_corrupt_checkpoint_and_bad_input_give_clear_errors(tmp_path):
@@ -452,7 +461,7 @@ def test_an_exported_run_is_small_and_acts_exactly_as_the_run(tmp_path, bank_dir
     run_dir = train_run(config, tmp_path / "runs", progress=False).parent
     shipped = export_run(run_dir, tmp_path / "shipped")
     assert (shipped / "model.zip").stat().st_size < 0.5 * (run_dir / "model.zip").stat().st_size
-    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "compute.json", "model.zip"}
+    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "learner.csv", "compute.json", "model.zip"}
     records = []
     for directory in (run_dir, shipped):
         runner = policy_runner(load_run(directory, bank_dir=bank_dir), agent, task, "val")

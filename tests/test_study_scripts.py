@@ -327,3 +327,38 @@ def test_reproduce_trains_a_kept_run_again_and_compares_its_first_curve_points(t
     identical, lines = reproduce.reproduce(config, 1, kept, tmp_path / "again2")
     assert not identical and lines[-2].endswith("<- differs") and lines[-1] == "not identical"
     assert lines[2].startswith("0,test") and "differs" not in lines[2]  # frame 0 still agrees
+
+
+def _search_run(root: Path, point: str, seed: int, val_mean: float, entropy: float | None) -> None:
+    from midbench.results import save
+    from scoring_helpers import made_up_results
+
+    run_dir = root / point / "MidNav" / "scratch" / f"seed{seed}"
+    run_dir.mkdir(parents=True)
+    save(made_up_results("MidNav", "scratch", [seed], val_mean, seed_sd=0.0, episode_sd=0.01, rng_seed=seed),
+         run_dir / "results_val.json")
+    (run_dir / "curves.csv").write_text("frames,split,mean_return,episodes\n0,test,-8.0,32\n"
+                                        "1024,train,-3.0,40\n1024,test,-4.0,32\n")
+    (run_dir / "config.json").write_text(json.dumps({"task": "MidNav", "agent": "scratch", "seed": seed,
+                                                     "variant": point, "frames": 1024}))
+    (run_dir / "compute.json").write_text('{"wall_seconds": {"training": 10.0, "final_evaluation": 5.0}}')
+    if entropy is not None:  # runs before study-2.1 have no learner.csv
+        (run_dir / "learner.csv").write_text(f"frames,entropy\n1024,{entropy}\n")
+
+
+def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_seed(tmp_path):
+    """Point a has the best single run (seed 2) but the worse mean: b is chosen; each seed's files are kept apart."""
+    report = _script("report")
+    zoo = tmp_path / "search.yaml"
+    zoo.write_text(json.dumps({"frames": 1024, "tasks": ["MidNav"], "agents": ["scratch"], "seeds": [1, 2],
+                               "run": {"eval_episodes": 32}, "search": {"a": {"ent_coef": 0.01}, "b": {}}}))
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    for point, seed, mean, entropy in (("a", 1, -9.0, 0.5), ("a", 2, 3.0, 0.7), ("b", 1, 1.0, 0.2), ("b", 2, 2.0, None)):
+        _search_run(runs, point, seed, mean, entropy)
+    text = report.report(zoo, runs, out)
+    assert "Chosen for MidNav (scratch's val return, mean over seeds): **b**" in text
+    assert json.loads((out / "search_choice.json").read_text()) == {"MidNav": {"point": "b", "ppo": {}}}
+    assert "first 32 episodes" in text and "| a | scratch | 2 |" in text and "| 0.700 |" in text
+    kept = sorted(str(p.relative_to(out)) for p in out.glob("search/*/MidNav/scratch/seed*/*"))
+    assert "search/a/MidNav/scratch/seed1/learner.csv" in kept and "search/b/MidNav/scratch/seed2/results_val.json" in kept
+    assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run

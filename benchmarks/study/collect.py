@@ -22,7 +22,7 @@ from midbench.baselines.config import FINAL_SPLITS
 
 HERE = Path(__file__).parent
 KEPT = HERE / "runs"
-SMALL = ("config.json", "curves.csv", "compute.json", "retrained.json")  # retrained.json: reference.py
+SMALL = ("config.json", "curves.csv", "learner.csv", "compute.json", "retrained.json")  # retrained.json: reference.py
 
 
 def finished_runs(runs: Path) -> list[Path]:

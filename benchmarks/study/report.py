@@ -16,6 +16,7 @@ curves, results, compute) under ``<zoo>/``, where ``<zoo>`` is the zoo file's st
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 import sys
@@ -32,9 +33,9 @@ sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import run_seconds  # noqa: E402
 
 HERE = Path(__file__).parent
-SMALL_OUTPUTS = ("config.json", "curves.csv", "results_val.json", "compute.json")
-COLUMNS = ("point", "agent", "PPO changes", "val return (SE)", "success", "SPL", "coverage m²", "first train return",
-           "last train return", "last test return", "frames/s")
+SMALL_OUTPUTS = ("config.json", "curves.csv", "learner.csv", "results_val.json", "compute.json")
+COLUMNS = ("point", "agent", "seed", "PPO changes", "val return (SE)", "success", "SPL", "coverage m²",
+           "first train return", "last train return", "last test return", "last entropy", "frames/s")
 
 
 def run_summary(run_dir: Path) -> dict:
@@ -54,7 +55,18 @@ def run_summary(run_dir: Path) -> dict:
     for metric in ("success", "spl", "coverage_m2"):
         values = [e[metric] for e in episodes if e[metric] is not None]
         summary[metric] = float(np.mean(values)) if values else None
+    summary["entropy_last"] = last_entropy(run_dir)
     return summary
+
+
+def last_entropy(run_dir: Path) -> float | None:
+    """The policy's mean entropy at the run's last update (learner.csv; runs before study-2.1 have none)."""
+    path = run_dir / "learner.csv"
+    if not path.is_file():
+        return None
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["entropy"]) if rows else None
 
 
 def _changes(point: dict) -> str:
@@ -65,13 +77,13 @@ def _fmt(value, digits=3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def _row(point: str, agent: str, changes: str, r: dict | None) -> str:
+def _row(point: str, agent: str, seed: int, changes: str, r: dict | None) -> str:
     if r is None:
-        return f"| {point} | {agent} | {changes} | (not finished) |" + " |" * (len(COLUMNS) - 4)
-    return (f"| {point} | {agent} | {changes} | {r['val_return']:.3f} ({r['val_return_se']:.3f}) | "
+        return f"| {point} | {agent} | {seed} | {changes} | (not finished) |" + " |" * (len(COLUMNS) - 5)
+    return (f"| {point} | {agent} | {seed} | {changes} | {r['val_return']:.3f} ({r['val_return_se']:.3f}) | "
             f"{_fmt(r['success'])} | {_fmt(r['spl'])} | {_fmt(r['coverage_m2'], 1)} | "
             f"{_fmt(r['train_return_first'])} | {_fmt(r['train_return_last'])} | {r['test_return_last']:.3f} | "
-            f"{r['frames_per_second']:.0f} |")
+            f"{_fmt(r['entropy_last'])} | {r['frames_per_second']:.0f} |")
 
 
 def report(zoo_path: Path, runs: Path, out: Path) -> str:
@@ -83,15 +95,16 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
     lines = [f"# {stem}: {', '.join(zoo['agents'])} on {', '.join(zoo['tasks'])} ({zoo['frames']:,} frames, seeds "
              f"{', '.join(map(str, zoo['seeds']))}, scored on val)", "",
              f"Made by `python3 benchmarks/study/report.py {zoo_path} {runs}` from the runs of `midbench sweep "
-             f"{zoo_path}`. One seed per run: the standard error is over val episodes only, so differences within "
+             f"{zoo_path}`. One row a run: its standard error is over val episodes only, so differences within "
              "about two of them are not evidence. The train return is the mean of the episodes that ended in the "
-             "last rollouts before each curve point; the test return is the main test building's first 8 "
-             "episodes. frames/s is training frames over training seconds (compute.json) with whatever else "
+             "last rollouts before each curve point; the test return is the main test building's first "
+             f"{(zoo.get('run') or {}).get('eval_episodes', 8)} episodes; the last entropy is the policy's mean "
+             "entropy in the last update (learner.csv; ln 3 = 1.099 is uniform). frames/s is training frames over training seconds (compute.json) with whatever else "
              "shared the machine: a cost record, not a speed benchmark.", ""]
     chosen, spent = {}, 0.0
     for task in zoo["tasks"]:
         lines += [f"## {task}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-        scratch_val, run_dirs, missing = {}, [], 0
+        scratch_val, run_dirs, missing = {}, [], 0  # scratch_val: point -> its seeds' val returns
         for point, changes in search.items():
             for agent in zoo["agents"]:
                 for seed in zoo["seeds"]:
@@ -99,26 +112,31 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
                     finished = (run_dir / "results_val.json").is_file()
                     r = run_summary(run_dir) if finished else None
                     missing += not finished
-                    lines.append(_row(point or "-", agent, _changes({**base_ppo, **changes}), r))
+                    lines.append(_row(point or "-", agent, seed, _changes({**base_ppo, **changes}), r))
                     if not finished:
                         continue
                     spent += r["wall_seconds"]
                     run_dirs.append(run_dir)
                     if agent == "scratch":
-                        scratch_val[point] = r["val_return"]
-                    copy = out / stem / point / task / directory_name(agent)
+                        scratch_val.setdefault(point, []).append(r["val_return"])
+                    copy = out / stem / point / task / directory_name(agent) / f"seed{seed}"
                     copy.mkdir(parents=True, exist_ok=True)
                     for name in SMALL_OUTPUTS:
-                        shutil.copy2(run_dir / name, copy / name)
+                        if (run_dir / name).is_file():
+                            shutil.copy2(run_dir / name, copy / name)
         lines.append("")
         if kind == "search" and scratch_val:
-            best = max(scratch_val, key=scratch_val.get)
-            complete = len(scratch_val) == len(search)
+            means = {point: float(np.mean(values)) for point, values in scratch_val.items()}
+            best = max(means, key=means.get)
+            complete = len(means) == len(search) and all(len(v) == len(zoo["seeds"]) for v in scratch_val.values())
             if complete:
                 chosen[task] = best
             verdict = ("Chosen" if complete else
-                       f"Best so far ({len(scratch_val)} of {len(search)} points; no choice yet)")
-            lines += [f"{verdict} for {task} (scratch's val return): **{best}** ({_changes(search[best])}).", ""]
+                       f"Best so far ({len(means)} of {len(search)} points begun; no choice yet)")
+            points = ", ".join(f"{p} {m:.3f} ({len(scratch_val[p])} seeds)" for p, m in
+                               sorted(means.items(), key=lambda item: -item[1]))
+            lines += [f"{verdict} for {task} (scratch's val return, mean over seeds): **{best}** "
+                      f"({_changes(search[best])}). Seed means: {points}.", ""]
         if missing:
             lines += [f"{missing} run(s) of {task} not finished.", ""]
         if run_dirs:
