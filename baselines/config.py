@@ -29,7 +29,7 @@ class PPOConfig:
     n_envs: int = 8
     n_steps: int = 128  # per env: 1,024 frames a rollout
     batch_size: int = 256
-    vf_coef: float = 0.5
+    vf_coef: float = 0.5  # stable-baselines3's; the paper's released configs use 1e-3 (benchmarks/study/search_2.1.yaml)
     max_grad_norm: float = 0.5
 
 

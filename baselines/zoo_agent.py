@@ -63,6 +63,15 @@ class ZooAgent:
         uniforms = self._uniforms(observations, episode_starts)
         if self.spec.kind == "random_actions":
             return np.minimum((uniforms * ACTIONS).astype(int), ACTIONS - 1)
+        probabilities = self.probabilities(observations, episode_starts)
+        if self.deterministic:
+            return probabilities.argmax(1)
+        cumulative = probabilities.astype(np.float64).cumsum(1)  # inverse CDF at each slot's uniform
+        return np.minimum((cumulative < uniforms[:, None]).sum(1), ACTIONS - 1)
+
+    def probabilities(self, observations: dict, episode_starts: np.ndarray) -> np.ndarray:
+        """The policy's action probabilities for each slot (n x ACTIONS), the frame stack advanced:
+        what :meth:`act_batch` samples from (not for random_actions, which has no policy)."""
         if self.spec.kind == "blind":
             observations = {**observations, "rgb": np.zeros_like(observations["rgb"])}
         elif self.encoder is not None:
@@ -71,11 +80,7 @@ class ZooAgent:
         policy = self.acting_policy()
         with torch.no_grad():
             tensors, _ = policy.obs_to_tensor(stacked)
-            probabilities = policy.get_distribution(tensors).distribution.probs
-        if self.deterministic:
-            return probabilities.argmax(1).cpu().numpy()
-        cumulative = probabilities.cpu().double().cumsum(1).numpy()  # inverse CDF at each slot's uniform
-        return np.minimum((cumulative < uniforms[:, None]).sum(1), ACTIONS - 1)
+            return policy.get_distribution(tensors).distribution.probs.cpu().numpy()
 
     def acting_policy(self):
         """The model's policy, or in bf16 a frozen copy of it: the towers' weights stored in bf16 (what

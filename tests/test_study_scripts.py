@@ -362,3 +362,24 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
     kept = sorted(str(p.relative_to(out)) for p in out.glob("search/*/MidNav/scratch/seed*/*"))
     assert "search/a/MidNav/scratch/seed1/learner.csv" in kept and "search/b/MidNav/scratch/seed2/results_val.json" in kept
     assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run
+
+
+@pytest.mark.slow
+def test_the_learner_probes_measure_a_trained_run(tmp_path):
+    """diagnose.py on a tiny blind MidPlan run: every loss term puts a gradient on the tower, and
+    the value term's share is its norm over the policy term's; the episode probe's shares add up."""
+    from midbench.baselines.config import PPOConfig, RunConfig
+    from midbench.baselines.train import train_run
+
+    diagnose = _script("diagnose")
+    config = RunConfig(task="MidPlan", agent="blind", seed=1, frames=256, eval_every=256, eval_episodes=1,
+                       checkpoint_every=256, final_split="val", final_episodes=1, precision="bf16",
+                       ppo=PPOConfig(n_envs=2, n_steps=64, batch_size=64, n_epochs=1))
+    run_dir = train_run(config, tmp_path, progress=False).parent
+    (row,) = diagnose.gradient_norms(run_dir, rollouts=1)
+    assert all(row[term] > 0 for term in ("policy", "value x vf_coef", "entropy x ent_coef"))
+    assert row["value / policy"] == pytest.approx(row["value x vf_coef"] / row["policy"])
+    probe = diagnose.episode_probe(run_dir, episodes=2)
+    assert sum(probe["action shares"].values()) == pytest.approx(1.0) and probe["steps"] >= 2
+    assert 0 < probe["entropy median"] <= probe["uniform entropy"]
+    assert sum(b["episodes"] for b in probe["success by geodesic start distance (m)"].values()) == 2

@@ -109,6 +109,8 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
             for agent in zoo["agents"]:
                 for seed in zoo["seeds"]:
                     run_dir = runs / point / task / directory_name(agent) / f"seed{seed}"
+                    if agent != "scratch" and not run_dir.is_dir():
+                        continue  # a search is for scratch; other agents run where asked (blind on MidPlan)
                     finished = (run_dir / "results_val.json").is_file()
                     r = run_summary(run_dir) if finished else None
                     missing += not finished

@@ -1,29 +1,39 @@
-# The study-2.1 learner search (issue 37, item 3). The pilot (pilot_2.1.yaml, lr 3e-4, entropy 1e-4)
-# showed that scratch does not fit its train building: MidNav train success levelled off at about
-# 0.55-0.65 from 40k frames on (two seeds, 327,680 frames), and MidPlan blind swung around r_min
-# to 225,280 frames. Both policies had collapsed onto one action: MidNav scratch turns left on 73 %
-# of its own train observations (median entropy 0.32 of ln 3 = 1.10), and MidPlan blind, probed
-# with its target alone, puts probability 0.00-0.05 on "left" at every bearing and turns right at
-# 3 m and 6 m even when the goal is straight ahead. So the points test the entropy bonus first,
-# then the learning rate, the value loss's share of the shared trunk, and the update-to-data ratio
-# (the paper's PPO made about 54k minibatch steps; 8 epochs of 256 over 245,760 frames make 7,680,
-# minibatches of 64 make 30,720). The paper's way: the search is for scratch, its point then fixed
-# for every agent; scored on every frozen val episode, never on test; 2 search seeds a point (2001,
-# 2002: neither study nor pilot seeds). Runs go point by point, in this order; each point's runs
-# go to <out>/<point>/, with learner.csv (entropy, value loss, KL, clipping per update) beside the curves.
+# The study-2.1 learner search (issue 37, item 3). The pilot (pilot_2.1.yaml, lr 3e-4, entropy 1e-4,
+# value-loss weight 0.5) showed that scratch does not fit its train building: MidNav train success
+# levelled off at about 0.55-0.65 from 20-40k frames on (two seeds, 327,680 frames; random actions
+# score 0.23 there), and MidPlan blind swung around r_min to 225,280 frames, its success falling.
+# What was measured on the pilot's checkpoints:
+# - Both policies had collapsed onto one action: MidNav scratch turns left on 73 % of its own train
+#   observations (median entropy 0.32 of ln 3 = 1.10); MidPlan blind, probed with its target alone,
+#   puts 0.00-0.05 on "left" at every bearing and turns right at 3 m and 6 m with the goal ahead.
+# - MidNav scratch succeeds on every train episode that starts within 1 m of the crate, on 0.53 of
+#   those at 1-2 m, 0.31 at 2-3 m, none beyond (80 episodes).
+# - On the shared tower, the value term's gradient is 3-14x the policy term's (MidNav scratch) and
+#   16-480x (MidPlan blind; one rollout each of 3, minibatch 256). With max_grad_norm 0.5 clipping
+#   their sum, the tower is trained by the value loss and the policy's share of each step is a few %.
+#   The paper's released configurations (alexsax/midlevel-reps, configs/gibson.py, all three tasks)
+#   weight the value loss by 1e-3, not stable-baselines3's 0.5 that PPOConfig had.
+# So the points test the value weight first, then the entropy bonus, the update-to-data ratio (the
+# paper's PPO made about 54k minibatch steps; 8 epochs of 256 over 245,760 frames make 7,680,
+# minibatches of 64 make 30,720) and the control. The paper's way: the search is for scratch, its
+# point then fixed for every agent; scored on every frozen val episode, never on test; 2 search
+# seeds a point (2001, 2002: neither study nor pilot seeds). blind runs on MidPlan only, to see
+# whether a point lifts the calibration agent above r_min. Each point's runs go to <out>/<point>/,
+# with learner.csv (entropy, value loss, KL, clipping per update) beside the curves.
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
-#       --tasks MidNav > search-2.1.log 2>&1 &
+#       --tasks MidNav --agents scratch > search-2.1.log 2>&1 &
+#   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 1 \
+#       --tasks MidPlan --agents blind > search-2.1-MidPlan.log 2>&1 &
 #   python3 benchmarks/study/report.py benchmarks/study/search_2.1.yaml runs/search-2.1   # -> search_2.1.md
 frames: 245760
 tasks: [MidNav, MidExplore, MidPlan]
-agents: [scratch]
+agents: [scratch, blind]   # blind on MidPlan only: does the point lift the calibration agent above r_min?
 seeds: [2001, 2002]
 run: {eval_every: 20480, eval_episodes: 32, checkpoint_every: 20480, final_split: val, protocol: search-2.1,
       precision: bf16, device: cpu}
 search:
+  lr3e-4_vf1e-3: {learning_rate: 3.0e-4, vf_coef: 0.001}   # the paper's released value-loss weight (midlevel-reps)
   lr3e-4_ent1e-2: {learning_rate: 3.0e-4, ent_coef: 0.01}
-  lr3e-4: {learning_rate: 3.0e-4}                        # the pilot's (study-2.0's) setting: the control
+  released: {vf_coef: 0.001}                             # midlevel-reps' Gibson configs: lr 1e-4, entropy 1e-4, value 1e-3
   lr3e-4_ent1e-2_batch64: {learning_rate: 3.0e-4, ent_coef: 0.01, batch_size: 64}   # 4x the minibatch steps
-  lr1e-4_ent1e-2: {learning_rate: 1.0e-4, ent_coef: 0.01}
-  lr3e-4_ent1e-2_vf0.25: {learning_rate: 3.0e-4, ent_coef: 0.01, vf_coef: 0.25}   # the shared trunk: less of the value loss
-  paper: {}                                              # lr 1e-4, entropy 1e-4, 8 epochs (paper)
+  lr3e-4: {learning_rate: 3.0e-4}                        # the pilot's (study-2.0's) setting: the control
