@@ -1,20 +1,21 @@
 # The study-2.1 learner search (issue 37, item 3). The pilot (pilot_2.1.yaml, lr 3e-4, entropy 1e-4,
-# value-loss weight 0.5) showed that scratch does not fit its train building: MidNav train success
-# levelled off at about 0.55-0.65 from 20-40k frames on (two seeds, 327,680 frames; random actions
-# score 0.23 there), and MidPlan blind swung around r_min to 225,280 frames, its success falling.
-# What was measured on the pilot's checkpoints:
+# value-loss weight 0.5) showed that scratch does not fit its train building: MidNav train return
+# flat from 40,960 frames on, train success 0.46-0.66 over 163,840-327,680 frames (two seeds;
+# random actions: 0.23), and MidPlan blind's test return around r_min to 225,280 frames, its train
+# success falling from a peak of 0.36 to 0.145. Measured on each pilot run's last checkpoint
+# (benchmarks/study/diagnose.py; PROTOCOL.md has the details):
 # - Both policies had collapsed onto one action: MidNav scratch turns left on 73 % of its own train
 #   observations (median entropy 0.32 of ln 3 = 1.10); MidPlan blind, probed with its target alone,
 #   puts 0.00-0.05 on "left" at every bearing and turns right at 3 m and 6 m with the goal ahead.
 # - MidNav scratch succeeds on every train episode that starts within 1 m of the crate, on 0.53 of
 #   those at 1-2 m, 0.31 at 2-3 m, none beyond (80 episodes).
-# - On the shared tower, the value term's gradient is 3-14x the policy term's (MidNav scratch) and
-#   16-480x (MidPlan blind; one rollout each of 3, minibatch 256). With max_grad_norm 0.5 clipping
-#   their sum, the tower is trained by the value loss and the policy's share of each step is a few %.
+# - On the shared tower, the value term's gradient norm is 3-14x the policy term's (MidNav scratch)
+#   and 16-480x (MidPlan blind; the first minibatch of 256 of each of 3 rollouts).
 #   The paper's released configurations (alexsax/midlevel-reps, configs/gibson.py, all three tasks)
-#   weight the value loss by 1e-3, not stable-baselines3's 0.5 that PPOConfig had.
+#   weight the value loss by 1e-3, not stable-baselines3's 0.5 that PPOConfig had (they also use
+#   replay, which MidBench's PPO does not: "released" copies their coefficients only).
 # So the points test the value weight first, then the entropy bonus, the update-to-data ratio (the
-# paper's PPO made about 54k minibatch steps; 8 epochs of 256 over 245,760 frames make 7,680,
+# issue's estimate of the paper's PPO is about 54k minibatch steps; 8 epochs of 256 over 245,760 frames make 7,680,
 # minibatches of 64 make 30,720) and the control. The paper's way: the search is for scratch, its
 # point then fixed for every agent; scored on every frozen val episode, never on test; 2 search
 # seeds a point (2001, 2002: neither study nor pilot seeds). blind runs on MidPlan only, to see
