@@ -12,7 +12,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from gymnasium.envs.registration import register, registry
 
-from midbench.allocator import keep_freed_memory
+from .allocator import keep_freed_memory
 
 try:
     __version__ = version("midbench")
