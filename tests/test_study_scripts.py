@@ -383,3 +383,9 @@ def test_the_learner_probes_measure_a_trained_run(tmp_path):
     assert sum(probe["action shares"].values()) == pytest.approx(1.0) and probe["steps"] >= 2
     assert 0 < probe["entropy median"] <= probe["uniform entropy"]
     assert sum(b["episodes"] for b in probe["success by geodesic start distance (m)"].values()) == 2
+
+
+def test_the_privileged_yardstick_reaches_crates_that_random_walks_miss():
+    """diagnose.py privileged knows where the crate is: on 6 train episodes it succeeds on most."""
+    probe = _script("diagnose").privileged_probe(episodes=6)
+    assert probe["episodes"] == 6 and probe["success"] >= 0.5

@@ -2,6 +2,7 @@
 
     python3 benchmarks/study/diagnose.py gradients RUN_DIR [--rollouts 3]
     python3 benchmarks/study/diagnose.py episodes RUN_DIR [--episodes 80]
+    python3 benchmarks/study/diagnose.py privileged [--episodes 80]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -16,6 +17,11 @@ each action, the entropy of its action distribution on its own observations, and
 tasks the success rate by the start's geodesic distance and its detour (geodesic over straight
 line). A policy that has collapsed onto one action, or succeeds only where it starts on the goal,
 shows here.
+
+``privileged``: what a memoryless straight-line policy can reach on MidNav's train episodes (the
+same seeds as ``episodes``): an agent that knows where the crate is (no image) turns toward it,
+walks, and takes the scripted agent's random detour (3-12 turns left, 5-14 steps) when a forward
+move is blocked. Not a bound on what a learner can do, a yardstick for "fits its building".
 """
 
 from __future__ import annotations
@@ -114,6 +120,35 @@ def episode_probe(run_dir: Path, episodes: int) -> dict:
     return summary
 
 
+def privileged_probe(episodes: int) -> dict:
+    env = gym.make(TASKS["MidNav"].env_id, split="train")
+    rng = np.random.default_rng(0)
+    success, direct = [], []
+    for index in range(episodes):
+        _, info = env.reset(seed=7000 + index)
+        world, detour, done = env.unwrapped, [], False
+        direct.append(info["geodesic_distance"] / max(info["distance_to_goal"], 0.05) < 1.3)
+        while not done:
+            pose = world.pose
+            if detour:
+                action = detour.pop(0)
+            else:
+                bearing = math.atan2(world.crate_xy[1] - pose.y, world.crate_xy[0] - pose.x) - pose.yaw
+                bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
+                action = 0 if abs(bearing) <= 0.12 else (1 if bearing > 0 else 2)  # forward, left, right
+            before = (pose.x, pose.y)
+            _, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            if action == 0 and not detour and (world.pose.x, world.pose.y) == before:
+                detour = [1] * int(rng.integers(3, 13)) + [0] * int(rng.integers(5, 15))
+        success.append(float(info["success"]))
+    env.close()
+    success, direct = np.array(success), np.array(direct)
+    return {"episodes": episodes, "success": float(success.mean()),
+            "success with a detour of at most 1.3x": float(success[direct].mean()) if direct.any() else None,
+            "success with more": float(success[~direct].mean()) if (~direct).any() else None}
+
+
 def _buckets(values: np.ndarray, success: np.ndarray, edges) -> dict:
     out = {}
     for low, high in zip(edges, edges[1:]):
@@ -132,13 +167,17 @@ def main() -> None:
     episodes = sub.add_parser("episodes", help="the policy's actions, entropy and successes on train episodes")
     episodes.add_argument("run_dir", type=Path)
     episodes.add_argument("--episodes", type=int, default=80)
+    privileged = sub.add_parser("privileged", help="a crate-seeking agent that knows where the crate is, on MidNav train")
+    privileged.add_argument("--episodes", type=int, default=80)
     args = parser.parse_args()
     torch.set_num_threads(1)
     if args.probe == "gradients":
         for row in gradient_norms(args.run_dir, args.rollouts):
             print("  ".join(f"{k} {v:.4g}" for k, v in row.items()))
-    else:
+    elif args.probe == "episodes":
         print(json.dumps(episode_probe(args.run_dir, args.episodes), indent=1))
+    else:
+        print(json.dumps(privileged_probe(args.episodes), indent=1))
 
 
 if __name__ == "__main__":
