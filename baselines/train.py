@@ -316,10 +316,13 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             if self.num_timesteps == 0:
                 self._evaluate()
 
-        def _on_rollout_start(self):  # the update before this rollout is done
+        def _log_update(self):
             if self.model.last_update is not None:
                 learner.add(*self.model.last_update)
                 self.model.last_update = None
+
+        def _on_rollout_start(self):  # the update before this rollout is done
+            self._log_update()
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
@@ -347,7 +350,7 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
             self.bar.set_postfix(test_return=f"{np.mean([r['return'] for r in records]):.2f}")
 
         def _on_training_end(self):
-            self._on_rollout_start()
+            self._log_update()  # the last rollout's update
             if getattr(self, "last_eval", None) != self.num_timesteps:
                 self._evaluate()
             self.bar.close()

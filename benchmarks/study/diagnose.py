@@ -50,11 +50,11 @@ PROBE_ENV_SEED = 77
 def gradient_norms(run_dir: Path, rollouts: int) -> list[dict]:
     """One row a rollout: the gradient norm of each loss term on the feature tower."""
     config = json.loads((run_dir / "config.json").read_text())
-    precision = config["compute"]["precision"]
-    venv = make_training_env(config["task"], parse_agent(config["agent"]), None, config["ppo"]["n_envs"],
-                             PROBE_ENV_SEED, channels_last_images=precision == "bf16")
-    if parse_agent(config["agent"]).encodes:
+    precision, spec = config["compute"]["precision"], parse_agent(config["agent"])
+    if spec.encodes:
         raise SystemExit(f"{run_dir}: gradients probes the image towers of scratch and blind runs only")
+    venv = make_training_env(config["task"], spec, None, config["ppo"]["n_envs"], PROBE_ENV_SEED,
+                             channels_last_images=precision == "bf16")
     model = MidBenchPPO.load(run_dir / "model.zip", env=venv, device="cpu")
     rows = []
     model.train = lambda: rows.append(_terms(model))  # the rollout is probed instead of learned from
