@@ -11,17 +11,25 @@ from __future__ import annotations
 
 import csv
 import io
-import math
+
+from midbench.plots import plain_text
 
 FIELDS = ["frames", "split", "mean_return", "episodes"]
 OPTIONAL_FIELDS = ["success", "mean_length"]  # written since study-2.1; not stored
 SPLITS = ("train", "test")
 MAX_CURVE_BYTES = 1024 * 1024
 MAX_CURVE_ROWS = 10_000
+# Far beyond any run, small enough to draw: a 4,000-digit frames value was once stored, then broke its PNG.
+MAX_FRAMES, MAX_EPISODES, MAX_ABS_RETURN = 10**12, 10**7, 1e9
 
 
 class CurvesError(ValueError):
     """Curves that cannot be attached, with the reason."""
+
+
+def _shown(row: dict, limit: int = 40) -> dict:
+    """A row as an error message quotes it: each value cut to ``limit`` characters."""
+    return {k: v if len(str(v)) <= limit else f"{str(v)[:limit]}..." for k, v in row.items()}
 
 
 def parse_curves(text: bytes | str) -> list[dict]:
@@ -46,9 +54,11 @@ def parse_curves(text: bytes | str) -> list[dict]:
             frames, episodes, value = int(row["frames"]), int(row["episodes"]), float(row["mean_return"])
         except (TypeError, ValueError):
             raise CurvesError(f"line {number}: frames and episodes must be integers, mean_return a number") from None
-        if row["split"] not in SPLITS or frames < 0 or episodes < 1 or not math.isfinite(value):
-            raise CurvesError(f"line {number}: {row}: allowed: split train or test, frames >= 0, episodes >= 1, "
-                              "a finite mean_return")
+        if (row["split"] not in SPLITS or not 0 <= frames <= MAX_FRAMES or not 1 <= episodes <= MAX_EPISODES
+                or not abs(value) <= MAX_ABS_RETURN):
+            raise CurvesError(f"line {number}: {_shown(row)}: allowed: split train or test, frames 0 to at most "
+                              f"{MAX_FRAMES:g}, episodes 1 to at most {MAX_EPISODES:g}, a mean_return of at most "
+                              f"{MAX_ABS_RETURN:g} either way")
         if frames < last.get(row["split"], -1):
             raise CurvesError(f"line {number}: frames {frames} go back from {last[row['split']]} in {row['split']}")
         last[row["split"]] = frames
@@ -58,6 +68,7 @@ def parse_curves(text: bytes | str) -> list[dict]:
     return rows
 
 
+@plain_text
 def curves_png(rows: list[dict], title: str) -> bytes:
     """Train (solid) and main-test-building (dashed) return against frames, as PNG bytes."""
     import matplotlib

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 from sqlalchemy import func, select
 
 from midbench.envs.tasks import TASKS
-from midbench.results import Results
+from midbench.results import Results, ResultsError, check_contents
 
 from .board import REFERENCE_USER
 from .store import MAX_ID, Store, SubmissionError, _utc, jobs, meta, users
@@ -34,7 +34,9 @@ MAX_ARCHIVE_BYTES = 64 << 20  # compressed, as uploaded
 MAX_UNPACKED_BYTES = 256 << 20
 MAX_ARCHIVE_FILES = 2000
 STALE_AFTER = timedelta(minutes=10)
+MAX_ATTEMPTS = 3  # a job whose worker stopped answering this many times fails instead of going back in the queue
 MAX_ERROR_CHARACTERS = 4000
+HIDDEN_ERROR = "the reason is shown to the job's submitter only: GET /api/jobs/<id> with their token"
 MAX_PATH = 200  # the agent file's path in its archive, the challenge directory's (the store's columns)
 
 
@@ -60,9 +62,30 @@ def check_archive(archive: bytes, entry: str) -> list[str]:
         if member.external_attr >> 28 == 0o12:  # a symbolic link
             raise SubmissionError(f"the agent archive holds a symbolic link ({member.filename!r}); files only", 422)
         names.append(str(path))
+    _check_unpackable(archive, members, names)
     if len(entry) > MAX_PATH or not entry.endswith(".py") or entry not in names:
         raise SubmissionError(f"the agent file {entry!r} is not a .py file of the archive", 422)
     return names
+
+
+def _check_unpackable(archive: bytes, members: list[zipfile.ZipInfo], names: list[str]) -> None:
+    """Refuse (422) what would pass the name checks and then fail to unpack in the worker: a path
+    given twice, a path that is a file and a folder's name, a damaged member (its CRC or header)."""
+    files = [name for member, name in zip(members, names, strict=True) if not member.is_dir()]
+    repeated = sorted({name for name in files if files.count(name) > 1})
+    if repeated:
+        raise SubmissionError(f"the agent archive holds {repeated[0]!r} more than once; each path once", 422)
+    folders = {str(parent) for name in names for parent in PurePosixPath(name).parents if str(parent) != "."}
+    clash = sorted(folders.intersection(files))
+    if clash:
+        raise SubmissionError(f"the agent archive holds {clash[0]!r} as a file and as a folder; one or the other", 422)
+    try:
+        with zipfile.ZipFile(io.BytesIO(archive)) as opened:
+            damaged = opened.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as error:
+        raise SubmissionError(f"the agent archive cannot be unpacked: {error}", 422) from None
+    if damaged is not None:
+        raise SubmissionError(f"the agent archive's {damaged!r} is damaged (its CRC does not match)", 422)
 
 
 def agent_archive(agent_path: Path, files_dir: Path | None = None) -> tuple[bytes, str]:
@@ -161,11 +184,15 @@ class JobQueue:
             attempts=0, created=now)).inserted_primary_key[0])
 
     def claim(self, worker: str, now: datetime | None = None, stale_after: timedelta = STALE_AFTER) -> dict | None:
-        """The oldest queued job, now running for ``worker`` (jobs of dead workers requeued first), or None."""
+        """The oldest queued job, now running for ``worker``, or None. Jobs of dead workers are
+        requeued first, unless they were tried :data:`MAX_ATTEMPTS` times: those fail."""
         now = _utc(now)
         with self.store._writing() as connection:
-            connection.execute(jobs.update().where(jobs.c.state == "running", jobs.c.heartbeat < now - stale_after)
-                               .values(state="queued", worker=None))
+            stale = (jobs.c.state == "running") & (jobs.c.heartbeat < now - stale_after)
+            connection.execute(jobs.update().where(stale, jobs.c.attempts >= MAX_ATTEMPTS).values(
+                state="failed", finished=now, error=f"gave up after {MAX_ATTEMPTS} attempts: each time, its worker "
+                                                    "stopped answering during the evaluation"))
+            connection.execute(jobs.update().where(stale).values(state="queued", worker=None))
             row = connection.execute(select(jobs.c.id, jobs.c.task, jobs.c.entry, jobs.c.archive)
                                      .where(jobs.c.state == "queued").order_by(jobs.c.id).limit(1)
                                      .with_for_update()).mappings().first()
@@ -195,27 +222,33 @@ class JobQueue:
                 return False
             values = {"state": "failed", "finished": now, "error": (error or "")[:MAX_ERROR_CHARACTERS]}
             if results is not None:
-                body = json.dumps(results.to_document()).encode()
+                document = results.to_document()
+                body = json.dumps(document).encode()
                 try:
+                    check_contents(document, "the agent's results")  # as a submission's: the agent said them
                     with connection.begin_nested():
                         submission_id = self.store._insert(connection, job.user_id, results, body, now)
                     values = {"state": "done", "finished": now, "error": None, "submission_id": submission_id}
-                except SubmissionError as refused:
+                except (ResultsError, SubmissionError) as refused:
                     values["error"] = f"the results were not stored: {refused}"
             connection.execute(jobs.update().where(jobs.c.id == job_id).values(**values))
             return True
 
-    def job(self, job_id: int) -> dict | None:
-        """A job as its submitter sees it (no archive), or None (an unknown id)."""
+    def job(self, job_id: int, token: str | None = None) -> dict | None:
+        """A job as anyone may see it (no archive), or None (an unknown id). Why it failed can quote
+        what the agent printed or raised, so the reason is shown only with its submitter's token."""
         if not 1 <= job_id <= MAX_ID:
             return None
         with self.store.engine.connect() as connection:
             row = connection.execute(select(
-                jobs.c.id, jobs.c.task, jobs.c.entry, jobs.c.state, jobs.c.attempts, jobs.c.created, jobs.c.started,
-                jobs.c.finished, jobs.c.error, jobs.c.submission_id).where(jobs.c.id == job_id)).mappings().first()
+                jobs.c.id, jobs.c.user_id, jobs.c.task, jobs.c.entry, jobs.c.state, jobs.c.attempts, jobs.c.created,
+                jobs.c.started, jobs.c.finished, jobs.c.error, jobs.c.submission_id).where(jobs.c.id == job_id)
+            ).mappings().first()
         if row is None:
             return None
         record = dict(row)
+        if record.pop("user_id") != self.store.user_id(token) and record["error"] is not None:
+            record["error"] = HIDDEN_ERROR
         for key in ("created", "started", "finished"):
             record[key] = record[key].isoformat(timespec="seconds") if record[key] else None
         return record

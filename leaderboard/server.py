@@ -11,7 +11,7 @@
   of the agent as the body: queues a verified evaluation on the challenge split (:mod:`.queue`);
   201 and the job's id, or a 4xx as above. ``GET /api/jobs/<id>`` (and the page
   ``/jobs/<id>.html``): the job's state (queued, running, done with its submission's id, failed
-  with the reason).
+  with the reason, which only the job's submitter sees: send their token).
 
 Run it with ``midbench leaderboard serve``.
 """
@@ -137,8 +137,8 @@ def create_app(store: Store) -> FastAPI:
         return await _page(queue.job, job_id, job_page, "job")
 
     @app.get("/api/jobs/{job_id}")
-    async def job_json(job_id: int):
-        job = await run_in_threadpool(queue.job, job_id)
+    async def job_json(job_id: int, request: Request):
+        job = await run_in_threadpool(queue.job, job_id, _bearer(request))
         return job if job is not None else _error(404, f"no job {job_id}")
 
     @app.get("/api/boards/{task}/{split}")

@@ -3,7 +3,8 @@
 
 Tables: ``meta`` (the schema version), ``users`` (name, SHA-256 of the token: tokens are random
 256-bit strings, never stored), ``submissions`` (the checked results file, who sent it, when, and
-per-seed metric arrays for the statistics) and ``boards`` (each task and split's ranking,
+per-seed metric arrays for the statistics), ``fingerprints`` (a digest of each submission's
+episodes as a set of seeds: the duplicate check, :func:`episodes_digest`) and ``boards`` (each task and split's ranking,
 recomputed in the same transaction as every submission, so a page never shows a board that does
 not match the stored entries).
 
@@ -31,6 +32,7 @@ from sqlalchemy import (
     String,
     Table,
     Text,
+    UniqueConstraint,
     create_engine,
     event,
     func,
@@ -47,11 +49,13 @@ from .board import FORMAT as BOARD_FORMAT
 from .curves import CurvesError, parse_curves
 from .encoders import EncoderCardError, parse_encoder_card
 
-SCHEMA_VERSION = 4  # 2: curves; 3: encoders; 4: jobs (an older store gains the tables when opened)
+SCHEMA_VERSION = 5  # 2: curves; 3: encoders; 4: jobs; 5: fingerprints (an older store gains the tables when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 # Per user per UTC day; kept in the store, so every process that opens it applies the same caps.
-DEFAULT_CAPS = {"daily_cap": 5,  # test submissions (val is free)
+DEFAULT_CAPS = {"daily_cap": 5,  # test submissions
+                "val_daily_cap": 20,  # val submissions: a burst of junk entries moves the others' q-values
                 "verified_daily_cap": 2}  # verified evaluations: each costs the server CPU hours
+SPLIT_CAPS = {"test": "daily_cap", "val": "val_daily_cap"}  # the cap of a split's submissions a user a UTC day
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
 MAX_USER_NAME = 40
 USER_NAME = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_USER_NAME}}}")
@@ -73,6 +77,11 @@ submissions = Table("submissions", metadata,
                     Column("created", DateTime, nullable=False),
                     Column("metrics", Text, nullable=False),  # {seed: {metric: [per-episode values]}}
                     Column("document", Text, nullable=False))
+fingerprints = Table("fingerprints", metadata,  # what a submission's episodes are, whatever their seeds' labels say
+                     Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
+                     Column("task", String(20), nullable=False), Column("split", String(10), nullable=False),
+                     Column("digest", String(64), nullable=False),
+                     UniqueConstraint("task", "split", "digest"))
 curves = Table("curves", metadata,  # learning curves a submitter attached to their entry (self-reported)
                Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
                Column("data", Text, nullable=False))
@@ -108,6 +117,20 @@ def _utc(moment: datetime | None = None) -> datetime:
     """Naive UTC, the one form every backend stores and compares alike."""
     moment = moment or datetime.now(timezone.utc)
     return moment.astimezone(timezone.utc).replace(tzinfo=None) if moment.tzinfo else moment
+
+
+def episodes_digest(episodes: list[dict]) -> str:
+    """The SHA-256 of a results file's episode records as a set of seeds: each seed's records
+    (everything but the seed's label, in episode order) digested, the digests sorted. Relabelled or
+    reordered seeds give the same digest; two agents that score the same but differ in any
+    episode's length or collisions do not."""
+    by_seed: dict[int, list[dict]] = {}
+    for episode in episodes:
+        by_seed.setdefault(episode["seed"], []).append({k: v for k, v in episode.items() if k != "seed"})
+    seed_digests = sorted(
+        hashlib.sha256(json.dumps(sorted(records, key=lambda e: (e["building"], e["episode_id"])),
+                                  sort_keys=True).encode()).hexdigest() for records in by_seed.values())
+    return hashlib.sha256("".join(seed_digests).encode()).hexdigest()
 
 
 def _hash(token: str) -> str:
@@ -183,11 +206,28 @@ class Store:
             metadata.create_all(connection)
             version = connection.execute(select(meta.c.value).where(meta.c.key == "schema_version")).scalar()
             if version is None or int(version) < SCHEMA_VERSION:  # create_all added what was missing
+                self._fingerprint_older_submissions(connection)
                 connection.execute(meta.delete().where(meta.c.key == "schema_version"))
                 connection.execute(meta.insert().values(key="schema_version", value=str(SCHEMA_VERSION)))
             elif int(version) > SCHEMA_VERSION:
                 raise RuntimeError(f"this leaderboard store has schema version {version}; this MidBench reads up to "
                                    f"{SCHEMA_VERSION}: upgrade MidBench")
+
+    @staticmethod
+    def _fingerprint_older_submissions(connection) -> None:
+        """Digest the episodes of submissions stored before schema 5 (two that are the same episodes
+        under other seed labels both stay: the first one keeps the fingerprint)."""
+        known = set(connection.execute(select(fingerprints.c.task, fingerprints.c.split, fingerprints.c.digest)).all())
+        missing = connection.execute(select(submissions.c.id, submissions.c.task, submissions.c.split,
+                                            submissions.c.document)
+                                     .where(submissions.c.id.not_in(select(fingerprints.c.submission_id)))
+                                     .order_by(submissions.c.id))
+        for row in missing:
+            key = (row.task, row.split, episodes_digest(json.loads(row.document)["episodes"]))
+            if key not in known:
+                known.add(key)
+                connection.execute(fingerprints.insert().values(submission_id=row.id, task=row.task,
+                                                                split=row.split, digest=key[2]))
 
     # --- users ------------------------------------------------------------------------------------
     def add_user(self, name: str) -> str:
@@ -276,6 +316,13 @@ class Store:
             data = connection.execute(select(curves.c.data).where(curves.c.submission_id == submission_id)).scalar()
         return json.loads(data) if data else None
 
+    def user_id(self, token: str | None) -> int | None:
+        """The id of the user ``token`` belongs to, or None (no token, or none of a user)."""
+        if not token:
+            return None
+        with self.engine.connect() as connection:
+            return connection.execute(select(users.c.id).where(users.c.token_hash == _hash(token))).scalar()
+
     def _user(self, connection, token: str | None):
         if not token:
             raise SubmissionError("no token: send 'Authorization: Bearer <token>'", 401)
@@ -288,8 +335,9 @@ class Store:
     # --- settings ---------------------------------------------------------------------------------
     @property
     def daily_cap(self) -> int:
-        """Test submissions a user may send per UTC day (val is free); kept in the store, so every
-        process that opens it (the server, `midbench submit --db`) applies the same cap."""
+        """Test submissions a user may send per UTC day (val has its own cap, ``val_daily_cap``);
+        kept in the store, so every process that opens it (the server, `midbench submit --db`)
+        applies the same cap."""
         return self.cap("daily_cap")
 
     def set_daily_cap(self, cap: int) -> None:
@@ -318,7 +366,7 @@ class Store:
         with self._writing() as connection:
             user = self._user(connection, token)
             results = self._checked(body)
-            self._check_cap(connection, user, results, self._cap(connection, "daily_cap"), now)
+            self._check_cap(connection, user, results, now)
             return self._insert(connection, user.id, results, body, now)
 
     @staticmethod
@@ -333,17 +381,18 @@ class Store:
         except ResultsError as error:
             raise SubmissionError(str(error), 422) from None
 
-    @staticmethod
-    def _check_cap(connection, user, results: Results, daily_cap: int, now: datetime) -> None:
-        if results.split != "test":
+    def _check_cap(self, connection, user, results: Results, now: datetime) -> None:
+        cap_name = SPLIT_CAPS.get(results.split)
+        if cap_name is None:
             return
+        cap = self._cap(connection, cap_name)
         day_start = now.replace(hour=0, minute=0, second=0, microsecond=0)
         count = connection.execute(select(func.count()).select_from(submissions).where(
-            submissions.c.user_id == user.id, submissions.c.split == "test",
+            submissions.c.user_id == user.id, submissions.c.split == results.split,
             submissions.c.created >= day_start, submissions.c.created < day_start + timedelta(days=1))).scalar()
-        if count >= daily_cap:
-            raise SubmissionError(f"user {user.name!r} has sent {count} test submissions today (UTC), the daily cap; "
-                                  "val submissions are not capped", 429)
+        if count >= cap:
+            raise SubmissionError(f"user {user.name!r} has sent {count} {results.split} submissions today (UTC), the "
+                                  f"daily cap of {results.split} submissions", 429)
 
     def _insert(self, connection, user_id: int, results: Results, body: bytes, now: datetime) -> int:
         document = json.loads(body)
@@ -352,18 +401,21 @@ class Store:
             raise SubmissionError("this results file was submitted already", 409)
         metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
                             for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
-        same = connection.execute(select(submissions.c.id).where(
-            submissions.c.task == results.task, submissions.c.split == results.split,
-            submissions.c.metrics == json.dumps(metrics))).first()
-        if same:  # the episodes decide, not the name, the time or the package version around them
-            raise SubmissionError(f"these episodes were submitted already (submission {same.id}), whatever the "
-                                  "agent name or creation time says", 409)
+        digest = episodes_digest(results.episodes)
+        same = connection.execute(select(fingerprints.c.submission_id).where(
+            fingerprints.c.task == results.task, fingerprints.c.split == results.split,
+            fingerprints.c.digest == digest)).scalar()
+        if same is not None:  # the episodes decide, not the name, the seeds' labels or order, or the time
+            raise SubmissionError(f"these episodes were submitted already (submission {same}), whatever the "
+                                  "agent name, seed labels or creation time say", 409)
         try:
-            with connection.begin_nested():  # a lost race on the unique checksum is a duplicate, not an error
+            with connection.begin_nested():  # a lost race on a unique checksum or digest is a duplicate, not an error
                 submission_id = connection.execute(submissions.insert().values(
                     user_id=user_id, task=results.task, split=results.split, agent=results.agent,
                     seeds=json.dumps(results.seeds), benchmark_version=document["benchmark_version"], checksum=checksum,
                     created=now, metrics=json.dumps(metrics), document=body.decode())).inserted_primary_key[0]
+                connection.execute(fingerprints.insert().values(submission_id=submission_id, task=results.task,
+                                                                split=results.split, digest=digest))
         except IntegrityError:
             raise SubmissionError("this results file was submitted already", 409) from None
         self._recompute(connection, results.task, results.split, now)

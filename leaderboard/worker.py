@@ -101,12 +101,21 @@ def run_job(queue: JobQueue, job: dict, worker: str, challenge: ChallengeData, l
         evaluate = _evaluate_on_ray if backend == "ray" else _evaluate
         results = evaluate(job, challenge, limits, **options)
     except AgentError as error:
-        queue.finish(job["id"], worker, error=str(error))
-        return "failed"
+        return _failed(queue, job, worker, str(error))
+    except Exception as error:  # a job's failure, never the worker's death (issue 38)
+        return _failed(queue, job, worker, f"the worker could not evaluate it: {type(error).__name__}: {error}")
     finally:
         stop.set()
-    queue.finish(job["id"], worker, results=results)
+    try:
+        queue.finish(job["id"], worker, results=results)
+    except Exception as error:
+        return _failed(queue, job, worker, f"its results could not be stored: {type(error).__name__}: {error}")
     return "done"
+
+
+def _failed(queue: JobQueue, job: dict, worker: str, reason: str) -> str:
+    queue.finish(job["id"], worker, error=reason)
+    return "failed"
 
 
 def work(queue: JobQueue, challenge: ChallengeData, worker: str, limits: Limits = DEFAULT_LIMITS, once: bool = False,

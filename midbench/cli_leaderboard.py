@@ -33,8 +33,12 @@ NO_SHIPPED_POLICIES = (
 def _store(db: str, reference: Path | None = None):
     from midbench.leaderboard.store import Store
 
+    reference = reference or reference_results()
+    if "://" not in db and not Path(db).exists():  # a new SQLite store: loading the reference results takes a while
+        count = len(list(reference.glob("*.json")))
+        click.echo(f"creating the leaderboard store {db} with the {count} reference results of {reference}", err=True)
     try:
-        return Store(db, reference or reference_results())
+        return Store(db, reference)
     except Exception as error:  # an unreachable URL, a newer schema, an unreadable file
         raise click.ClickException(f"cannot open the leaderboard store {db}: {error}") from None
 
@@ -49,22 +53,25 @@ def leaderboard():
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", type=click.IntRange(1, 65535), default=8000, show_default=True)
 @click.option("--daily-cap", type=click.IntRange(0),
-              help="Set the store's cap of test submissions per user per UTC day (val is free; default: keep "
-                   "the store's, 5 in a new store). The cap is kept in the store: `submit --db` applies it too.")
+              help="Set the store's cap of test submissions per user per UTC day (default: keep the store's, 5 "
+                   "in a new store). The cap is kept in the store: `submit --db` applies it too.")
+@click.option("--val-cap", type=click.IntRange(0),
+              help="Set the store's cap of val submissions per user per UTC day (default: keep the store's, 20 "
+                   "in a new store); kept in the store.")
 @click.option("--verified-cap", type=click.IntRange(0),
               help="Set the store's cap of verified evaluations (agents sent with `midbench submit --agent`) per "
                    "user per UTC day (default: keep the store's, 2 in a new store); kept in the store.")
 @click.option("--reference", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="The reference results the boards start from and are calibrated by (default: the shipped "
                    "baselines/reference/); files not in the store yet are added as reference entries.")
-def serve(db, host, port, daily_cap, verified_cap, reference):
+def serve(db, host, port, daily_cap, val_cap, verified_cap, reference):
     """Serve the leaderboard's pages and JSON API; prints where it listens and a line per request."""
     import uvicorn
 
     from midbench.leaderboard.server import create_app
 
     store = _store(db, reference)
-    for name, cap in (("daily_cap", daily_cap), ("verified_daily_cap", verified_cap)):
+    for name, cap in (("daily_cap", daily_cap), ("val_daily_cap", val_cap), ("verified_daily_cap", verified_cap)):
         if cap is not None:
             store.set_cap(name, cap)
     app = create_app(store)
@@ -72,8 +79,9 @@ def serve(db, host, port, daily_cap, verified_cap, reference):
         click.echo(f"no reference results in {reference or reference_results()} (none ship until the reference "
                    "study study-2.1's agents land, issue 37): the boards have no reference blind or scratch, so no "
                    "RR_blind and no significance tests; --reference DIR takes results files of your own")
-    click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {store.daily_cap} test submissions and "
-               f"{store.cap('verified_daily_cap')} verified evaluations a user a day); Ctrl+C stops it")
+    click.echo(f"MidBench leaderboard on http://{host}:{port}/ (store {db}, {store.daily_cap} test and "
+               f"{store.cap('val_daily_cap')} val submissions and {store.cap('verified_daily_cap')} verified "
+               "evaluations a user a day); Ctrl+C stops it")
     sys.stdout.flush()  # before uvicorn's own lines, also when stdout is a file
     uvicorn.run(app, host=host, port=port, log_level="info", access_log=True)
 

@@ -10,6 +10,7 @@ Learning curves are read from run directories: ``config.json`` (with at least ``
 from __future__ import annotations
 
 import csv
+import functools
 import json
 from pathlib import Path
 
@@ -26,6 +27,17 @@ from .compare import TaskComparison  # noqa: E402
 SIGNIFICANT, OTHER, CONTROL = "#1b7837", "#8c8c8c", "#2166ac"
 
 
+def plain_text(draw):
+    """Agent, user and run names are anyone's strings: a picture draws them as typed, never as
+    mathtext (``$x^{$`` would make the drawing raise, and a board's chart answer 500; issue 38)."""
+    @functools.wraps(draw)
+    def drawn(*args, **kwargs):
+        with matplotlib.rc_context({"text.parse_math": False, "text.usetex": False}):
+            return draw(*args, **kwargs)
+    return drawn
+
+
+@plain_text
 def rr_bars(comparison: TaskComparison, path: str | Path) -> Path:
     """Horizontal bars of RR_blind with their intervals; significant agents green and starred."""
     rows = comparison.rows[::-1]
@@ -63,6 +75,7 @@ def read_curves(run_dir: str | Path) -> tuple[dict, dict[str, tuple[np.ndarray, 
     return config, {s: tuple(np.array(c).T) for s, c in curves.items()}
 
 
+@plain_text
 def learning_curves(run_dirs: list[str | Path], path: str | Path, label=lambda config: config["agent"],
                     splits: tuple[str, ...] = ("train", "test"), levels: dict[str, float] | None = None) -> Path:
     """Train (solid) and test (dashed) return against frames, one colour per agent (or per
@@ -112,6 +125,7 @@ def mean_curve(curves):
     return (None, None) if frames is None else (frames, values.mean(axis=0))
 
 
+@plain_text
 def rank_scatter(ranks_a: dict[str, int], ranks_b: dict[str, int], task_a: str, task_b: str,
                  path: str | Path) -> Path:
     """Each agent's rank on task A (x) and task B (y); an agent near (1, 1) would be universal."""
@@ -130,6 +144,7 @@ def rank_scatter(ranks_a: dict[str, int], ranks_b: dict[str, int], task_a: str, 
     return _save(fig, path)
 
 
+@plain_text
 def building_scatter(returns: dict[str, dict[str, tuple[float, float]]], path: str | Path) -> Path:
     """One panel a task: each agent's mean return on the main test building (x) against its mean over
     the other test buildings (y); ``returns`` maps task -> agent -> (main, others)."""
@@ -145,6 +160,7 @@ def building_scatter(returns: dict[str, dict[str, tuple[float, float]]], path: s
     return _save(fig, path)
 
 
+@plain_text
 def trajectories(pictures: list[tuple[np.ndarray, str]], title: str, path: str | Path) -> Path:
     """A grid of top-down episode pictures (the env's ``rgb_array`` render at episode end)."""
     columns = min(2, len(pictures))

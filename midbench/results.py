@@ -195,10 +195,8 @@ def parse(text: str | bytes, source: str = "results", allow_partial: bool = Fals
             if not isinstance(episode, dict):
                 raise ResultsError(f"{source}: episode {k} is not an object")
             _check_fields(episode, EPISODE_FIELDS, f"{source}: episode {k}")
-    _check_agent_name(document["agent"], source)
-    _check_short_strings(document, source)
+    check_contents(document, source)
     _check_coverage(document, source, allow_partial)
-    _check_physical(document, source)
     return Results(document["task"], document["split"], document["agent"], episodes, document["seeds"],
                    document["benchmark_version"], document["split_hash"], document["package_version"],
                    document["created"])
@@ -294,6 +292,15 @@ def _check_short_strings(document: dict, source: str) -> None:
     for name in ("created", "package_version", "benchmark_version"):
         if len(document[name]) > MAX_SHORT_STRING:
             raise ResultsError(f"{source}: {name} is {len(document[name])} characters; at most {MAX_SHORT_STRING}")
+
+
+def check_contents(document: dict, source: str) -> None:
+    """The checks of :func:`parse` that hold on any split, a server's challenge split included:
+    the agent's name, the short strings, numbers its task can produce. The verified-entry worker
+    applies them to what the harness returns from a sandboxed agent (issue 38)."""
+    _check_agent_name(document["agent"], source)
+    _check_short_strings(document, source)
+    _check_physical(document, source)
 
 
 def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:

@@ -132,7 +132,7 @@ def test_tokens_duplicates_and_the_daily_cap(server, store_and_token):
     tests = [_body("MidNav", f"agent_{k}", seeds=(0,), split="test", rng_seed=k) for k in range(3)]
     assert [server.submit(b, token).status_code for b in tests] == [201, 201, 429]
     assert "daily cap" in server.submit(tests[2], token).json()["error"]
-    assert server.submit(_body("MidPlan", "blind", mean=-9), token).status_code == 201  # val is free
+    assert server.submit(_body("MidPlan", "blind", mean=-9), token).status_code == 201  # val has its own cap
     # the cap (2, set by the server's --daily-cap) is the store's: a local submit honours it too
     assert store.daily_cap == 2
     with pytest.raises(SubmissionError, match="daily cap"):
@@ -183,6 +183,7 @@ def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     bodies = [_body("MidPlan", f"agent_{k:02d}", seeds=(0, 1), mean=-5 + k / 10, rng_seed=k) for k in range(50)]
     before = len(store.submission_ids())
     reference = len(store.board("MidPlan", "val")["entries"])
+    store.set_cap("val_daily_cap", 50)  # the store's, read at each submission
     with ThreadPoolExecutor(50) as pool:
         statuses = list(pool.map(lambda b: server.submit(b, token).status_code, bodies))
     assert statuses == [201] * 50
@@ -204,15 +205,37 @@ def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, 
 
 
 @BOTH_DATABASES
+def test_the_val_cap_holds_under_a_burst(server, store_and_token):
+    """40 junk val entries in 22 s once moved the reference agents' q-values (issue 38)."""
+    store, token = store_and_token
+    store.set_cap("val_daily_cap", 5)
+    bodies = [_body("MidPlan", f"junk-{k}", seeds=(0, 1), rng_seed=100 + k) for k in range(20)]
+    with ThreadPoolExecutor(20) as pool:
+        responses = list(pool.map(lambda b: server.submit(b, token), bodies))
+    assert sorted(r.status_code for r in responses) == [201] * 5 + [429] * 15
+    assert all("daily cap of val submissions" in r.json()["error"] for r in responses if r.status_code == 429)
+    mallory = store.add_user("mallory")  # the cap is a user's, not the board's
+    assert server.submit(_body("MidPlan", "mallorys", seeds=(0, 1), rng_seed=200), mallory).status_code == 201
+
+
+@BOTH_DATABASES
 def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, store_and_token):
     _, token = store_and_token
     document = json.loads(_body("MidNav", "original", rng_seed=5))
     assert server.submit(json.dumps(document).encode(), token).status_code == 201
-    for change in ({"agent": "renamed"}, {"created": "2030-01-01T00:00:00+00:00"}, {"package_version": "9.9"}):
+    relabelled = {"seeds": [9, 8, 7], "episodes": [{**e, "seed": 9 - e["seed"]} for e in reversed(document["episodes"])]}
+    for change in ({"agent": "renamed"}, {"created": "2030-01-01T00:00:00+00:00"}, {"package_version": "9.9"},
+                   {"seeds": document["seeds"][::-1]}, relabelled):
         copy = {**document, **change}
         copy["checksum"] = checksum(copy)
         response = server.submit(json.dumps(copy).encode(), token)
         assert response.status_code == 409 and "these episodes were submitted already" in response.json()["error"]
+    # another agent that scores the same on every episode but is not the same records: stored
+    bumped = [{**e, "collisions": e["collisions"] + 1 if e["collisions"] < e["length"] else e["collisions"] - 1}
+              for e in document["episodes"]]
+    twin = {**document, "agent": "twin", "episodes": bumped}
+    twin["checksum"] = checksum(twin)
+    assert server.submit(json.dumps(twin).encode(), token).status_code == 201
 
 
 @BOTH_DATABASES
@@ -395,6 +418,19 @@ def test_static_export_has_the_same_pages(server, store_and_token, tmp_path):
     assert result.exit_code == 0 and (tmp_path / "site2" / "index.html").is_file()
 
 
+def test_a_name_that_reads_as_mathtext_is_drawn_as_typed(server, store_and_token, tmp_path):
+    """Agent names are anyone's strings: ``$x^{$`` once made the board's chart raise (500 for every
+    visitor) and ``leaderboard export`` abort (issue 38)."""
+    store, token = store_and_token
+    for index, agent in enumerate(("$x^{$", r"$\foo$")):
+        assert server.submit(_body("MidPlan", agent, mean=-6 + index, rng_seed=20 + index), token).status_code == 201
+    chart = httpx.get(server.url + "/boards/MidPlan-val.png")
+    assert chart.status_code == 200 and chart.content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "site" / "boards" / "MidPlan-val.png") in export_site(store, tmp_path / "site")
+    from midbench.leaderboard.curves import curves_png, parse_curves
+    assert curves_png(parse_curves(CURVES), "submission of $x^{$")[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_submit_command_to_a_server_and_to_a_local_store(server, store_and_token, tmp_path):
     _, token = store_and_token
     path = save(made_up_results("MidNav", "scratch", [0], -6), tmp_path / "scratch.json")
@@ -405,7 +441,9 @@ def test_submit_command_to_a_server_and_to_a_local_store(server, store_and_token
     assert result.exit_code == 1 and "refused (409)" in result.output
     local = tmp_path / "local.sqlite"
     token_line = runner.invoke(main, ["leaderboard", "add-user", "bob", "--db", str(local)]).output
-    local_token = token_line.split("token ")[1].strip()
+    assert f"creating the leaderboard store {local}" in token_line  # said before the reference results load
+    local_token = token_line.split("user bob: token ")[1].strip()
+    assert "creating" not in runner.invoke(main, ["leaderboard", "add-user", "eve", "--db", str(local)]).output
     result = runner.invoke(main, ["submit", str(path), "--db", str(local), "--token", local_token])
     assert result.exit_code == 0, result.output
     bad = tmp_path / "bad.json"
@@ -554,6 +592,8 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert bad.status_code == 422 and "header" in bad.json()["error"]
     back = attach(CURVES.replace("2048,train", "10,train").encode(), token)
     assert back.status_code == 422 and "go back" in back.json()["error"]
+    huge = attach(CURVES.replace("2048,train", "9" * 4000 + ",train").encode(), token)  # once stored, then a 500
+    assert huge.status_code == 422 and "at most" in huge.json()["error"]
     other = store.add_user("mallory")
     assert attach(CURVES.encode(), other).status_code == 403  # only the entry's submitter
     assert httpx.post(server.url + "/api/submissions/999999/curves", content=CURVES,
@@ -562,21 +602,31 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
 
 
-def test_a_schema_1_store_gains_the_curves_encoders_and_jobs_tables_when_opened(tmp_path):
+def test_a_schema_1_store_gains_the_tables_it_lacks_when_opened(tmp_path):
+    """Curves, encoders, jobs and fingerprints; the older entries' episodes are digested, so their
+    copies under other seed labels are duplicates too."""
     db = tmp_path / "old.sqlite"
     store = Store(str(db))
-    submission = store.submit(store.add_user("dave"), _body("MidPlan", "old_entry"))
+    token = store.add_user("dave")
+    body = _body("MidPlan", "old_entry")
+    submission = store.submit(token, body)
     with sqlite3.connect(db) as connection:  # what a MidBench of schema 1 left behind
-        connection.execute("DROP TABLE curves")
-        connection.execute("DROP TABLE encoders")
-        connection.execute("DROP TABLE jobs")
+        for table in ("curves", "encoders", "jobs", "fingerprints"):
+            connection.execute(f"DROP TABLE {table}")
         connection.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     reopened = Store(str(db))
     assert reopened.curves(submission) is None and reopened.submission(submission)["agent"] == "old_entry"
     assert reopened.encoder(submission) is None
     with sqlite3.connect(db) as connection:
-        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("4",)
+        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("5",)
         assert connection.execute("SELECT count(*) FROM jobs").fetchone() == (0,)
+        assert connection.execute("SELECT submission_id FROM fingerprints").fetchall() == [(submission,)]
+    document = json.loads(body)
+    copy = {**document, "seeds": [5, 6, 7], "episodes": [{**e, "seed": e["seed"] + 5} for e in document["episodes"]]}
+    copy["checksum"] = checksum(copy)
+    with pytest.raises(SubmissionError, match="submitted already") as refused:
+        reopened.submit(token, json.dumps(copy).encode())
+    assert refused.value.status == 409
 
 
 EXAMPLE_ENCODER = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "small_cnn.py"

@@ -6,6 +6,7 @@ import io
 import json
 import multiprocessing
 import time
+import warnings
 import zipfile
 from datetime import timedelta
 from pathlib import Path
@@ -13,12 +14,14 @@ from pathlib import Path
 import httpx
 import pytest
 from click.testing import CliRunner
+from sqlalchemy import select
 
 from midbench.cli import main
 from midbench.envs.challenge import ChallengeData, make_challenge
 from midbench.leaderboard.pages import board_page
-from midbench.leaderboard.queue import JobQueue, check_archive
-from midbench.leaderboard.store import Store, SubmissionError, _utc
+from midbench.leaderboard.queue import HIDDEN_ERROR, MAX_ATTEMPTS, JobQueue, check_archive
+from midbench.leaderboard.store import Store, SubmissionError, _utc, users
+from midbench.leaderboard.store import jobs as jobs_table
 from midbench.leaderboard.worker import check_hidden, run_job, work
 from midbench.sandbox import Limits, bwrap_available
 
@@ -30,12 +33,20 @@ LIMITS = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, process
 needs_bwrap = pytest.mark.skipif(not bwrap_available(), reason="bubblewrap (bwrap) is not installed or cannot run")
 
 
-def _zip(files: dict[str, str]) -> bytes:
+def _zip(files: dict[str, str] | list[tuple[str, str]]) -> bytes:
+    """A stored (uncompressed) zip of ``files``; a list of (name, text) may name a path twice."""
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as archive:
-        for name, text in files.items():
+    with warnings.catch_warnings(), zipfile.ZipFile(buffer, "w") as archive:
+        warnings.simplefilter("ignore")  # zipfile warns of a duplicate name: the point of some archives here
+        for name, text in files.items() if isinstance(files, dict) else files:
             archive.writestr(name, text)
     return buffer.getvalue()
+
+
+AGENT_TEXT = "class A:\n    def act(self, observation):\n        return 0\nagent = A()\n"
+# Archives that passed the name checks and then killed every worker that unpacked them (issue 38)
+FILE_AND_FOLDER = _zip({"x": "a file", "x/agent.py": AGENT_TEXT})
+DAMAGED = _zip({"agent.py": AGENT_TEXT}).replace(b"return 0", b"return 1", 1)  # its CRC no longer matches
 
 
 RANDOM_AGENT = _zip({"agent/random_agent.py": (EXAMPLES / "random_agent.py").read_text()})
@@ -64,6 +75,9 @@ def queue(tmp_path):
     (_zip({"/etc/agent.py": "x"}), "/etc/agent.py", "only relative paths", 422),
     (_zip({"agent.py": "x"}), "other.py", "is not a .py file of the archive", 422),
     (_zip({"weights.bin": "x"}), "weights.bin", "is not a .py file", 422),
+    (FILE_AND_FOLDER, "x/agent.py", "'x' as a file and as a folder", 422),
+    (DAMAGED, "agent.py", "'agent.py' is damaged", 422),
+    (_zip([("agent.py", AGENT_TEXT), ("agent.py", "import os\n")]), "agent.py", "more than once", 422),
 ])
 def test_bad_archives_are_refused_with_the_reason(archive, entry, message, status):
     with pytest.raises(SubmissionError, match=message) as refused:
@@ -102,7 +116,57 @@ def test_a_dead_worker_s_job_is_requeued_and_its_late_answer_ignored(queue):
     assert again["id"] == job_id and jobs.job(job_id)["attempts"] == 2
     assert not jobs.heartbeat(job_id, "w1") and not jobs.finish(job_id, "w1", error="late")
     assert jobs.finish(job_id, "w2", error="a reason")
-    assert jobs.job(job_id)["state"] == "failed" and jobs.job(job_id)["error"] == "a reason"
+    assert jobs.job(job_id, token)["state"] == "failed" and jobs.job(job_id, token)["error"] == "a reason"
+    # what the agent raised or printed may hold what it found: only its submitter reads the reason
+    other = jobs.store.add_user("mallory")
+    assert jobs.job(job_id)["error"] == jobs.job(job_id, other)["error"] == HIDDEN_ERROR
+    assert jobs.job(job_id, "not-a-token")["state"] == "failed"
+
+
+def test_a_job_whose_worker_keeps_dying_fails_after_its_last_attempt(queue):
+    jobs, token = queue
+    job_id = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    now = _utc()
+    for attempt in range(1, MAX_ATTEMPTS + 1):  # each worker dies mid-job: no heartbeat after the claim
+        claimed = jobs.claim(f"w{attempt}", now + attempt * timedelta(minutes=11))
+        assert claimed["id"] == job_id and jobs.job(job_id)["attempts"] == attempt
+    assert jobs.claim("w-next", now + (MAX_ATTEMPTS + 1) * timedelta(minutes=11)) is None
+    failed = jobs.job(job_id, token)
+    assert failed["state"] == "failed" and failed["error"].startswith(f"gave up after {MAX_ATTEMPTS} attempts")
+
+
+def test_what_a_sandboxed_agent_says_of_itself_is_checked_like_a_submission(queue):
+    """An agent that monkeypatched the name check inside its sandbox got a 308-character
+    mixed-script name stored as a verified entry (issue 38): the worker's results are checked again
+    where the sandbox cannot reach, and refused results fail the job with the reason."""
+    jobs, token = queue
+    job_id = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert jobs.claim("w1")["id"] == job_id
+    forged = made_up_results("MidNav", "scratch", [0], -6.0)
+    forged.agent = "ѕсгатсһ\u200b" + "x" * 300
+    before = jobs.store.submission_ids()
+    assert jobs.finish(job_id, "w1", results=forged)
+    failed = jobs.job(job_id, token)
+    assert failed["state"] == "failed" and failed["error"].startswith("the results were not stored:")
+    assert "agent name" in failed["error"] and jobs.store.submission_ids() == before
+
+
+@pytest.mark.parametrize("archive, entry", [(FILE_AND_FOLDER, "x/agent.py"), (DAMAGED, "agent.py")],
+                         ids=["file-and-folder", "damaged"])
+def test_a_poison_job_fails_and_the_worker_takes_the_next(queue, challenge, archive, entry):
+    """A job that reached the queue around the submit checks (an older server, a hand-made row):
+    the worker records its failure with the reason and goes on to the next job."""
+    jobs, token = queue
+    with jobs.store._writing() as connection:
+        user_id = connection.execute(select(users.c.id).where(users.c.name == "alice")).scalar()
+        connection.execute(jobs_table.insert().values(user_id=user_id, task="MidNav", entry=entry, archive=archive,
+                                                      archive_sha256="0" * 64, state="queued", attempts=0,
+                                                      created=_utc()))
+    claimed = jobs.claim("w1")
+    assert run_job(jobs, claimed, "w1", challenge, LIMITS, episodes_per_building=1) == "failed"
+    reason = jobs.job(claimed["id"], token)["error"]
+    assert reason.startswith("the worker could not evaluate it:") and "Traceback" not in reason
+    assert jobs.claim("w1") is None  # nothing left running or requeued
 
 
 def test_the_challenge_directory_must_be_hidden_from_the_sandbox(tmp_path):
@@ -121,7 +185,7 @@ def test_a_worker_runs_queued_agents_to_challenge_entries_and_failures(queue, ch
     good = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
     broken = jobs.submit_agent(token, "MidNav", BROKEN_AGENT, "broken.py")
     assert work(jobs, challenge, "w1", LIMITS, once=True, log=lambda line: None, episodes_per_building=1) == 2
-    done, failed = jobs.job(good), jobs.job(broken)
+    done, failed = jobs.job(good, token), jobs.job(broken, token)
     assert done["state"] == "done" and done["error"] is None
     assert failed["state"] == "failed" and "broken.py:3: act(observation)" in failed["error"]
     assert "raised RuntimeError: nope" in failed["error"]
@@ -168,7 +232,7 @@ def test_a_worker_killed_mid_job_loses_nothing(queue, challenge, tmp_path):
     assert claimed["id"] == job_id and claimed["archive"] == SLOW_AGENT
     fast = Limits(cpu_seconds=300, wall_seconds=300, memory_bytes=2 << 30, processes=64, start_seconds=60)
     assert run_job(jobs, claimed, "rescuer", challenge, fast, step_limit=0.2, episodes_per_building=1) == "failed"
-    assert "longer than the limit" in jobs.job(job_id)["error"] and jobs.job(job_id)["attempts"] == 2
+    assert "longer than the limit" in jobs.job(job_id, token)["error"] and jobs.job(job_id)["attempts"] == 2
     # the dead worker's sandbox cgroups were removed when the rescuer made its own
     assert not list(Path("/sys/fs/cgroup/pids").glob(f"midbench-sandbox-{process.pid}-*"))
 
@@ -216,8 +280,8 @@ def test_an_agent_submitted_to_a_real_server_becomes_a_verified_challenge_entry(
         ran = runner.invoke(main, ["leaderboard", "worker", "--db", str(db), "--once"])
         assert ran.exit_code == 0 and "job 1: done" in ran.output, ran.output
         seconds = time.perf_counter() - started
-        job = httpx.get(server.url + "/api/jobs/1").json()
-        assert job["state"] == "done" and job["attempts"] == 1
+        job = httpx.get(server.url + "/api/jobs/1", headers={"Authorization": f"Bearer {token}"}).json()
+        assert job["state"] == "done" and job["attempts"] == 1 and job["error"] is None
         page = httpx.get(server.url + "/jobs/1.html").text
         assert "always_left.py" in page and f"submission {job['submission_id']}" in page
         assert "Verified" in httpx.get(f"{server.url}/submissions/{job['submission_id']}.html").text
@@ -251,7 +315,7 @@ def test_a_job_s_seeds_run_as_ray_tasks_give_the_same_records(queue, challenge):
                            backend="ray") == state
     finally:
         ray.shutdown()
-    assert "raised RuntimeError: nope" in jobs.job(broken)["error"]
+    assert "raised RuntimeError: nope" in jobs.job(broken, token)["error"]
     entries = [jobs.store.submission(jobs.job(i)["submission_id"]) for i in (local, on_ray)]
     assert [(e["task"], e["seeds"], e["episodes"]) for e in entries] == [("MidNav", [0], 10), ("MidPlan", [0], 10)]
 
