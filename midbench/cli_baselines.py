@@ -5,15 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 
 from midbench.baselines.agents import ALLOWED
 from midbench.baselines.config import FINAL_SPLITS, PPOConfig, RunConfig
 
-from .cli_options import SEED, TASK_CHOICE, optional_comma_list
+from .cli_options import SEED, TASK_CHOICE, THREADS, optional_comma_list
 from .precision import DEVICES, PRECISIONS
 
 RUN = RunConfig(task="", agent="")  # the defaults every option below shows
 PPO = PPOConfig()
+# `midbench train --quick` and `sweep --quick`: a run that goes through every stage on a small budget (issue 39)
+QUICK = {"frames": 2048, "eval_every": 1024, "eval_episodes": 2, "final_split": "val", "final_episodes": 1}
+QUICK_FLAGS = " ".join(f"--{name.replace('_', '-')} {value}" for name, value in QUICK.items())
 
 
 @click.command()
@@ -35,6 +39,8 @@ PPO = PPOConfig()
 @click.option("--learning-rate", type=click.FloatRange(0, min_open=True), default=PPO.learning_rate, show_default=True)
 @click.option("--ent-coef", type=click.FloatRange(0), default=PPO.ent_coef, show_default=True,
               help="PPO's entropy bonus.")
+@click.option("--vf-coef", type=click.FloatRange(0), default=PPO.vf_coef, show_default=True,
+              help="PPO's value-loss weight.")
 @click.option("--n-envs", type=click.IntRange(1), default=PPO.n_envs, show_default=True)
 @click.option("--n-steps", type=click.IntRange(1), default=PPO.n_steps, show_default=True,
               help="Steps per env in a rollout.")
@@ -46,22 +52,52 @@ PPO = PPOConfig()
               help="bf16: towers and frozen encoders under bf16 autocast (fp32 weights and heads); auto: bf16 on "
                    "CUDA or a CPU with bf16 matrix units, else fp32.")
 @click.option("--device", type=click.Choice(DEVICES), default=RUN.device, show_default=True)
-def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank,
-          learning_rate, ent_coef, n_envs, n_steps, epochs, batch_size, precision, device):
+@THREADS
+@click.option("--quick", is_flag=True,
+              help=f"Try it out: {QUICK_FLAGS} unless given (a partial final evaluation: its results cannot be "
+                   "submitted).")
+@click.pass_context
+def train(context, task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank,
+          learning_rate, ent_coef, vf_coef, n_envs, n_steps, epochs, batch_size, precision, device, threads, quick):
     """Train one zoo agent with PPO; write its run directory (resumes a stopped run). Every other
-    hyperparameter is PPOConfig's (baselines/config.py); a zoo file (`midbench sweep`) sets any of them."""
+    hyperparameter is PPOConfig's (baselines/config.py); a zoo file (`midbench sweep`) sets any of them.
+    Says what it will do before it starts; the progress bar shows the time left."""
+    import torch
+
     from midbench.baselines.train import train_run
 
+    if quick:
+        given = {name for name in QUICK if context.get_parameter_source(name) is not ParameterSource.DEFAULT}
+        settings = {name: value for name, value in QUICK.items() if name not in given}
+        frames, eval_every = settings.get("frames", frames), settings.get("eval_every", eval_every)
+        eval_episodes, final_split = settings.get("eval_episodes", eval_episodes), settings.get("final_split", final_split)
+        final_episodes = settings.get("final_episodes", final_episodes)
+    torch.set_num_threads(threads)
+    click.echo(_plan(task, agent, seed, frames, eval_every, eval_episodes, final_split, final_episodes, threads))
     config = RunConfig(task=task, agent=agent, seed=seed, frames=frames, eval_every=eval_every,
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
                        final_episodes=final_episodes, bank=bank, precision=precision, device=device,
-                       ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, n_envs=n_envs, n_steps=n_steps,
-                                     n_epochs=epochs, batch_size=batch_size))
+                       ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, vf_coef=vf_coef, n_envs=n_envs,
+                                     n_steps=n_steps, n_epochs=epochs, batch_size=batch_size))
     try:
         results = train_run(config, out)
     except ValueError as error:
         raise click.ClickException(str(error)) from None
     click.echo(f"{agent} on {task}, seed {seed}: results -> {results}")
+
+
+def _plan(task, agent, seed, frames, eval_every, eval_episodes, final_split, final_episodes, threads) -> str:
+    """What `midbench train` is about to do, in one line."""
+    from midbench.envs import splits
+
+    scored = []
+    for split in FINAL_SPLITS[final_split]:
+        per_building = [len(splits.load_episodes(task, b)) for b in splits.buildings(task, split)]
+        count = sum(per_building if final_episodes is None else (min(n, final_episodes) for n in per_building))
+        scored.append(f"{split} on {count:,} episodes ({len(per_building)} buildings)")
+    points = -(-frames // eval_every)
+    return (f"{agent} on {task}, seed {seed}, {threads} torch thread(s): {frames:,} training frames, {points} test-curve "
+            f"point(s) of {eval_episodes} main-test-building episodes, then {' and '.join(scored)}")
 
 
 @click.command()
@@ -76,17 +112,24 @@ def train(task, agent, seed, frames, out, eval_every, eval_episodes, final_split
               "encoder:my_encoder.py under benchmarks/study/study.yaml, the reference study's protocol).")
 @click.option("--tasks", callback=optional_comma_list,
               help="Comma-separated tasks of the file to run (default: all of them).")
-def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks):
+@click.option("--quick", is_flag=True,
+              help=f"Every run with {QUICK_FLAGS} instead of the file's: a smoke test of the whole flow, whose "
+                   "results are partial (use another --out than the real runs').")
+def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, quick):
     """Run every task x agent x seed of a zoo file; finished runs are skipped. Create OUT/DRAIN to
     stop it cleanly: no run starts after that, and those in flight finish."""
+    from dataclasses import replace
+
     from midbench.baselines.sweep import DRAIN, draining, is_finished, load_zoo, run_local, run_ray
 
     try:
         runs = load_zoo(zoo, agents, tasks)
+        if quick:
+            runs = [replace(r, **QUICK, checkpoint_every=QUICK["eval_every"]) for r in runs]
         if dry_run:
             for r in runs:
                 click.echo(f"{r.variant + '  ' if r.variant else ''}{r.task:10s} {r.agent:28s} seed {r.seed}  "
-                           f"{'finished' if is_finished(r, out) else 'to run'}")
+                           f"{r.frames:,} frames  {'finished' if is_finished(r, out) else 'to run'}")
             return
         done = run_ray(runs, out, address) if backend == "ray" else run_local(runs, out, workers)
     except ValueError as error:
@@ -107,7 +150,7 @@ def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks):
 @click.option("--bank", type=click.Path(file_okay=False))
 @click.option("--precisions", default="fp32,bf16", show_default=True,
               help="Precisions to measure side by side (fp32, bf16, auto); the first is the reference of the speed-up.")
-@click.option("--threads", type=click.IntRange(1), default=1, show_default=True, help="torch threads.")
+@THREADS
 @click.option("--device", type=click.Choice(DEVICES), default="cpu", show_default=True)
 def bench_train(task, agents, frames, repeats, epochs, bank, precisions, threads, device):
     """Training throughput (env frames per second, learning included, no evaluations) in each precision:

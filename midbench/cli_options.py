@@ -11,6 +11,10 @@ from .results import EVALUATED_SPLITS
 TASK_CHOICE = click.Choice(list(TASKS))
 SPLIT_CHOICE = click.Choice(list(EVALUATED_SPLITS))  # the splits with frozen episodes
 SEED = click.IntRange(0)  # numpy's and gymnasium's generators take no negative seed
+# One torch thread a process by default: on a 2-core machine with anything else running, torch's
+# default of a thread a core is 5-6x slower (issue 39); sweeps run one thread a worker as well.
+THREADS = click.option("--threads", type=click.IntRange(1), default=1, show_default=True,
+                       help="torch threads of this process (recorded in compute.json where it trains).")
 
 
 def comma_list(text: str) -> list[str]:

@@ -290,6 +290,24 @@ def test_corrupt_checkpoint_and_bad_input_give_clear_errors(tmp_path):
     assert result.exit_code == 2 and "MidFly" in result.output
 
 
+def test_train_quick_says_what_it_will_do_and_scores_a_few_val_episodes(tmp_path):
+    """--quick (issue 39): the quick settings where an option is not given (--frames is, here), the
+    plan printed before the run, a final val evaluation on one episode a building: partial."""
+    result = CliRunner().invoke(main, ["train", "--quick", "--task", "MidPlan", "--agent", "blind", "--frames", "128",
+                                       "--n-envs", "2", "--n-steps", "64", "--batch-size", "64", "--epochs", "1",
+                                       "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    buildings = len(splits.buildings("MidPlan", "val"))
+    assert (f"blind on MidPlan, seed 0, 1 torch thread(s): 128 training frames, 1 test-curve point(s) of 2 "
+            f"main-test-building episodes, then val on {buildings} episodes ({buildings} buildings)") in result.output
+    run_dir = tmp_path / "MidPlan" / "blind" / "seed0"
+    config = json.loads((run_dir / "config.json").read_text())
+    assert (config["frames"], config["final_split"], config["final_episodes"]) == (128, "val", 1)
+    assert len(load(run_dir / "results_val.json", allow_partial=True).episodes) == buildings
+    with pytest.raises(ValueError, match="episodes"):
+        load(run_dir / "results_val.json")  # partial: not a results file a board takes
+
+
 ZOO = """
 frames: 128
 tasks: [MidPlan]
@@ -311,6 +329,15 @@ def test_sweep_runs_each_run_once_in_a_process_pool(tmp_path):
     assert run_local(runs, tmp_path / "runs", workers=2) == []  # all finished: nothing runs twice
     result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs"), "--dry-run"])
     assert result.output.count("finished") == 4
+
+
+def test_a_quick_sweep_runs_every_run_of_the_file_on_the_quick_settings(tmp_path):
+    """sweep --quick (issue 39): the file's runs, agents and seeds, each on train --quick's budget."""
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO)
+    result = CliRunner().invoke(main, ["sweep", str(zoo), "--out", str(tmp_path / "runs"), "--dry-run", "--quick"])
+    assert result.exit_code == 0, result.output
+    assert result.output.count("2,048 frames  to run") == 4 and "128 frames" not in result.output
 
 
 def test_a_drained_sweep_starts_no_run(tmp_path):

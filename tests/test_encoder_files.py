@@ -3,6 +3,7 @@ the refusal of a changed file, and the bank's ``normal`` re-expressed as an enco
 same observations and the same first PPO update as ``feature:normal``."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -146,10 +147,15 @@ def test_off_64_resolution_is_in_the_results_name(tmp_path):
     result = CliRunner().invoke(main, ["train", "--task", "MidPlan", "--agent", f"encoder:{path}", "--frames", "128",
                                        "--eval-every", "128", "--eval-episodes", "1", "--final-split", "val",
                                        "--final-episodes", "1", "--n-envs", "2", "--n-steps", "64",
-                                       "--batch-size", "64", "--epochs", "1", "--out", str(tmp_path / "runs")])
+                                       "--batch-size", "64", "--epochs", "1", "--vf-coef", "0.001", "--threads", "2",
+                                       "--out", str(tmp_path / "runs")])
+    torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))  # the command set this process's threads
     assert result.exit_code == 0, result.output
-    results = load(tmp_path / "runs" / "MidPlan" / "encoder-enc" / "seed0" / "results_val.json", allow_partial=True)
+    run_dir = tmp_path / "runs" / "MidPlan" / "encoder-enc" / "seed0"
+    results = load(run_dir / "results_val.json", allow_partial=True)
     assert results.agent == "encoder:wide@128px"
+    assert json.loads((run_dir / "config.json").read_text())["ppo"]["vf_coef"] == 0.001
+    assert json.loads((run_dir / "compute.json").read_text())["torch_threads"] == 2
 
 
 @pytest.mark.slow
