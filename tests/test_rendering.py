@@ -81,9 +81,12 @@ def test_crate_moves_in_both_renderers(sims):
         ahead = pose.forward(1.2)
         sim.place_crate(ahead.x, ahead.y, 0.0)
         labels = sim.render_labels(pose)
-        assert (labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).mean() > 0.05
+        crate = labels["segment_semantic"] == SEMANTIC_CLASSES.index("crate")
+        assert crate.mean() > 0.05
         sim.place_crate(-1000, -1000, 0.0)
         assert not (sim.render_labels(pose)["segment_semantic"] == SEMANTIC_CLASSES.index("crate")).any()
+        # the crate's labelled pixels are the ones it changes (diagnose.py's sighted yardstick relies on it)
+        assert ((labels["rgb"] != sim.render_rgb(pose)).any(-1) == crate).mean() > 0.99
 
 
 def test_the_agent_body_is_invisible(sims):

@@ -385,7 +385,26 @@ def test_the_learner_probes_measure_a_trained_run(tmp_path):
     assert sum(b["episodes"] for b in probe["success by geodesic start distance (m)"].values()) == 2
 
 
-def test_the_privileged_yardstick_reaches_crates_that_random_walks_miss():
-    """diagnose.py privileged knows where the crate is: on 6 train episodes it succeeds on most."""
-    probe = _script("diagnose").privileged_probe(episodes=6)
+def test_the_seeker_yardstick_reaches_crates_that_random_walks_miss():
+    """diagnose.py seeker knows where the crate is: on 6 train episodes it succeeds on most."""
+    probe = _script("diagnose").seeker_probe("MidNav", episodes=6)
     assert probe["episodes"] == 6 and probe["success"] >= 0.5
+
+
+def test_the_seeker_yardstick_detours_on_midplan():
+    """On MidPlan's train episodes the seeker that never detours pushes into the first obstacle;
+    a detour a 4-frame stack can hold gets further on the same episodes."""
+    diagnose = _script("diagnose")
+    none, stack = (diagnose.seeker_probe("MidPlan", episodes=6, detour=d) for d in ("none", "stack"))
+    assert stack["return"] > none["return"] and stack["success"] >= none["success"]
+    with pytest.raises(ValueError, match="allowed: scripted, stack, none"):
+        diagnose.seeker_probe("MidPlan", episodes=1, detour="around")
+
+
+def test_the_sighted_yardstick_knows_the_crate_only_while_it_sees_it():
+    """diagnose.py seeker --sighted: spinning in place, it sees the crate on a few steps and
+    finds at most the crates the all-knowing seeker finds on the same episodes."""
+    diagnose = _script("diagnose")
+    sighted, knowing = (diagnose.seeker_probe("MidNav", episodes=4, sighted=s) for s in (True, False))
+    assert 0 < sighted["steps with the crate in view"] < 0.5
+    assert sighted["success"] <= knowing["success"]

@@ -1,8 +1,9 @@
-"""Why a zoo run learns what it learns: two probes of a run directory's checkpoint (issue 37).
+"""Why a zoo run learns what it learns: two probes of a run directory's checkpoint and a yardstick (issue 37).
 
     python3 benchmarks/study/diagnose.py gradients RUN_DIR [--rollouts 3]
     python3 benchmarks/study/diagnose.py episodes RUN_DIR [--episodes 80]
-    python3 benchmarks/study/diagnose.py privileged [--episodes 80]
+    python3 benchmarks/study/diagnose.py seeker [--task MidNav|MidPlan] [--episodes 80]
+        [--detour scripted|stack|none] [--sighted] [--search-turn P]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -18,10 +19,14 @@ tasks the success rate by the start's geodesic distance and its detour (geodesic
 line). A policy that has collapsed onto one action, or succeeds only where it starts on the goal,
 shows here.
 
-``privileged``: what a memoryless straight-line policy can reach on MidNav's train episodes (the
-same seeds as ``episodes``): an agent that knows where the crate is (no image) turns toward it,
-walks, and takes the scripted agent's random detour (3-12 turns left, 5-14 steps) when a forward
-move is blocked. Not a bound on what a learner can do, a yardstick for "fits its building".
+``seeker``: what a memoryless straight-line policy can reach on a task's train episodes (the same
+seeds as ``episodes``): an agent that knows where the goal is (MidNav's crate, MidPlan's target)
+turns toward it and walks, and when a forward move is blocked takes a detour: the scripted agent's
+random one (3-12 turns left, then 5-14 steps), ``stack`` (3 turns, 3 steps: short enough that the
+4-frame stack still shows the collision, so a memoryless policy can make it), or none.
+``--sighted`` (MidNav) knows the crate's bearing only while the crate is in one of its last 4
+frames and otherwise searches: the yardstick of a memoryless image policy that recognises the
+crate perfectly. Not bounds on what a learner can do: yardsticks for "fits its building".
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from midbench.baselines.ppo import MidBenchPPO
 from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import ACTION_MEANINGS, load_run
 from midbench.envs.tasks import TASKS
+from midbench.envs.buildings import SEMANTIC_CLASSES
 
 PROBE_ENV_SEED = 77
 
@@ -120,33 +126,63 @@ def episode_probe(run_dir: Path, episodes: int) -> dict:
     return summary
 
 
-def privileged_probe(episodes: int) -> dict:
-    env = gym.make(TASKS["MidNav"].env_id, split="train")
+DETOURS = ("scripted", "stack", "none")  # what the seeker does after a blocked forward move
+
+
+def _detour(kind: str, rng: np.random.Generator) -> list[int]:
+    if kind == "scripted":  # examples/scripted_agent.py's: 3-12 turns left, then 5-14 steps
+        return [1] * int(rng.integers(3, 13)) + [0] * int(rng.integers(5, 15))
+    return [1] * 3 + [0] * 3 if kind == "stack" else []  # "stack": short enough for 4 stacked frames to show
+
+
+def seeker_probe(task: str, episodes: int, detour: str = "scripted", sighted: bool = False,
+                 search_turn: float = 1.0) -> dict:
+    """A straight-line seeker on ``task``'s train episodes: it turns toward the goal (MidNav's crate,
+    MidPlan's target) and walks, taking ``detour`` when a forward move is blocked. ``sighted``
+    (MidNav): it knows the crate's bearing only while the crate is in one of the last 4 frames (the
+    policy's frame stack) and otherwise searches, turning left with probability ``search_turn``."""
+    if detour not in DETOURS:
+        raise ValueError(f"detour {detour!r} is not allowed; allowed: {', '.join(DETOURS)}")
+    if sighted and task != "MidNav":
+        raise ValueError("sighted seeks MidNav's crate only")
+    env = gym.make(TASKS[task].env_id, split="train")
+    crate_class = SEMANTIC_CLASSES.index("crate")
     rng = np.random.default_rng(0)
-    success, direct = [], []
+    success, returns, direct, in_view = [], [], [], []
     for index in range(episodes):
         _, info = env.reset(seed=7000 + index)
-        world, detour, done = env.unwrapped, [], False
+        world, planned, done, seen, total = env.unwrapped, [], False, [], 0.0
+        goal = world.crate_xy if task == "MidNav" else world.goal
         direct.append(info["geodesic_distance"] / max(info["distance_to_goal"], 0.05) < 1.3)
         while not done:
             pose = world.pose
-            if detour:
-                action = detour.pop(0)
+            if sighted:
+                seen = (seen + [bool((world.render_labels()["segment_semantic"] == crate_class).any())])[-4:]
+                in_view.append(seen[-1])
+            if planned:
+                action = planned.pop(0)
+            elif sighted and not any(seen):
+                action = 1 if rng.random() < search_turn else 0
             else:
-                bearing = math.atan2(world.crate_xy[1] - pose.y, world.crate_xy[0] - pose.x) - pose.yaw
+                bearing = math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.yaw
                 bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
                 action = 0 if abs(bearing) <= 0.12 else (1 if bearing > 0 else 2)  # forward, left, right
             before = (pose.x, pose.y)
-            _, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            if action == 0 and not detour and (world.pose.x, world.pose.y) == before:
-                detour = [1] * int(rng.integers(3, 13)) + [0] * int(rng.integers(5, 15))
+            _, reward, terminated, truncated, info = env.step(action)
+            done, total = terminated or truncated, total + reward
+            if action == 0 and not planned and (world.pose.x, world.pose.y) == before:
+                planned = _detour(detour, rng)
         success.append(float(info["success"]))
+        returns.append(total)
     env.close()
     success, direct = np.array(success), np.array(direct)
-    return {"episodes": episodes, "success": float(success.mean()),
-            "success with a detour of at most 1.3x": float(success[direct].mean()) if direct.any() else None,
-            "success with more": float(success[~direct].mean()) if (~direct).any() else None}
+    summary = {"task": task, "episodes": episodes, "detour": detour, "success": float(success.mean()),
+               "return": float(np.mean(returns)),
+               "success with a detour of at most 1.3x": float(success[direct].mean()) if direct.any() else None,
+               "success with more": float(success[~direct].mean()) if (~direct).any() else None}
+    if sighted:
+        summary["steps with the crate in view"] = float(np.mean(in_view))
+    return summary
 
 
 def _buckets(values: np.ndarray, success: np.ndarray, edges) -> dict:
@@ -167,8 +203,13 @@ def main() -> None:
     episodes = sub.add_parser("episodes", help="the policy's actions, entropy and successes on train episodes")
     episodes.add_argument("run_dir", type=Path)
     episodes.add_argument("--episodes", type=int, default=80)
-    privileged = sub.add_parser("privileged", help="a crate-seeking agent that knows where the crate is, on MidNav train")
-    privileged.add_argument("--episodes", type=int, default=80)
+    seeker = sub.add_parser("seeker", help="a straight-line seeker that knows where the goal is, on train episodes")
+    seeker.add_argument("--task", choices=("MidNav", "MidPlan"), default="MidNav")
+    seeker.add_argument("--episodes", type=int, default=80)
+    seeker.add_argument("--detour", choices=DETOURS, default="scripted", help="what it does after a blocked forward move")
+    seeker.add_argument("--sighted", action="store_true", help="MidNav: it knows where the crate is only while it sees it")
+    seeker.add_argument("--search-turn", type=float, default=1.0,
+                        help="--sighted: the probability of turning left while it sees no crate (else forward)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     if args.probe == "gradients":
@@ -177,7 +218,7 @@ def main() -> None:
     elif args.probe == "episodes":
         print(json.dumps(episode_probe(args.run_dir, args.episodes), indent=1))
     else:
-        print(json.dumps(privileged_probe(args.episodes), indent=1))
+        print(json.dumps(seeker_probe(args.task, args.episodes, args.detour, args.sighted, args.search_turn), indent=1))
 
 
 if __name__ == "__main__":

@@ -21,9 +21,16 @@
 # seeds a point (2001, 2002: neither study nor pilot seeds). blind runs on MidPlan only, to see
 # whether a point lifts the calibration agent above r_min. Each point's runs go to <out>/<point>/,
 # with learner.csv (entropy, value loss, KL, clipping per update) beside the curves.
+# Later the same day (PROTOCOL.md, "Yardsticks"), the first finding was superseded for MidNav. A
+# seeker that sees the crate only while it is in its last 4 frames succeeds on 0.55-0.625 of the
+# train episodes, and the control (seed 2001) gets 0.54 on them: within noise. MidPlan blind does
+# not fit: 0.30-0.48 train success (0.24-0.43 on val), where a stack-memory detour gets 0.675 on
+# train. So the points still to run went to MidPlan blind first, in the order ent1e-2, batch64,
+# released, vf1e-3 (seed 2002), lr3e-4: a copy of this file with the points reordered, which the
+# sweep accepts (a run's identity is its settings, not the file).
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
 #       --tasks MidNav --agents scratch > search-2.1.log 2>&1 &
-#   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 1 \
+#   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
 #       --tasks MidPlan --agents blind > search-2.1-MidPlan.log 2>&1 &
 #   python3 benchmarks/study/report.py benchmarks/study/search_2.1.yaml runs/search-2.1   # -> search_2.1.md
 frames: 245760
