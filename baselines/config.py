@@ -31,6 +31,10 @@ class PPOConfig:
     batch_size: int = 256
     vf_coef: float = 0.5  # stable-baselines3's; the paper's released configs use 1e-3 (benchmarks/study/search_2.1.yaml)
     max_grad_norm: float = 0.5
+    # PPO learns from the env's rewards times this (curves and results keep the env's). With returns
+    # of SD about 10, the value loss's gradient on the shared tower swamps the policy's (PROTOCOL.md,
+    # "The value loss's scale"); advantages are normalised per minibatch, so only the value sees it.
+    reward_scale: float = 1.0
 
 
 @dataclass

@@ -56,7 +56,7 @@ from midbench.evaluate import ChunkRunner, plan_chunks
 from midbench.results import Results, save
 
 from .agents import parse_agent
-from .config import RunConfig, run_directory
+from .config import PPOConfig, RunConfig, run_directory
 from .frame_encoder import FrameEncoder
 from .ppo import UPDATE_STATISTICS, MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
@@ -82,6 +82,7 @@ def _config_document(config: RunConfig, spec, encoder) -> dict:
 
 def _check_same_run(path: Path, document: dict) -> None:
     stored = json.loads(path.read_text())
+    stored["ppo"] = {**asdict(PPOConfig()), **stored.get("ppo", {})}  # a field added since: the run had its default
     keys = ("task", "agent", "seed", "frames", "ppo", "features", "final_split", "final_episodes")
     different = [k for k in keys if stored.get(k) != document.get(k)]
     old, new = stored.get("encoder") or {}, document.get("encoder") or {}
@@ -295,7 +296,8 @@ def _learn(config: RunConfig, spec, encoder, run_dir: Path, progress: bool, stop
     precision, device = config.compute()
     venv = make_training_env(config.task, spec, encoder, config.ppo.n_envs, config.seed,
                              channels_last_images=precision == "bf16",
-                             resolution=getattr(encoder, "resolution", DEFAULT_RESOLUTION))
+                             resolution=getattr(encoder, "resolution", DEFAULT_RESOLUTION),
+                             reward_scale=config.ppo.reward_scale)
     checkpoint = run_dir / "model.zip"
     model = _load_model(checkpoint, venv, device) if checkpoint.is_file() else _new_model(config, venv)
     resumed = checkpoint.is_file()

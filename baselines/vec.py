@@ -7,6 +7,7 @@ README's speed table), each under ``Monitor`` (episode returns); then
 - blind: the frame replaced by zeros (:class:`VecBlind`);
 - encoding agents: the frame replaced by ``features``, one batched call of the frozen encoder for
   all envs a step, terminal observations included (:class:`VecEncodeFrames`);
+- ``reward_scale`` other than 1: the rewards times it (:class:`VecScaleReward`);
 - all: the last :data:`FRAME_STACK` observations stacked (``VecFrameStack``), after encoding, so
   each frame is encoded once;
 - bf16 (``channels_last_images``): images stay height x width x channels for the policy
@@ -54,6 +55,22 @@ class VecEncodeFrames(VecEnvWrapper):
         return self._encode(observations), rewards, dones, infos
 
 
+class VecScaleReward(VecEnvWrapper):
+    """The rewards PPO learns from, times ``scale``. It wraps the vector env outside each env's
+    ``Monitor``, so the episode returns the curves record stay the env's."""
+
+    def __init__(self, venv, scale: float):
+        super().__init__(venv)
+        self.scale = scale
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        return observations, rewards * self.scale, dones, infos
+
+
 class VecBlind(VecEnvWrapper):
     """The frame replaced by zeros: the blind control keeps only side information."""
 
@@ -76,10 +93,10 @@ class VecBlind(VecEnvWrapper):
 
 
 def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train",
-                      channels_last_images: bool = False, resolution: int = 64):
+                      channels_last_images: bool = False, resolution: int = 64, reward_scale: float = 1.0):
     """The training env of a zoo run: ``n_envs`` seeded envs of ``task`` (seeds ``seed * 1000 + rank``),
     rendered at ``resolution``, the agent's view (blind zeros, or frames encoded by ``encoder``) and
-    the paper's 4-frame stack; images get SB3's usual transpose unless ``channels_last_images`` (the
+    the paper's 4-frame stack, the rewards times ``reward_scale``; images get SB3's usual transpose unless ``channels_last_images`` (the
     bf16 path keeps them as rendered)."""
 
     def make(rank: int):
@@ -91,6 +108,8 @@ def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: in
 
     venv = DummyVecEnv([make(rank) for rank in range(n_envs)])
     venv.seed(seed * 1000)
+    if reward_scale != 1.0:
+        venv = VecScaleReward(venv, reward_scale)
     if spec.kind == "blind":
         venv = VecBlind(venv)
     elif spec.encodes:

@@ -41,6 +41,8 @@ QUICK_FLAGS = " ".join(f"--{name.replace('_', '-')} {value}" for name, value in 
               help="PPO's entropy bonus.")
 @click.option("--vf-coef", type=click.FloatRange(0), default=PPO.vf_coef, show_default=True,
               help="PPO's value-loss weight.")
+@click.option("--reward-scale", type=click.FloatRange(0, min_open=True), default=PPO.reward_scale, show_default=True,
+              help="PPO learns from the rewards times this (curves and results keep the env's).")
 @click.option("--n-envs", type=click.IntRange(1), default=PPO.n_envs, show_default=True)
 @click.option("--n-steps", type=click.IntRange(1), default=PPO.n_steps, show_default=True,
               help="Steps per env in a rollout.")
@@ -58,7 +60,7 @@ QUICK_FLAGS = " ".join(f"--{name.replace('_', '-')} {value}" for name, value in 
                    "submitted).")
 @click.pass_context
 def train(context, task, agent, seed, frames, out, eval_every, eval_episodes, final_split, final_episodes, bank,
-          learning_rate, ent_coef, vf_coef, n_envs, n_steps, epochs, batch_size, precision, device, threads, quick):
+          learning_rate, ent_coef, vf_coef, reward_scale, n_envs, n_steps, epochs, batch_size, precision, device, threads, quick):
     """Train one zoo agent with PPO; write its run directory (resumes a stopped run). Every other
     hyperparameter is PPOConfig's (baselines/config.py); a zoo file (`midbench sweep`) sets any of them.
     Says what it will do before it starts; the progress bar shows the time left."""
@@ -77,7 +79,8 @@ def train(context, task, agent, seed, frames, out, eval_every, eval_episodes, fi
     config = RunConfig(task=task, agent=agent, seed=seed, frames=frames, eval_every=eval_every,
                        eval_episodes=eval_episodes, checkpoint_every=eval_every, final_split=final_split,
                        final_episodes=final_episodes, bank=bank, precision=precision, device=device,
-                       ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, vf_coef=vf_coef, n_envs=n_envs,
+                       ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, vf_coef=vf_coef,
+                                     reward_scale=reward_scale, n_envs=n_envs,
                                      n_steps=n_steps, n_epochs=epochs, batch_size=batch_size))
     try:
         results = train_run(config, out)

@@ -110,6 +110,23 @@ def test_frame_stacker_matches_vec_frame_stack():
     venv.close()
 
 
+def test_ppo_learns_from_scaled_rewards_while_the_episode_returns_stay_the_env_s():
+    """reward_scale: the same steps give rewards times the scale, and Monitor's episode returns
+    (what curves.csv records) are the env's on both."""
+    rewards, episode_returns = {}, {}
+    for scale in (1.0, 0.1):
+        venv = make_training_env("MidPlan", parse_agent("blind"), None, 2, 4, reward_scale=scale)
+        venv.reset()
+        rewards[scale], episode_returns[scale] = [], []
+        for step in range(420):  # past an episode end (400 steps)
+            _, reward, _, infos = venv.step(np.array([0, step % 3]))
+            rewards[scale].append(reward)
+            episode_returns[scale] += [info["episode"]["r"] for info in infos if "episode" in info]
+        venv.close()
+    assert np.allclose(np.array(rewards[0.1]), 0.1 * np.array(rewards[1.0])) and np.abs(rewards[1.0]).sum() > 1
+    assert episode_returns[0.1] == episode_returns[1.0] and len(episode_returns[1.0]) >= 2
+
+
 @pytest.mark.parametrize("env_id", ["MidNav-v0", "MidExplore-v0", "MidPlan-v0"])
 def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id):
     env = gym.make(env_id)

@@ -6,6 +6,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -408,3 +409,29 @@ def test_the_sighted_yardstick_knows_the_crate_only_while_it_sees_it():
     sighted, knowing = (diagnose.seeker_probe("MidNav", episodes=4, sighted=s) for s in (True, False))
     assert 0 < sighted["steps with the crate in view"] < 0.5
     assert sighted["success"] <= knowing["success"]
+
+
+def test_returns_to_go_restart_after_each_done_and_leave_out_unfinished_episodes():
+    rewards = np.array([[1.0, 2.0], [1.0, 2.0], [1.0, 2.0]])
+    dones = np.array([[False, False], [True, False], [False, True]])
+    returns, kept = _script("diagnose").returns_to_go(rewards, dones, gamma=0.5)
+    assert returns[:, 0].tolist() == [1.5, 1.0, 1.0] and kept[:, 0].tolist() == [True, True, False]
+    assert returns[:, 1].tolist() == [3.5, 3.0, 2.0] and kept[:, 1].tolist() == [True, True, True]
+
+
+@pytest.mark.slow
+def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it():
+    """diagnose.py clone: the seeker's demonstrations are what blind sees (zero frames, the stacked
+    target); a clone fitted to them picks the seeker's action on held-out steps far more often than
+    the majority action would; a DAgger round adds the states the clone drives to; PPO then trains
+    from the clone and the curve records each point."""
+    diagnose = _script("diagnose")
+    rows = []
+    summary = diagnose.clone_probe(demo_frames=2048, epochs=25, dagger=1, dagger_epochs=2, frames=256, every=256, episodes=1,
+                                   ppo={"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}, report=rows.append)
+    clone, dagger = summary["clone"]
+    assert clone["held-out accuracy"] > clone["majority action share"] + 0.2 and clone["success"] > 0.3
+    assert dagger["dagger round"] == 1 and dagger["demonstration steps"] > clone["demonstration steps"]
+    assert [row["frames"] for row in summary["curve"]] == [0, 256] and len(rows) == 5
+    assert summary["curve"][0]["last update"] is None and summary["curve"][1]["last update"]["approx_kl"] >= 0
+    assert summary["seeker"]["episodes"] == 1

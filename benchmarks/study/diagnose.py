@@ -1,9 +1,12 @@
-"""Why a zoo run learns what it learns: two probes of a run directory's checkpoint and a yardstick (issue 37).
+"""Why a zoo run learns what it learns: two probes of a run directory's checkpoint, a yardstick and
+a test of the learner (issue 37).
 
     python3 benchmarks/study/diagnose.py gradients RUN_DIR [--rollouts 3]
     python3 benchmarks/study/diagnose.py episodes RUN_DIR [--episodes 80]
     python3 benchmarks/study/diagnose.py seeker [--task MidNav|MidPlan] [--episodes 80]
         [--detour scripted|stack|none] [--sighted] [--search-turn P]
+    python3 benchmarks/study/diagnose.py clone [--detour stack] [--demo-frames 20480] [--epochs 15]
+        [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -27,6 +30,16 @@ random one (3-12 turns left, then 5-14 steps), ``stack`` (3 turns, 3 steps: shor
 ``--sighted`` (MidNav) knows the crate's bearing only while the crate is in one of its last 4
 frames and otherwise searches: the yardstick of a memoryless image policy that recognises the
 crate perfectly. Not bounds on what a learner can do: yardsticks for "fits its building".
+
+``clone``: does PPO keep a good policy it is given? MidPlan blind (the zoo's network and PPO, fields
+of ``PPOConfig`` set by ``--ppo``; precision as ``midbench train`` resolves it) is first fitted by
+behaviour cloning to the seeker acting in the run's own training envs (so the stacked targets are
+exactly what the policy sees), its value head to the discounted returns, then refitted on the states
+its own mistakes lead to, labelled by the seeker following along (DAgger); then PPO trains
+it on, and every ``--every`` frames it plays the seeker's first ``--episodes`` train episodes. If
+PPO keeps the clone's success, what the learner misses from scratch is exploration; if PPO loses
+it, the update itself is at fault. ``--frames 0`` fits the clone and stops; ``--value-on-tower``
+lets the value loss train the shared tower too, as PPO's loss does.
 """
 
 from __future__ import annotations
@@ -34,6 +47,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 
 import gymnasium as gym
@@ -60,7 +74,7 @@ def gradient_norms(run_dir: Path, rollouts: int) -> list[dict]:
     if spec.encodes:
         raise SystemExit(f"{run_dir}: gradients probes the image towers of scratch and blind runs only")
     venv = make_training_env(config["task"], spec, None, config["ppo"]["n_envs"], PROBE_ENV_SEED,
-                             channels_last_images=precision == "bf16")
+                             channels_last_images=precision == "bf16", reward_scale=config["ppo"].get("reward_scale", 1.0))
     model = MidBenchPPO.load(run_dir / "model.zip", env=venv, device="cpu")
     rows = []
     model.train = lambda: rows.append(_terms(model))  # the rollout is probed instead of learned from
@@ -92,33 +106,43 @@ def _terms(model: MidBenchPPO) -> dict:
             "returns SD": float(batch.returns.std())}
 
 
-def episode_probe(run_dir: Path, episodes: int) -> dict:
-    agent = load_run(run_dir)
-    task = json.loads((run_dir / "config.json").read_text())["task"]
+def play(agent, task: str, episodes: int) -> tuple[list[dict], np.ndarray]:
+    """The agent on train-split episodes (seeds 7000, 7001, ...; actions sampled from its distribution
+    with a generator of its own): one record an episode, and every step's action distribution."""
     env = gym.make(TASKS[task].env_id, split="train")
-    probabilities, actions, starts = [], [], []
+    probabilities, records = [], []
     rng = np.random.default_rng(0)
     for index in range(episodes):
         observation, info = env.reset(seed=7000 + index)
-        first, done = np.array([True]), False
-        start = (info.get("geodesic_distance"), info.get("distance_to_goal"))
+        first, done, total = np.array([True]), False, 0.0
+        record = {"geodesic": info.get("geodesic_distance"), "straight": info.get("distance_to_goal"), "actions": []}
         while not done:
             distribution = agent.probabilities({key: value[None] for key, value in observation.items()}, first)[0]
             action = int(rng.choice(len(distribution), p=distribution / distribution.sum()))
             probabilities.append(distribution)
-            observation, _, terminated, truncated, info = env.step(action)
-            actions.append(action)
-            first, done = np.array([False]), terminated or truncated
-        starts.append((*start, info.get("success")))
+            observation, reward, terminated, truncated, info = env.step(action)
+            record["actions"].append(action)
+            first, done, total = np.array([False]), terminated or truncated, total + reward
+        records.append({**record, "success": info.get("success"), "return": total, "collisions": info["collisions"]})
     env.close()
-    p = np.array(probabilities)
-    entropy = -(p * np.log(np.clip(p, 1e-12, 1))).sum(1)
+    return records, np.array(probabilities)
+
+
+def _entropy(probabilities: np.ndarray) -> np.ndarray:
+    return -(probabilities * np.log(np.clip(probabilities, 1e-12, 1))).sum(1)
+
+
+def episode_probe(run_dir: Path, episodes: int) -> dict:
+    task = json.loads((run_dir / "config.json").read_text())["task"]
+    records, probabilities = play(load_run(run_dir), task, episodes)
+    actions = np.concatenate([r["actions"] for r in records])
+    entropy = _entropy(probabilities)
     summary = {"episodes": episodes, "steps": len(actions),
-               "action shares": {name: float(np.mean(np.array(actions) == i)) for i, name in enumerate(ACTION_MEANINGS)},
+               "action shares": {name: float(np.mean(actions == i)) for i, name in enumerate(ACTION_MEANINGS)},
                "entropy median": float(np.median(entropy)), "entropy q10, q90": [float(q) for q in np.quantile(entropy, [0.1, 0.9])],
                "uniform entropy": math.log(len(ACTION_MEANINGS))}
     if TASKS[task].goal_reaching:
-        geodesic, straight, success = (np.array(column, float) for column in zip(*starts))
+        geodesic, straight, success = (np.array([r[key] for r in records], float) for key in ("geodesic", "straight", "success"))
         summary["success"] = float(success.mean())
         summary["success by geodesic start distance (m)"] = _buckets(geodesic, success, (0, 1, 2, 3, math.inf))
         summary["success by detour (geodesic / straight line)"] = _buckets(
@@ -135,43 +159,70 @@ def _detour(kind: str, rng: np.random.Generator) -> list[int]:
     return [1] * 3 + [0] * 3 if kind == "stack" else []  # "stack": short enough for 4 stacked frames to show
 
 
-def seeker_probe(task: str, episodes: int, detour: str = "scripted", sighted: bool = False,
-                 search_turn: float = 1.0) -> dict:
-    """A straight-line seeker on ``task``'s train episodes: it turns toward the goal (MidNav's crate,
-    MidPlan's target) and walks, taking ``detour`` when a forward move is blocked. ``sighted``
-    (MidNav): it knows the crate's bearing only while the crate is in one of the last 4 frames (the
-    policy's frame stack) and otherwise searches, turning left with probability ``search_turn``."""
+def _check_seeker(task: str, detour: str, sighted: bool) -> None:
     if detour not in DETOURS:
         raise ValueError(f"detour {detour!r} is not allowed; allowed: {', '.join(DETOURS)}")
     if sighted and task != "MidNav":
         raise ValueError("sighted seeks MidNav's crate only")
+
+
+class Seeker:
+    """The yardstick's policy for one episode: it turns toward the goal (MidNav's crate, MidPlan's
+    target) and walks, taking ``detour`` after a blocked forward move. ``sighted`` (MidNav): it
+    knows the crate's bearing only while the crate is in one of its last 4 frames and otherwise
+    searches, turning left with probability ``search_turn``. Call :meth:`act` before each step and
+    :meth:`stepped` after it (not after the step that ends the episode)."""
+
+    def __init__(self, world, detour: str, rng: np.random.Generator, sighted: bool = False, search_turn: float = 1.0):
+        task = type(world).task_spec.name
+        _check_seeker(task, detour, sighted)
+        self.world, self.detour, self.rng, self.sighted, self.search_turn = world, detour, rng, sighted, search_turn
+        self.goal = world.crate_xy if task == "MidNav" else world.goal
+        self.planned: list[int] = []
+        self.seen: list[bool] = []
+        self.action, self.before = None, None
+
+    def act(self) -> int:
+        pose = self.world.pose
+        if self.sighted:
+            labels = self.world.render_labels()["segment_semantic"]
+            self.seen = (self.seen + [bool((labels == SEMANTIC_CLASSES.index("crate")).any())])[-4:]
+        if self.planned:
+            action = self.planned.pop(0)
+        elif self.sighted and not any(self.seen):
+            action = 1 if self.rng.random() < self.search_turn else 0
+        else:
+            bearing = math.atan2(self.goal[1] - pose.y, self.goal[0] - pose.x) - pose.yaw
+            bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
+            action = 0 if abs(bearing) <= 0.12 else (1 if bearing > 0 else 2)  # forward, left, right
+        self.action, self.before = action, (pose.x, pose.y)
+        return action
+
+    def stepped(self, done_instead: int | None = None) -> None:
+        """After the step; ``done_instead``: the action taken, where another policy acted."""
+        action = self.action if done_instead is None else done_instead
+        blocked = action == 0 and (self.world.pose.x, self.world.pose.y) == self.before
+        if blocked and not self.planned:
+            self.planned = _detour(self.detour, self.rng)
+
+
+def seeker_probe(task: str, episodes: int, detour: str = "scripted", sighted: bool = False,
+                 search_turn: float = 1.0) -> dict:
+    """The :class:`Seeker` on ``task``'s train episodes (seeds 7000, 7001, ...)."""
+    _check_seeker(task, detour, sighted)
     env = gym.make(TASKS[task].env_id, split="train")
-    crate_class = SEMANTIC_CLASSES.index("crate")
     rng = np.random.default_rng(0)
     success, returns, direct, in_view = [], [], [], []
     for index in range(episodes):
         _, info = env.reset(seed=7000 + index)
-        world, planned, done, seen, total = env.unwrapped, [], False, [], 0.0
-        goal = world.crate_xy if task == "MidNav" else world.goal
+        seeker, done, total = Seeker(env.unwrapped, detour, rng, sighted, search_turn), False, 0.0
         direct.append(info["geodesic_distance"] / max(info["distance_to_goal"], 0.05) < 1.3)
         while not done:
-            pose = world.pose
-            if sighted:
-                seen = (seen + [bool((world.render_labels()["segment_semantic"] == crate_class).any())])[-4:]
-                in_view.append(seen[-1])
-            if planned:
-                action = planned.pop(0)
-            elif sighted and not any(seen):
-                action = 1 if rng.random() < search_turn else 0
-            else:
-                bearing = math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.yaw
-                bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
-                action = 0 if abs(bearing) <= 0.12 else (1 if bearing > 0 else 2)  # forward, left, right
-            before = (pose.x, pose.y)
+            action = seeker.act()
+            in_view += seeker.seen[-1:]
             _, reward, terminated, truncated, info = env.step(action)
             done, total = terminated or truncated, total + reward
-            if action == 0 and not planned and (world.pose.x, world.pose.y) == before:
-                planned = _detour(detour, rng)
+            seeker.stepped()
         success.append(float(info["success"]))
         returns.append(total)
     env.close()
@@ -182,6 +233,146 @@ def seeker_probe(task: str, episodes: int, detour: str = "scripted", sighted: bo
                "success with more": float(success[~direct].mean()) if (~direct).any() else None}
     if sighted:
         summary["steps with the crate in view"] = float(np.mean(in_view))
+    return summary
+
+
+CLONE_SEED = 3001  # the clone probe's PPO seed: apart from the pilot's (1001, 1002) and the search's (2001, 2002)
+
+
+def demonstrations(model, detour: str, frames: int, policy_acts: bool = False, round_: int = 0) -> dict:
+    """The :class:`Seeker`'s actions in ``model``'s own training envs (MidPlan blind), with the
+    stacked targets the policy sees and the discounted returns to go (``gamma`` of the model) of
+    what was done. Steps of each env's last, unfinished episode are left out. ``policy_acts``
+    (DAgger): the model's policy acts, sampling, and the seeker, following along, labels the
+    states it leads to (a clone's mistakes take it where the seeker never goes)."""
+    venv = model.get_env()
+    worlds = [monitor.unwrapped for monitor in venv.unwrapped.envs]
+    rng = np.random.default_rng([1, round_])
+    observations = venv.reset()
+    seekers = [Seeker(world, detour, rng) for world in worlds]
+    targets, labels, rewards, dones, success = [], [], [], [], []
+    for _ in range(frames // venv.num_envs):
+        label = np.array([seeker.act() for seeker in seekers])
+        if observations["rgb"].any():
+            raise ValueError("demonstrations are for blind agents: the frames must be zeros")
+        targets.append(observations["target"].copy())
+        labels.append(label)
+        action = model.predict(observations)[0] if policy_acts else label
+        observations, reward, done, infos = venv.step(action)
+        rewards.append(reward)
+        dones.append(done)
+        for i, world in enumerate(worlds):
+            if done[i]:
+                seekers[i] = Seeker(world, detour, rng)
+                success.append(infos[i]["success"])
+            else:
+                seekers[i].stepped(int(action[i]))
+    returns, kept = returns_to_go(np.array(rewards), np.array(dones, bool), model.gamma)
+    return {"target": np.array(targets)[kept], "actions": np.array(labels)[kept], "returns": returns[kept],
+            "episodes": len(success), "success": float(np.mean(success)) if success else None}
+
+
+def returns_to_go(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Discounted returns to go of steps x envs rewards, restarting after each done; and which
+    steps belong to a finished episode (those after an env's last done have no return yet)."""
+    returns, running = np.zeros(rewards.shape), np.zeros(rewards.shape[1])
+    finished, kept = np.zeros(rewards.shape[1], bool), np.zeros(rewards.shape, bool)
+    for t in reversed(range(len(rewards))):
+        finished |= dones[t]
+        running = rewards[t] + gamma * running * ~dones[t]
+        returns[t], kept[t] = running, finished
+    return returns, kept
+
+
+def behaviour_clone(model, demos: dict, epochs: int, value_on_tower: bool = False, learning_rate: float = 1e-3,
+                    batch_size: int = 256) -> dict:
+    """Fit ``model``'s policy to the demonstrations by cross-entropy on 90 % of them, and its value
+    to their returns; the greedy action's accuracy, the negative log-likelihood and the value's R^2
+    on the 10 % held out. The value loss trains the value head only, on the policy's features; with
+    ``value_on_tower`` it trains the shared tower as well, weighted by ``vf_coef`` as in PPO's loss
+    (on MidPlan blind that swamps the cross-entropy: PROTOCOL.md, "The value loss's scale")."""
+    policy, rng = model.policy, np.random.default_rng(2)
+    zeros = torch.zeros(model.observation_space["rgb"].shape)
+    order = rng.permutation(len(demos["actions"]))
+    held, fit = order[: len(order) // 10], order[len(order) // 10:]
+
+    def forward(index):
+        observations = {"rgb": zeros.expand(len(index), *zeros.shape), "target": torch.as_tensor(demos["target"][index])}
+        features = policy.extract_features(observations)
+        distribution = policy._get_action_dist_from_latent(policy.mlp_extractor.forward_actor(features))
+        values = policy.value_net(policy.mlp_extractor.forward_critic(features if value_on_tower else features.detach()))
+        return distribution.log_prob(torch.as_tensor(demos["actions"][index]).long()), values.flatten().float(), distribution
+
+    optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        shuffled = rng.permutation(fit)
+        for start in range(0, len(shuffled), batch_size):
+            index = shuffled[start:start + batch_size]
+            with numerics.matrix_kernels(model.precision, "cpu"):
+                log_prob, values, _ = forward(index)
+                returns = torch.as_tensor(demos["returns"][index], dtype=torch.float32)
+                loss = -log_prob.mean() + (model.vf_coef if value_on_tower else 1.0) * F.mse_loss(values, returns)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    with torch.no_grad(), numerics.matrix_kernels(model.precision, "cpu"):
+        log_prob, values, distribution = forward(held)
+        greedy = distribution.distribution.probs.argmax(1).numpy()
+    returns = demos["returns"][held]
+    return {"demonstration steps": len(order), "held out": len(held),
+            "held-out accuracy": float(np.mean(greedy == demos["actions"][held])),
+            "held-out NLL": float(-log_prob.mean()),
+            "majority action share": float(np.bincount(demos["actions"]).max() / len(demos["actions"])),
+            "held-out value R2": float(1 - np.mean((values.numpy() - returns) ** 2) / np.var(returns))}
+
+
+def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 15, dagger: int = 2,
+                dagger_epochs: int = 5, frames: int = 81_920, every: int = 20_480, episodes: int = 40,
+                ppo: dict | None = None, seed: int = CLONE_SEED, value_on_tower: bool = False, report=print) -> dict:
+    """Does PPO keep a good policy it starts from? MidPlan blind (the study's network and PPO,
+    ``ppo`` overriding :class:`PPOConfig` fields) is behaviour-cloned from the :class:`Seeker`
+    with ``detour`` (``epochs`` on its demonstrations, then ``dagger`` rounds of ``demo_frames`` that
+    the clone drives and the seeker labels, refitted for ``dagger_epochs`` on all so far), then
+    trained by PPO for ``frames``; every ``every`` frames it plays the same
+    ``episodes`` train episodes as the seeker (``frames`` 0: the clone alone). ``value_on_tower``:
+    see :func:`behaviour_clone`. ``report`` gets each curve row as it lands."""
+    from midbench.baselines.config import PPOConfig, RunConfig
+    from midbench.baselines.train import _new_model
+    from midbench.baselines.zoo_agent import ZooAgent
+
+    config = RunConfig(task="MidPlan", agent="blind", seed=seed, ppo=PPOConfig(**(ppo or {})))
+    spec, (precision, _) = parse_agent("blind"), config.compute()
+    venv = make_training_env("MidPlan", spec, None, config.ppo.n_envs, seed, channels_last_images=precision == "bf16",
+                             reward_scale=config.ppo.reward_scale)
+    model = _new_model(config, venv)
+    demos = demonstrations(model, detour, demo_frames)
+    summary = {"detour": detour, "precision": precision, "ppo": asdict(config.ppo), "seed": seed,
+               "seeker": seeker_probe("MidPlan", episodes, detour), "value on tower": value_on_tower,
+               "clone": [{"episodes": demos["episodes"], "success": demos["success"],
+                          **behaviour_clone(model, demos, epochs, value_on_tower)}], "curve": []}
+    report(json.dumps(summary["seeker"]))
+    report(json.dumps(summary["clone"][-1]))
+    for round_ in range(1, dagger + 1):
+        driven = demonstrations(model, detour, demo_frames, policy_acts=True, round_=round_)
+        demos = {key: np.concatenate([demos[key], driven[key]]) for key in ("target", "actions", "returns")}
+        summary["clone"].append({"dagger round": round_, "episodes": driven["episodes"], "success": driven["success"],
+                                 **behaviour_clone(model, demos, dagger_epochs, value_on_tower)})
+        report(json.dumps(summary["clone"][-1]))
+    agent = ZooAgent(model, spec, seed=seed)
+    while True:
+        records, probabilities = play(agent, "MidPlan", episodes)
+        row = {"frames": int(model.num_timesteps), "success": float(np.mean([r["success"] for r in records])),
+               "return": float(np.mean([r["return"] for r in records])),
+               "collisions": float(np.mean([r["collisions"] for r in records])),
+               "entropy median": float(np.median(_entropy(probabilities))),
+               "last update": model.last_update[1] if model.last_update else None}
+        summary["curve"].append(row)
+        report(json.dumps(row))
+        if model.num_timesteps >= frames:
+            break
+        model.learn(every, reset_num_timesteps=False)
+    venv.close()
     return summary
 
 
@@ -210,6 +401,20 @@ def main() -> None:
     seeker.add_argument("--sighted", action="store_true", help="MidNav: it knows where the crate is only while it sees it")
     seeker.add_argument("--search-turn", type=float, default=1.0,
                         help="--sighted: the probability of turning left while it sees no crate (else forward)")
+    clone = sub.add_parser("clone", help="MidPlan blind cloned from the seeker, then trained by PPO: does PPO keep it?")
+    clone.add_argument("--detour", choices=DETOURS, default="stack")
+    clone.add_argument("--demo-frames", type=int, default=20_480, help="the seeker's steps to clone from")
+    clone.add_argument("--epochs", type=int, default=15, help="behaviour-cloning epochs")
+    clone.add_argument("--dagger", type=int, default=2, help="rounds the clone drives and the seeker labels")
+    clone.add_argument("--dagger-epochs", type=int, default=5, help="refitting epochs a DAgger round")
+    clone.add_argument("--frames", type=int, default=81_920, help="PPO's frames after the clone")
+    clone.add_argument("--every", type=int, default=20_480, help="frames between curve points")
+    clone.add_argument("--episodes", type=int, default=40, help="train episodes a curve point")
+    clone.add_argument("--seed", type=int, default=CLONE_SEED)
+    clone.add_argument("--ppo", nargs="*", default=[], metavar="FIELD=VALUE", help="PPOConfig fields, e.g. learning_rate=3e-4")
+    clone.add_argument("--value-on-tower", action="store_true",
+                       help="the clone's value loss trains the shared tower too, weighted by vf_coef as in PPO")
+    clone.add_argument("--out", type=Path, help="also write the summary here (JSON)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     if args.probe == "gradients":
@@ -217,8 +422,28 @@ def main() -> None:
             print("  ".join(f"{k} {v:.4g}" for k, v in row.items()))
     elif args.probe == "episodes":
         print(json.dumps(episode_probe(args.run_dir, args.episodes), indent=1))
-    else:
+    elif args.probe == "seeker":
         print(json.dumps(seeker_probe(args.task, args.episodes, args.detour, args.sighted, args.search_turn), indent=1))
+    else:
+        summary = clone_probe(args.detour, args.demo_frames, args.epochs, args.dagger, args.dagger_epochs,
+                              args.frames, args.every, args.episodes,
+                              _ppo_fields(args.ppo), args.seed, args.value_on_tower,
+                              report=lambda line: print(line, flush=True))
+        if args.out:
+            args.out.write_text(json.dumps(summary, indent=1) + "\n")
+
+
+def _ppo_fields(pairs: list[str]) -> dict:
+    """``FIELD=VALUE`` pairs as PPOConfig fields, each VALUE of its field's type."""
+    from midbench.baselines.config import PPOConfig
+
+    defaults, fields = PPOConfig(), {}
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if not hasattr(defaults, name) or not value:
+            raise SystemExit(f"--ppo {pair!r}: expected FIELD=VALUE with FIELD one of {', '.join(asdict(defaults))}")
+        fields[name] = type(getattr(defaults, name))(float(value)) if isinstance(getattr(defaults, name), float) else int(value)
+    return fields
 
 
 if __name__ == "__main__":
