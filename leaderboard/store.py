@@ -42,6 +42,7 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 
 from midbench.envs import splits
+from midbench.names import skeleton
 from midbench.results import Results, ResultsError, parse
 
 from .board import COUNTERPART, REFERENCE_USER, compute_board
@@ -240,6 +241,10 @@ class Store:
             with self._writing() as connection:
                 if connection.execute(select(users.c.id).where(users.c.name == name)).first():
                     raise ValueError(f"user {name!r} exists already")
+                for other in {REFERENCE_USER, *connection.execute(select(users.c.name)).scalars()}:
+                    if skeleton(other) == skeleton(name):  # a few hundred users: compared here, in the write lock
+                        raise ValueError(f"user name {name!r} looks like the existing user {other!r} (case, or "
+                                         "look-alikes such as l, I and 1, or O and 0); choose another")
                 connection.execute(users.insert().values(name=name, token_hash=_hash(token), created=_utc()))
         except IntegrityError:  # another process added the name between the check and the insert
             raise ValueError(f"user {name!r} exists already") from None

@@ -4,9 +4,9 @@ become the submitter's challenge entry, or the job fails with the reason. With `
 each seed of a job is a Ray task (one CPU), in its own sandbox, on any node of the cluster that
 sees the challenge directory at the same path.
 
-The challenge split's directory (and the secret it was made from) must lie outside everything the
-sandbox mounts (the Python installation, MidBench's source), which :func:`check_hidden` checks
-before any job runs. While a job runs, a heartbeat goes to the store every
+The challenge split's directory must lie outside everything the sandbox mounts (the Python
+installation, MidBench's source, the agent's directory), which :func:`check_hidden` checks before
+any job runs and every sandbox checks again where it is built (a Ray node too). While a job runs, a heartbeat goes to the store every
 :data:`HEARTBEAT_SECONDS`; a worker that dies stops beating, and its job is queued again.
 """
 
@@ -22,6 +22,7 @@ from midbench.agents import AgentError
 from midbench.envs.challenge import ChallengeData
 from midbench.evaluate import DEFAULT_STEP_LIMIT, evaluate_challenge
 from midbench.results import Results
+from midbench import sandbox
 from midbench.sandbox import DEFAULT_LIMITS, Limits, SandboxedAgentFile, mounted_directories
 
 from .queue import JobQueue, unpack
@@ -31,11 +32,7 @@ HEARTBEAT_SECONDS = 30.0
 
 def check_hidden(challenge: ChallengeData) -> None:
     """Refuse a challenge directory the sandbox would show to agents."""
-    root = challenge.root.resolve()
-    for mounted in mounted_directories():
-        if root == mounted or mounted in root.parents:
-            raise ValueError(f"the challenge split {root} is inside {mounted}, which the sandbox mounts for every "
-                             "agent: keep it (and its secret) outside the Python installation and MidBench's source")
+    sandbox.check_hidden([challenge.root], mounted_directories())
 
 
 def _beating(queue: JobQueue, job_id: int, worker: str, seconds: float) -> threading.Event:
@@ -51,17 +48,17 @@ def _beating(queue: JobQueue, job_id: int, worker: str, seconds: float) -> threa
     return stop
 
 
-def _sandboxed(archive: bytes, entry: str, limits: Limits, scratch: str) -> SandboxedAgentFile:
+def _sandboxed(archive: bytes, entry: str, limits: Limits, scratch: str, challenge: ChallengeData) -> SandboxedAgentFile:
     directory = Path(scratch) / "agent"
     unpack(archive, directory)
-    return SandboxedAgentFile(directory / entry, limits)
+    return SandboxedAgentFile(directory / entry, limits, hidden=[challenge.root])
 
 
 def _evaluate(job: dict, challenge: ChallengeData, limits: Limits, seeds: list[int] | None = None,
               **options) -> Results:
     """The job's agent (unpacked into a scratch directory, sandboxed) on its challenge split, here."""
     with tempfile.TemporaryDirectory(prefix="midbench-job-") as scratch:
-        with _sandboxed(job["archive"], job["entry"], limits, scratch) as source:
+        with _sandboxed(job["archive"], job["entry"], limits, scratch, challenge) as source:
             return evaluate_challenge(source, job["task"], challenge, seeds, **options)
 
 
@@ -78,7 +75,7 @@ def _evaluate_on_ray(job: dict, challenge: ChallengeData, limits: Limits, **opti
     import ray
 
     with tempfile.TemporaryDirectory(prefix="midbench-job-") as scratch:
-        with _sandboxed(job["archive"], job["entry"], limits, scratch) as probe:
+        with _sandboxed(job["archive"], job["entry"], limits, scratch, challenge) as probe:
             seeds = probe.seeds  # read from the agent file, inside the sandbox
     remote = ray.remote(num_cpus=1)(_evaluate_seed_on_ray)
     parts = ray.get([remote.remote(job, str(challenge.root.resolve()), challenge.sha256, limits, seed, options)

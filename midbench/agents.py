@@ -127,7 +127,8 @@ def _protocol_attributes(path: Path, module: ModuleType) -> tuple[str, list[int]
         raise AgentError(f"{path}: make_agent must be a function of the seed")
     name = getattr(module, "NAME", path.stem)
     if not valid_agent_name(name):
-        raise AgentError(f"{path}: NAME must be 1 to {MAX_AGENT_NAME} printable characters, not {name!r}")
+        raise AgentError(f"{path}: NAME must be 1 to {MAX_AGENT_NAME} printable characters, letters of one script, "
+                         f"and no look-alike of a control's name (scratch, blind, ...), not {name!r}")
     seeds = getattr(module, "SEEDS", [0])
     if (not isinstance(seeds, (list, tuple)) or not seeds or len(set(seeds)) != len(seeds)
             or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):

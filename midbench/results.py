@@ -39,6 +39,7 @@ import midbench
 from midbench.envs import splits
 from midbench.envs.buildings import CHALLENGE, CHALLENGE_LIKE
 from midbench.envs.tasks import TASKS, TaskSpec
+from midbench.names import skeleton
 
 SCHEMA = "midbench.results/1"
 EPISODE_FIELDS = {"seed": int, "building": str, "episode_id": str, "return": float, "success": (bool, type(None)),
@@ -269,9 +270,18 @@ def _check_benchmark(document: dict, source: str) -> None:
 
 def valid_agent_name(name) -> bool:
     """1 to MAX_AGENT_NAME printable characters, NFKC-normal, with letters of one script (no Latin
-    word with a Cyrillic or Greek look-alike in it): what results files, agent files and the board take."""
+    word with a Cyrillic or Greek look-alike in it), and not a look-alike of a zoo control's name
+    (``ѕсгатсһ`` in Cyrillic, ``Scratch``: :func:`midbench.names.skeleton`) unless it is that name:
+    what results files, agent files and the board take."""
     return (isinstance(name, str) and 0 < len(name) <= MAX_AGENT_NAME and name.isprintable()
-            and unicodedata.normalize("NFKC", name) == name and len(_letter_scripts(name)) <= 1)
+            and unicodedata.normalize("NFKC", name) == name and len(_letter_scripts(name)) <= 1
+            and not _looks_like_a_control(name))
+
+
+def _looks_like_a_control(name: str) -> bool:
+    from midbench.baselines.agents import FIXED  # the zoo's control agents (not imported with this module)
+
+    return name not in FIXED and skeleton(name) in {skeleton(control) for control in FIXED}
 
 
 def _letter_scripts(name: str) -> set[str]:
@@ -282,7 +292,8 @@ def _letter_scripts(name: str) -> set[str]:
 def _check_agent_name(name: str, source: str) -> None:
     if not valid_agent_name(name):
         raise ResultsError(f"{source}: the agent name must be 1 to {MAX_AGENT_NAME} printable characters in NFKC "
-                           "form, its letters from one script (no look-alike letters of another script)")
+                           "form, its letters from one script (no look-alike letters of another script), and "
+                           "not a look-alike of a control's name (scratch, blind, ...) unless it is that name")
 
 
 MAX_SHORT_STRING = 64  # created, package_version, benchmark_version

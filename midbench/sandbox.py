@@ -9,14 +9,18 @@ dropped (``--cap-drop ALL``: no remounting a read-only bind writable), bwrap its
 empty environment (it is pid 1 inside, and ``/proc/1/environ`` is readable), and what is mounted
 is an explicit list, never the working directory or the rest of ``sys.path``; a reply is read
 against its deadline byte by byte, so an agent writing into the reply pipe cannot hang the harness.
-Not yet: a seccomp filter (issue 38). The harness keeps the
+A seccomp filter (:func:`seccomp_program`, built with libseccomp through ``pyseccomp``; bwrap
+installs it before the agent starts) refuses what escapes or spies (mount, namespaces, ptrace,
+bpf, the kernel keyring, modules, ...) with EPERM; where no filter can be built the sandbox
+refuses to start. The harness keeps the
 environments and the feature bank on its side and talks to the agent only through the agent
 protocol (:mod:`midbench.sandbox_host` answers inside): it sends observations and reads back
 actions, as JSON, so nothing the agent writes is ever unpickled or executed by the harness.
 
-Limits (:class:`Limits`): CPU seconds (``RLIMIT_CPU``), memory and processes (a cgroup of the
-``memory`` and ``pids`` controllers when ``/sys/fs/cgroup`` lets us make one; else
-``RLIMIT_AS``, and the process limit cannot hold for root), the size of files it writes
+Limits (:class:`Limits`): CPU seconds (``RLIMIT_CPU``), memory, processes and a CPU quota (a
+cgroup of the ``memory``, ``pids`` and ``cpu`` controllers when ``/sys/fs/cgroup`` lets us make
+one: the quota holds children that left the session too; else ``RLIMIT_AS``, and neither the
+process limit nor the quota can hold for root), the size of files it writes
 (``RLIMIT_FSIZE`` and the tmpfs size), what it prints (kept up to ``output_bytes``), and the wall
 time of each call (the harness's step limit) and of the whole run (``wall_seconds``). Whatever
 stops the agent, the evaluation ends with an :class:`~midbench.agents.AgentError` giving the reason.
@@ -61,6 +65,7 @@ class Limits:
     wall_seconds: float = 3 * 3600
     memory_bytes: int = 4 << 30
     processes: int = 64  # threads count too
+    cpu_cores: float = 1.0  # the cgroup's CPU quota: its processes together get at most this many cores
     output_bytes: int = 1 << 20  # what the agent prints (kept; the rest is dropped)
     tmp_bytes: int = 256 << 20  # its /tmp, and the largest file it may write
     start_seconds: float = 120.0  # to import the agent file and answer
@@ -163,17 +168,69 @@ def mounted_directories() -> list[Path]:
     return sorted({*_python_directories(), *_source_directories()})
 
 
-def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable) -> list[str]:
-    """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent."""
+def check_hidden(hidden, mounts) -> None:
+    """ValueError if a path that must stay hidden from agents (a challenge split, its secret, the
+    store) is one of the ``mounts`` or lies inside one."""
+    for path in (Path(p).resolve() for p in hidden):
+        for mounted in mounts:
+            if path == mounted or mounted in path.parents:
+                raise ValueError(f"{path} is inside {mounted}, which the sandbox mounts for every agent: keep it "
+                                 "outside the Python installation, MidBench's source and the agent's directory")
+
+
+# What a sandboxed agent may not do (EPERM): mount or change its namespaces (a way out of the
+# sandbox), trace or read other processes, load BPF or kernel modules, use the kernel keyring, reboot,
+# set the clock, and the other syscalls container runtimes refuse by default.
+REFUSED_SYSCALLS = (
+    "mount", "umount2", "pivot_root", "chroot", "mount_setattr", "move_mount", "open_tree", "fsopen", "fsconfig",
+    "fsmount", "fspick", "unshare", "setns", "ptrace", "process_vm_readv", "process_vm_writev", "kcmp", "bpf",
+    "perf_event_open", "userfaultfd", "keyctl", "add_key", "request_key", "init_module", "finit_module",
+    "delete_module", "kexec_load", "kexec_file_load", "reboot", "swapon", "swapoff", "open_by_handle_at",
+    "name_to_handle_at", "quotactl", "acct", "syslog", "settimeofday", "clock_settime", "clock_adjtime", "adjtimex",
+    "iopl", "ioperm", "vhangup", "lookup_dcookie", "personality")
+# clone's flags that make namespaces (CLONE_NEWNS, NEWCGROUP, NEWUTS, NEWIPC, NEWUSER, NEWPID, NEWNET)
+NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000)
+
+
+def seccomp_program() -> bytes:
+    """The compiled BPF filter bwrap installs in the sandbox (``--seccomp``): everything allowed but
+    :data:`REFUSED_SYSCALLS` and a clone into new namespaces (EPERM), and clone3 (ENOSYS, whose flags
+    a filter cannot read: the C library then falls back to clone). Other architectures' syscalls
+    kill the process (libseccomp's default). Raises :class:`AgentError` where it cannot be built."""
+    import errno
+    import tempfile
+
+    try:
+        import pyseccomp as seccomp
+    except (ImportError, OSError) as error:  # OSError: pyseccomp found no libseccomp.so.2
+        raise AgentError(f"the sandbox needs a seccomp filter and cannot build one here ({error}); install "
+                         "libseccomp2 (Debian) and pyseccomp (pip), as the README's set-up does") from None
+    syscall_filter = seccomp.SyscallFilter(seccomp.ALLOW)
+    for name in REFUSED_SYSCALLS:
+        syscall_filter.add_rule(seccomp.ERRNO(errno.EPERM), name)
+    for flag in NAMESPACE_FLAGS:
+        syscall_filter.add_rule(seccomp.ERRNO(errno.EPERM), "clone", seccomp.Arg(0, seccomp.MASKED_EQ, flag, flag))
+    syscall_filter.add_rule(seccomp.ERRNO(errno.ENOSYS), "clone3")
+    with tempfile.TemporaryFile() as program:
+        syscall_filter.export_bpf(program)
+        program.seek(0)
+        return program.read()
+
+
+def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable, seccomp_fd: int | None = None) -> list[str]:
+    """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent, with the
+    seccomp program readable at ``seccomp_fd`` (an fd the child inherits)."""
     command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv", "--cap-drop", "ALL",
                "--proc", "/proc", "--dev", "/dev", "--size", str(limits.tmp_bytes), "--tmpfs", "/tmp"]
+    if seccomp_fd is not None:
+        command += ["--seccomp", str(seccomp_fd)]
     for directory in SYSTEM_DIRECTORIES:
         command += ["--ro-bind-try", directory, directory]
     for file in SYSTEM_FILES:
         command += ["--ro-bind-try", file, file]
     for directory in mounted_directories():
         command += ["--ro-bind", str(directory), str(directory)]
-    command += ["--ro-bind", str(agent_dir), AGENT_MOUNT, "--chdir", "/tmp"]
+    command += ["--ro-bind", str(agent_dir), AGENT_MOUNT, "--remount-ro", "/", "--chdir", "/tmp"]
     environment = {"HOME": "/tmp", "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                    "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_CACHE_DIR": "/tmp/numba", "MPLCONFIGDIR": "/tmp/mpl"}
     for key, value in environment.items():
@@ -199,29 +256,44 @@ def _left_behind(name: str) -> bool:
 
 
 class _Cgroups:
-    """A memory and a pids cgroup (v1 or v2) for one sandbox, where the host lets us make them;
-    making them first removes those a killed process left behind."""
+    """A memory and a pids cgroup (v1 or v2) for one sandbox, where the host lets us make them, and
+    a CPU quota where the ``cpu`` controller is ours too (``cpu_quota``); making them first removes
+    those a killed process left behind."""
 
     def __init__(self, name: str, limits: Limits):
-        self.paths = [p for root in (CGROUP_ROOT / "memory", CGROUP_ROOT / "pids", CGROUP_ROOT)
+        self.name = name
+        self.paths = [p for root in (CGROUP_ROOT / "memory", CGROUP_ROOT / "pids", CGROUP_ROOT / "cpu", CGROUP_ROOT)
                       for p in root.glob(CGROUP_PREFIX + "*") if _left_behind(p.name)]
         self.remove()
-        v1 = [(CGROUP_ROOT / "memory", "memory.limit_in_bytes", limits.memory_bytes),
-              (CGROUP_ROOT / "pids", "pids.max", limits.processes)]
-        v2 = [(CGROUP_ROOT, "memory.max", limits.memory_bytes), (CGROUP_ROOT, "pids.max", limits.processes)]
-        for controllers in (v1, v2):
+        period = 100_000  # microseconds
+        quota = max(1000, round(limits.cpu_cores * period))
+        v1 = ([(CGROUP_ROOT / "memory", "memory.limit_in_bytes", limits.memory_bytes),
+               (CGROUP_ROOT / "pids", "pids.max", limits.processes)],
+              [(CGROUP_ROOT / "cpu", "cpu.cfs_period_us", period), (CGROUP_ROOT / "cpu", "cpu.cfs_quota_us", quota)])
+        v2 = ([(CGROUP_ROOT, "memory.max", limits.memory_bytes), (CGROUP_ROOT, "pids.max", limits.processes)],
+              [(CGROUP_ROOT, "cpu.max", f"{quota} {period}")])
+        self.available = self.cpu_quota = False
+        for required, cpu in (v1, v2):
             try:
-                for root, knob, value in controllers:
-                    path = root / name
-                    if path not in self.paths:
-                        path.mkdir()
-                        self.paths.append(path)
-                    (path / knob).write_text(str(value))
-                self.available = True
-                return
+                self._write(required)
             except OSError:
                 self.remove()
-        self.available = False
+                continue
+            self.available = True
+            try:
+                self._write(cpu)
+                self.cpu_quota = True
+            except OSError:
+                pass  # a cgroup left without its quota is joined all the same and removed with the others
+            return
+
+    def _write(self, knobs) -> None:
+        for root, knob, value in knobs:
+            path = root / self.name
+            if path not in self.paths:
+                path.mkdir()
+                self.paths.append(path)
+            (path / knob).write_text(str(value))
 
     def join(self, pid: int) -> None:
         for path in self.paths:
@@ -258,19 +330,30 @@ class SandboxedAgentFile:
     """An agent file run in a sandbox, as the harness's AgentSource. Use as a context manager (or
     call :meth:`close`): the sandbox is killed on close, and after any call that fails."""
 
-    def __init__(self, agent_file: str | Path, limits: Limits = DEFAULT_LIMITS):
+    def __init__(self, agent_file: str | Path, limits: Limits = DEFAULT_LIMITS, hidden=()):
+        """``hidden``: paths no mount may contain (checked here, in the process that builds the
+        sandbox, whichever backend it runs in: ValueError)."""
         self.path = Path(agent_file).resolve()
         if not self.path.is_file() or self.path.suffix != ".py":
             raise AgentError(f"agent file {self.path} does not exist or is not a Python file (.py)")
+        check_hidden(hidden, [*mounted_directories(), self.path.parent])
         self.limits = limits
         self._cgroups = _Cgroups(f"{CGROUP_PREFIX}{os.getpid()}-{id(self)}", limits)
         self._stderr = bytearray()
         self._what: str | None = None  # the call in progress, as the harness names it
         self._started = time.monotonic()
-        # bwrap itself is pid 1 inside, and /proc/1/environ shows its environment: give it nothing to leak
-        self._process = subprocess.Popen(bwrap_command(self.path.parent, limits), stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=BWRAP_ENVIRONMENT,
-                                         preexec_fn=self._limit_child, start_new_session=True)
+        program = seccomp_program()
+        read_end, write_end = os.pipe()
+        os.write(write_end, program)  # a few hundred bytes: well within the pipe's buffer
+        os.close(write_end)
+        try:
+            # bwrap itself is pid 1 inside, and /proc/1/environ shows its environment: give it nothing to leak
+            self._process = subprocess.Popen(bwrap_command(self.path.parent, limits, seccomp_fd=read_end),
+                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                             env=BWRAP_ENVIRONMENT, preexec_fn=self._limit_child,
+                                             start_new_session=True, pass_fds=(read_end,))
+        finally:
+            os.close(read_end)
         self._drain = threading.Thread(target=self._keep_output, daemon=True)
         self._drain.start()
         hello = self._request({"op": "load", "file": f"{AGENT_MOUNT}/{self.path.name}"}, limits.start_seconds)

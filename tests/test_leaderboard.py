@@ -562,6 +562,10 @@ def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(board_db):
     assert missing.exit_code == 1 and "there is no user 'nobody'" in missing.output
     with pytest.raises(ValueError, match="ASCII letters"):
         store.add_user("\u0455cratch")
+    for look_alike, existing in (("Carol", "carol"), ("caro1", "carol"), ("midbench_baselines", "midbench-baselines")):
+        with pytest.raises(ValueError, match=f"looks like the existing user '{existing}'"):
+            store.add_user(look_alike)
+    assert store.add_user("carole")
 
 
 CURVES = "frames,split,mean_return,episodes\n0,test,-9.5,8\n1024,train,-8.0,12\n1024,test,-7.5,8\n2048,train,-6.0,15\n"

@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from midbench.cli import main
-from midbench.results import Results, ResultsError, checksum, expected_episodes, load, merge, parse, save
+from midbench.results import Results, ResultsError, checksum, expected_episodes, load, merge, parse, save, valid_agent_name
 
 from scoring_helpers import made_up_results
 
@@ -64,6 +64,8 @@ def test_tampered_file_fails_its_checksum(saved):
     (lambda d: d.update(agent="x" * 200), "agent name must be 1 to 80"),
     (lambda d: d.update(agent="\u0455cratch"), "letters from one script"),  # a Cyrillic s in "scratch"
     (lambda d: d.update(agent="\uff53cratch"), "in NFKC form"),  # a fullwidth s
+    (lambda d: d.update(agent="\u0455\u0441\u0433\u0430\u0442\u0441\u04bb"), "look-alike of a control's name"),  # all Cyrillic
+    (lambda d: d.update(agent="Bl1nd"), "look-alike of a control's name"),
 ])
 def test_inconsistent_files_are_refused_with_the_reason(saved, change, message):
     with pytest.raises(ResultsError, match=message):
@@ -160,3 +162,13 @@ def test_one_agents_per_seed_files_merge_into_one_and_mismatches_are_refused(tmp
     copy = dataclasses.replace(seed0, episodes=[{**e, "seed": 3} for e in seed0.episodes], seeds=[3])
     with pytest.raises(ResultsError, match="seeds 0 and 3 of feature:normal have the same episodes"):
         merge([seed0, copy])  # seed 0's episodes again, named seed 3: one sample, not two
+
+
+def test_skeletons_match_look_alikes_and_only_them():
+    from midbench.names import skeleton
+
+    same = [("scratch", "\u0455\u0441\u0433\u0430\u0442\u0441\u04bb"), ("alice", "ALICE"), ("bobl", "bob1"), ("bIind", "blind"),
+            ("rn", "m"), ("a_b", "a-b"), ("pixels", "\u0440i\u0445\u0435ls")]
+    assert all(skeleton(a) == skeleton(b) for a, b in same)
+    assert len({skeleton(n) for n in ("scratch", "blind", "pixels", "random_actions", "random_projection", "alice")}) == 6
+    assert valid_agent_name("scratch") and valid_agent_name("feature:normal") and valid_agent_name("\u0441\u0435\u0442\u044c")

@@ -196,3 +196,72 @@ def test_half_a_reply_written_into_the_reply_pipe_fails_the_agent_within_its_sta
     with pytest.raises(AgentError, match="no \\(complete\\) answer to load within 5 s"):
         SandboxedAgentFile(_agent(tmp_path, body), Limits(**{**SMALL.__dict__, "start_seconds": 5}))
     assert time.monotonic() - started < 30
+
+
+def test_the_seccomp_filter_refuses_namespaces_tracing_and_the_keyring_but_not_threads_or_children(tmp_path):
+    """Without capabilities, an unprivileged user namespace would give them back (unshare), and
+    ptrace, bpf and the keyring reach past the sandbox's own processes: each is refused with EPERM
+    (issue 38), while threads and child processes, which agents use, still work."""
+    body = ("import ctypes, os, subprocess, threading\n"
+            "libc = ctypes.CDLL(None, use_errno=True)\n"
+            "def errno_of(result):\n    return os.strerror(ctypes.get_errno()) if result == -1 else 'allowed'\n"
+            "CLONE_NEWUSER, PTRACE_ATTACH, KEYCTL_JOIN = 0x10000000, 16, 1  # keyctl 250, bpf 321: x86_64's numbers\n"
+            "results = {'unshare': errno_of(libc.unshare(CLONE_NEWUSER)),\n"
+            "           'mount': errno_of(libc.mount(b'none', b'/tmp', b'tmpfs', 0, None)),\n"
+            "           'ptrace': errno_of(libc.ptrace(PTRACE_ATTACH, 1, None, None)),\n"
+            "           'keyctl': errno_of(libc.syscall(250, KEYCTL_JOIN, None)),\n"
+            "           'bpf': errno_of(libc.syscall(321, 0, None, 0))}\n"
+            "thread = threading.Thread(target=lambda: results.update(thread='ran'))\n"
+            "thread.start()\nthread.join()\n"
+            "results['child'] = subprocess.run(['/bin/echo', 'ran'], capture_output=True, text=True).stdout.strip()\n"
+            "print(sorted(results.items()), flush=True)")
+    with SandboxedAgentFile(_agent(tmp_path, body), SMALL) as source:
+        _records(source, episodes=1)
+    refused = "Operation not permitted"
+    assert (f"[('bpf', '{refused}'), ('child', 'ran'), ('keyctl', '{refused}'), ('mount', '{refused}'), "
+            f"('ptrace', '{refused}'), ('thread', 'ran'), ('unshare', '{refused}')]") in source.output()
+
+
+def test_the_cpu_quota_throttles_an_agent_that_spins_on_every_core(tmp_path):
+    """A job's processes together get at most ``cpu_cores`` (the cgroup's quota; rlimits alone let
+    an agent's detached children take every core for the whole job)."""
+    body = ("import threading, time\n"
+            "def spin():\n    end = time.monotonic() + 1.5\n    while time.monotonic() < end:\n        pass\n"
+            "threads = [threading.Thread(target=spin) for _ in range(2)]\n"
+            "[t.start() for t in threads]\n[t.join() for t in threads]")
+    limits = Limits(cpu_seconds=60, wall_seconds=120, memory_bytes=1 << 30, processes=32, cpu_cores=0.2,
+                    start_seconds=60)
+    with SandboxedAgentFile(_agent(tmp_path, body), limits) as source:
+        assert source._cgroups.cpu_quota, "this machine gives no cpu cgroup controller to hold a CPU quota"
+        (cpu,) = [p for p in source._cgroups.paths if (p / "cpu.stat").is_file()]
+        stat = dict(line.split() for line in (cpu / "cpu.stat").read_text().splitlines())
+    throttled = int(stat.get("nr_throttled", 0))
+    assert throttled > 0, stat
+
+
+def test_files_in_dev_shm_count_against_the_memory_limit_and_the_root_is_read_only(tmp_path):
+    """Every tmpfs inside the sandbox is memory: /dev/shm's files are charged to the job's memory
+    cgroup (each file is also held to ``tmp_bytes``), and the root is read-only."""
+    body = "try:\n    open('/escape.txt', 'w')\nexcept OSError as error:\n    print('root', error.strerror, flush=True)"
+    with SandboxedAgentFile(_agent(tmp_path, body), SMALL) as source:
+        _records(source, episodes=1)
+    assert "root Read-only file system" in source.output()
+    flood = ("block = b'x' * (8 << 20)\n"
+             "for i in range(256):  # 2 GiB in files of 8 MiB, the most a file may hold here\n"
+             "    with open(f'/dev/shm/{i}', 'wb') as f:\n        f.write(block)")
+    with pytest.raises(AgentError, match="memory limit of 1024 MiB"):
+        SandboxedAgentFile(_agent(tmp_path, flood), SMALL)
+
+
+def test_a_sandbox_refuses_to_start_where_a_mount_would_show_a_hidden_path(tmp_path):
+    """The worker's hidden paths (the challenge split) are checked where each sandbox is built, so
+    a Ray node or any other backend refuses too; the agent's own directory counts as a mount."""
+    import midbench
+
+    path = _agent(tmp_path, "")
+    secret = path.parent / "challenge" / "secret.txt"
+    for hidden in (secret, Path(midbench.__file__).parent):
+        with pytest.raises(ValueError, match="which the sandbox mounts for every agent"):
+            SandboxedAgentFile(path, SMALL, hidden=[hidden])
+    with SandboxedAgentFile(path, SMALL, hidden=[tmp_path / "elsewhere"]) as source:
+        assert source.name

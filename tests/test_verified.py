@@ -312,7 +312,7 @@ def test_a_job_s_seeds_run_as_ray_tasks_give_the_same_records(queue, challenge):
             claimed = jobs.claim("ray-worker")
             assert claimed["id"] == job_id
             assert run_job(jobs, claimed, "ray-worker", challenge, LIMITS, episodes_per_building=1,
-                           backend="ray") == state
+                           backend="ray") == state, jobs.job(job_id, token)["error"]
     finally:
         ray.shutdown()
     assert "raised RuntimeError: nope" in jobs.job(broken, token)["error"]
