@@ -117,7 +117,10 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     calibration agent is missing."""
     for role, name in (("control", control), ("calibration", calibrate)):
         if name not in agents:
-            raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}")
+            raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}. "
+                               "No reference results ship while study-2.1 runs: make scratch's and blind's under the "
+                               "study's protocol (README, \"Reference results of your own\"), or name another "
+                               "agent with --control / --calibrate")
     if test not in scoring.TESTS:
         raise CompareError(f"test {test!r} is not allowed; allowed: {', '.join(scoring.TESTS)}")
     r_min = R_MIN[task]
