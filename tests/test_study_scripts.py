@@ -363,6 +363,8 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
     kept = sorted(str(p.relative_to(out)) for p in out.glob("search/*/MidNav/scratch/seed*/*"))
     assert "search/a/MidNav/scratch/seed1/learner.csv" in kept and "search/b/MidNav/scratch/seed2/results_val.json" in kept
     assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run
+    again = report.report(zoo, out / "search", out)  # from the kept copies, as on a fresh clone
+    assert again.split("## MidNav")[1].split("Compute")[0] == text.split("## MidNav")[1].split("Compute")[0]
 
 
 @pytest.mark.slow
@@ -398,7 +400,7 @@ def test_the_seeker_yardstick_detours_on_midplan():
     diagnose = _script("diagnose")
     none, stack = (diagnose.seeker_probe("MidPlan", episodes=6, detour=d) for d in ("none", "stack"))
     assert stack["return"] > none["return"] and stack["success"] >= none["success"]
-    with pytest.raises(ValueError, match="allowed: scripted, stack, none"):
+    with pytest.raises(ValueError, match="allowed: scripted, stack, observed, none"):
         diagnose.seeker_probe("MidPlan", episodes=1, detour="around")
 
 
@@ -420,18 +422,51 @@ def test_returns_to_go_restart_after_each_done_and_leave_out_unfinished_episodes
 
 
 @pytest.mark.slow
-def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it():
-    """diagnose.py clone: the seeker's demonstrations are what blind sees (zero frames, the stacked
-    target); a clone fitted to them picks the seeker's action on held-out steps far more often than
-    the majority action would; a DAgger round adds the states the clone drives to; PPO then trains
-    from the clone and the curve records each point."""
+def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(tmp_path):
+    """diagnose.py clone: a clone fitted to the seeker's demonstrations picks the seeker's action on
+    held-out steps far more often than the majority action would; a DAgger round adds the states
+    the clone drives to; the clone is kept in a file, and a second probe loads it, warms its critic
+    up without moving the policy (it plays the same episodes the same way) and trains it by PPO."""
     diagnose = _script("diagnose")
-    rows = []
-    summary = diagnose.clone_probe(demo_frames=2048, epochs=25, dagger=1, dagger_epochs=2, frames=256, every=256, episodes=1,
-                                   ppo={"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}, report=rows.append)
-    clone, dagger = summary["clone"]
+    rows, small = [], {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
+    clone_file = tmp_path / "clone.pt"
+    first = diagnose.clone_probe(demo_frames=2048, epochs=25, dagger=1, dagger_epochs=2, frames=0, episodes=1,
+                                 ppo=small, clone_file=clone_file, report=rows.append)
+    clone, dagger = first["clone"]
     assert clone["held-out accuracy"] > clone["majority action share"] + 0.2 and clone["success"] > 0.3
     assert dagger["dagger round"] == 1 and dagger["demonstration steps"] > clone["demonstration steps"]
-    assert [row["frames"] for row in summary["curve"]] == [0, 256] and len(rows) == 5
-    assert summary["curve"][0]["last update"] is None and summary["curve"][1]["last update"]["approx_kl"] >= 0
-    assert summary["seeker"]["episodes"] == 1
+    assert clone_file.is_file() and len(rows) == 4  # the seeker, two fits, one curve point
+    again = diagnose.clone_probe(frames=256, every=256, episodes=1, ppo=small, clone_file=clone_file,
+                                 critic_warmup=128, report=rows.append)
+    assert again["clone"] == [{"loaded from": str(clone_file)}]
+    assert [row["frames"] for row in again["curve"]] == [0, 256]
+    same = ("success", "return", "collisions")
+    assert {k: again["curve"][0][k] for k in same} == {k: first["curve"][0][k] for k in same}
+    assert again["curve"][1]["last update"]["approx_kl"] >= 0
+
+
+def test_the_observed_detour_is_a_function_of_what_blind_sees():
+    """diagnose.py's ``observed`` seeker decides from the 4 stacked targets alone: in the training
+    envs its every action is ``observed_detour`` of the policy's own observation (so a clone of it
+    can be exact, and DAgger's labels are consistent), and it turns left after a blocked step,
+    walks on after three left turns with the target on its right, and homes otherwise."""
+    import math
+
+    from midbench.baselines.config import PPOConfig, RunConfig
+    from midbench.baselines.train import _new_model
+    from midbench.baselines.vec import make_training_env
+
+    diagnose = _script("diagnose")
+    config = RunConfig(task="MidPlan", agent="blind", seed=6, ppo=PPOConfig(n_envs=2, n_steps=64, batch_size=64))
+    model = _new_model(config, make_training_env("MidPlan", diagnose.parse_agent("blind"), None, 2, 6))
+    demos = diagnose.demonstrations(model, "observed", 1024)
+    assert len(demos["actions"]) > 100
+    assert [diagnose.observed_detour(t) for t in demos["target"]] == demos["actions"].tolist()
+
+    def stack(*frames):
+        return np.array([[0.0, 0.0, 0.0]] * (4 - len(frames)) + [[r, math.cos(b), math.sin(b)] for r, b in frames]).ravel()
+
+    assert diagnose.observed_detour(stack((5, 0.05))) == 0 and diagnose.observed_detour(stack((5, 0.5))) == 1
+    assert diagnose.observed_detour(stack((5, 0.05), (5, 0.05))) == 1  # blocked: the first left turn
+    assert diagnose.observed_detour(stack((5, 0.05), (5, -0.19), (5, -0.43), (5, -0.67))) == 0  # walks on
+    assert diagnose.observed_detour(stack((5, -0.67), (4.9, -0.69), (4.8, -0.71), (4.7, -0.73))) == 2  # homes

@@ -4,9 +4,9 @@ a test of the learner (issue 37).
     python3 benchmarks/study/diagnose.py gradients RUN_DIR [--rollouts 3]
     python3 benchmarks/study/diagnose.py episodes RUN_DIR [--episodes 80]
     python3 benchmarks/study/diagnose.py seeker [--task MidNav|MidPlan] [--episodes 80]
-        [--detour scripted|stack|none] [--sighted] [--search-turn P]
-    python3 benchmarks/study/diagnose.py clone [--detour stack] [--demo-frames 20480] [--epochs 15]
-        [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
+        [--detour scripted|stack|observed|none] [--sighted] [--search-turn P]
+    python3 benchmarks/study/diagnose.py clone [--detour stack|observed] [--demo-frames 20480] [--epochs 15]
+        [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--critic-warmup F] [--clone-file PT] [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -26,7 +26,9 @@ shows here.
 seeds as ``episodes``): an agent that knows where the goal is (MidNav's crate, MidPlan's target)
 turns toward it and walks, and when a forward move is blocked takes a detour: the scripted agent's
 random one (3-12 turns left, then 5-14 steps), ``stack`` (3 turns, 3 steps: short enough that the
-4-frame stack still shows the collision, so a memoryless policy can make it), or none.
+4-frame stack still shows the collision, so a memoryless policy can make it), ``observed`` (the
+same detour decided from blind's 4 stacked targets alone, :func:`observed_detour`: a policy of
+exactly what blind sees), or none.
 ``--sighted`` (MidNav) knows the crate's bearing only while the crate is in one of its last 4
 frames and otherwise searches: the yardstick of a memoryless image policy that recognises the
 crate perfectly. Not bounds on what a learner can do: yardsticks for "fits its building".
@@ -150,7 +152,12 @@ def episode_probe(run_dir: Path, episodes: int) -> dict:
     return summary
 
 
-DETOURS = ("scripted", "stack", "none")  # what the seeker does after a blocked forward move
+DETOURS = ("scripted", "stack", "observed", "none")  # what the seeker does after a blocked forward move
+HOMING_TOLERANCE = 0.12  # rad: the seekers walk when the goal's bearing is within it, else turn toward it
+
+
+def _home(bearing: float) -> int:
+    return 0 if abs(bearing) <= HOMING_TOLERANCE else (1 if bearing > 0 else 2)  # forward, left, right
 
 
 def _detour(kind: str, rng: np.random.Generator) -> list[int]:
@@ -164,6 +171,35 @@ def _check_seeker(task: str, detour: str, sighted: bool) -> None:
         raise ValueError(f"detour {detour!r} is not allowed; allowed: {', '.join(DETOURS)}")
     if sighted and task != "MidNav":
         raise ValueError("sighted seeks MidNav's crate only")
+    if detour == "observed" and task != "MidPlan":
+        raise ValueError("the observed detour decides from MidPlan's stacked targets: MidPlan only")
+
+
+def observed_detour(target: np.ndarray) -> int:
+    """The ``stack`` detour decided from blind's own observation alone, the 4 stacked MidPlan
+    targets ([r, cos, sin] each, oldest first; zeros before the episode's start): three left turns
+    after a blocked step (two equal targets in a row), three steps with the target on the right
+    after three left turns; otherwise homing. A memoryless policy of what blind sees: what blind
+    could reach, were it to learn exactly this."""
+    frames = np.asarray(target, float).reshape(-1, 3)
+    moves = []  # the last three transitions, oldest first: "blocked", "left", "right" or "forward"
+    for before, after in zip(frames, frames[1:]):
+        if before[0] <= 0:  # before the episode's start
+            moves.append("start")
+        elif np.array_equal(before, after):
+            moves.append("blocked")
+        elif before[0] == after[0]:  # turning in place leaves the distance exactly as it was
+            turn = math.atan2(after[2], after[1]) - math.atan2(before[2], before[1])
+            moves.append("left" if (turn + math.pi) % (2 * math.pi) - math.pi < 0 else "right")
+        else:
+            moves.append("forward")
+    bearing = math.atan2(frames[-1][2], frames[-1][1])
+    if "blocked" in moves:
+        return 1  # the first three moves after a blocked step are left turns
+    lefts = next((i for i, move in enumerate(moves) if move != "left"), len(moves))
+    if bearing < -HOMING_TOLERANCE and lefts and all(move == "forward" for move in moves[lefts:]):
+        return 0  # left turns, then steps, with the target on the right: homing never walks so; the detour does
+    return _home(bearing)
 
 
 class Seeker:
@@ -180,6 +216,7 @@ class Seeker:
         self.goal = world.crate_xy if task == "MidNav" else world.goal
         self.planned: list[int] = []
         self.seen: list[bool] = []
+        self.targets = [np.zeros(3, np.float32)] * 3  # "observed": the stack, as blind's frame stack starts
         self.action, self.before = None, None
 
     def act(self) -> int:
@@ -187,14 +224,16 @@ class Seeker:
         if self.sighted:
             labels = self.world.render_labels()["segment_semantic"]
             self.seen = (self.seen + [bool((labels == SEMANTIC_CLASSES.index("crate")).any())])[-4:]
-        if self.planned:
+        if self.detour == "observed":
+            self.targets = [*self.targets[-3:], self.world._side_observation()["target"]]
+            action = observed_detour(np.concatenate(self.targets))
+        elif self.planned:
             action = self.planned.pop(0)
         elif self.sighted and not any(self.seen):
             action = 1 if self.rng.random() < self.search_turn else 0
         else:
             bearing = math.atan2(self.goal[1] - pose.y, self.goal[0] - pose.x) - pose.yaw
-            bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
-            action = 0 if abs(bearing) <= 0.12 else (1 if bearing > 0 else 2)  # forward, left, right
+            action = _home((bearing + math.pi) % (2 * math.pi) - math.pi)
         self.action, self.before = action, (pose.x, pose.y)
         return action
 
@@ -329,14 +368,18 @@ def behaviour_clone(model, demos: dict, epochs: int, value_on_tower: bool = Fals
 
 def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 15, dagger: int = 2,
                 dagger_epochs: int = 5, frames: int = 81_920, every: int = 20_480, episodes: int = 40,
-                ppo: dict | None = None, seed: int = CLONE_SEED, value_on_tower: bool = False, report=print) -> dict:
+                ppo: dict | None = None, seed: int = CLONE_SEED, value_on_tower: bool = False, critic_warmup: int = 0,
+                clone_file: Path | None = None, report=print) -> dict:
     """Does PPO keep a good policy it starts from? MidPlan blind (the study's network and PPO,
     ``ppo`` overriding :class:`PPOConfig` fields) is behaviour-cloned from the :class:`Seeker`
     with ``detour`` (``epochs`` on its demonstrations, then ``dagger`` rounds of ``demo_frames`` that
     the clone drives and the seeker labels, refitted for ``dagger_epochs`` on all so far), then
     trained by PPO for ``frames``; every ``every`` frames it plays the same
     ``episodes`` train episodes as the seeker (``frames`` 0: the clone alone). ``value_on_tower``:
-    see :func:`behaviour_clone`. ``report`` gets each curve row as it lands."""
+    see :func:`behaviour_clone`. ``critic_warmup``: frames of PPO's updates that move the value head
+    alone first (the policy as cloned), so that PPO starts with a critic of the clone's own returns.
+    ``clone_file``: the clone's weights, loaded from it if it exists (the cloning skipped, the PPO
+    settings this call's), else saved to it. ``report`` gets each curve row as it lands."""
     from midbench.baselines.config import PPOConfig, RunConfig
     from midbench.baselines.train import _new_model
     from midbench.baselines.zoo_agent import ZooAgent
@@ -346,19 +389,19 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
     venv = make_training_env("MidPlan", spec, None, config.ppo.n_envs, seed, channels_last_images=precision == "bf16",
                              reward_scale=config.ppo.reward_scale)
     model = _new_model(config, venv)
-    demos = demonstrations(model, detour, demo_frames)
     summary = {"detour": detour, "precision": precision, "ppo": asdict(config.ppo), "seed": seed,
                "seeker": seeker_probe("MidPlan", episodes, detour), "value on tower": value_on_tower,
-               "clone": [{"episodes": demos["episodes"], "success": demos["success"],
-                          **behaviour_clone(model, demos, epochs, value_on_tower)}], "curve": []}
+               "critic warmup": critic_warmup, "clone": [], "curve": []}
     report(json.dumps(summary["seeker"]))
-    report(json.dumps(summary["clone"][-1]))
-    for round_ in range(1, dagger + 1):
-        driven = demonstrations(model, detour, demo_frames, policy_acts=True, round_=round_)
-        demos = {key: np.concatenate([demos[key], driven[key]]) for key in ("target", "actions", "returns")}
-        summary["clone"].append({"dagger round": round_, "episodes": driven["episodes"], "success": driven["success"],
-                                 **behaviour_clone(model, demos, dagger_epochs, value_on_tower)})
-        report(json.dumps(summary["clone"][-1]))
+    if clone_file is not None and Path(clone_file).is_file():
+        model.policy.load_state_dict(torch.load(clone_file))
+        summary["clone"].append({"loaded from": str(clone_file)})
+    else:
+        summary["clone"] = _clone(model, detour, demo_frames, epochs, dagger, dagger_epochs, value_on_tower, report)
+        if clone_file is not None:
+            torch.save(model.policy.state_dict(), clone_file)
+    if critic_warmup:
+        _warm_up_critic(model, critic_warmup)
     agent = ZooAgent(model, spec, seed=seed)
     while True:
         records, probabilities = play(agent, "MidPlan", episodes)
@@ -374,6 +417,35 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
         model.learn(every, reset_num_timesteps=False)
     venv.close()
     return summary
+
+
+def _clone(model, detour: str, demo_frames: int, epochs: int, dagger: int, dagger_epochs: int, value_on_tower: bool,
+           report) -> list[dict]:
+    """Behaviour-clone the seeker into ``model`` (then its DAgger rounds); a row of fit figures a round."""
+    demos = demonstrations(model, detour, demo_frames)
+    rounds = [{"episodes": demos["episodes"], "success": demos["success"],
+               **behaviour_clone(model, demos, epochs, value_on_tower)}]
+    report(json.dumps(rounds[-1]))
+    for round_ in range(1, dagger + 1):
+        driven = demonstrations(model, detour, demo_frames, policy_acts=True, round_=round_)
+        demos = {key: np.concatenate([demos[key], driven[key]]) for key in ("target", "actions", "returns")}
+        rounds.append({"dagger round": round_, "episodes": driven["episodes"], "success": driven["success"],
+                       **behaviour_clone(model, demos, dagger_epochs, value_on_tower)})
+        report(json.dumps(rounds[-1]))
+    return rounds
+
+
+def _warm_up_critic(model, frames: int) -> None:
+    """PPO's rollouts and updates for ``frames`` with an optimizer that holds the value head alone:
+    the policy and the shared tower stay as they are (their gradients are computed, never applied)."""
+    policy = model.policy
+    optimizer = policy.optimizer
+    policy.optimizer = torch.optim.Adam(policy.value_net.parameters(), lr=optimizer.param_groups[0]["lr"], eps=1e-5)
+    try:
+        model.learn(frames, reset_num_timesteps=False)
+    finally:
+        policy.optimizer = optimizer
+    model.num_timesteps = 0  # the curve counts PPO's frames on the policy
 
 
 def _buckets(values: np.ndarray, success: np.ndarray, edges) -> dict:
@@ -414,6 +486,9 @@ def main() -> None:
     clone.add_argument("--ppo", nargs="*", default=[], metavar="FIELD=VALUE", help="PPOConfig fields, e.g. learning_rate=3e-4")
     clone.add_argument("--value-on-tower", action="store_true",
                        help="the clone's value loss trains the shared tower too, weighted by vf_coef as in PPO")
+    clone.add_argument("--critic-warmup", type=int, default=0,
+                       help="frames of PPO that train the value head alone before PPO trains the policy")
+    clone.add_argument("--clone-file", type=Path, help="the clone's weights: loaded if the file exists, else saved")
     clone.add_argument("--out", type=Path, help="also write the summary here (JSON)")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -427,8 +502,8 @@ def main() -> None:
     else:
         summary = clone_probe(args.detour, args.demo_frames, args.epochs, args.dagger, args.dagger_epochs,
                               args.frames, args.every, args.episodes,
-                              _ppo_fields(args.ppo), args.seed, args.value_on_tower,
-                              report=lambda line: print(line, flush=True))
+                              _ppo_fields(args.ppo), args.seed, args.value_on_tower, args.critic_warmup,
+                              args.clone_file, report=lambda line: print(line, flush=True))
         if args.out:
             args.out.write_text(json.dumps(summary, indent=1) + "\n")
 

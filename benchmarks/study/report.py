@@ -2,6 +2,7 @@
 
     python3 benchmarks/study/report.py benchmarks/study/search.yaml runs/search [--out benchmarks/study]
     python3 benchmarks/study/report.py benchmarks/study/pilot_MidPlan.yaml runs/pilot
+    python3 benchmarks/study/report.py benchmarks/study/search_2.1.yaml benchmarks/study/search_2.1   # from the kept copies
 
 For every search point (if the zoo file has a ``search:`` block), task and agent: the mean return
 over every frozen val episode (with its episode-level standard error: one seed, so the seed-to-seed
@@ -122,6 +123,8 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
                     if agent == "scratch":
                         scratch_val.setdefault(point, []).append(r["val_return"])
                     copy = out / stem / point / task / directory_name(agent) / f"seed{seed}"
+                    if copy.resolve() == run_dir.resolve():
+                        continue  # reported from the kept copies themselves (a fresh clone has no runs/)
                     copy.mkdir(parents=True, exist_ok=True)
                     for name in SMALL_OUTPUTS:
                         if (run_dir / name).is_file():
