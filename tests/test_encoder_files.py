@@ -162,9 +162,9 @@ def test_off_64_resolution_is_in_the_results_name(tmp_path):
 @pytest.mark.parametrize("task", ["MidNav", "MidExplore", "MidPlan"])
 @pytest.mark.parametrize("example", ["small_cnn", "bank_normal", "resnet18"])
 def test_each_example_encoder_trains_on_each_task(tmp_path, task, example):
-    config = RunConfig(task=task, agent=f"encoder:{EXAMPLES / (example + '.py')}", seed=0, frames=2048,
-                       eval_every=2048, eval_episodes=1, checkpoint_every=1024, final_split="val", final_episodes=1,
-                       ppo=PPOConfig(n_envs=4, n_steps=128, batch_size=128, n_epochs=1))
+    config = RunConfig(task=task, agent=f"encoder:{EXAMPLES / (example + '.py')}", seed=0, frames=512,
+                       eval_every=512, eval_episodes=1, checkpoint_every=256, final_split="val", final_episodes=1,
+                       ppo=PPOConfig(n_envs=2, n_steps=128, batch_size=128, n_epochs=1))  # two updates, a checkpoint
     results = load(train_run(config, tmp_path, progress=False), allow_partial=True)
     assert results.agent == f"encoder:{example}" and len(results.episodes) == 3
     assert all(np.isfinite(e["return"]) for e in results.episodes)

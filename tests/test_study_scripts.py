@@ -344,7 +344,7 @@ def _search_run(root: Path, point: str, seed: int, val_mean: float, entropy: flo
                                                      "variant": point, "frames": 1024}))
     (run_dir / "compute.json").write_text('{"wall_seconds": {"training": 10.0, "final_evaluation": 5.0}}')
     if entropy is not None:  # runs before study-2.1 have no learner.csv
-        (run_dir / "learner.csv").write_text(f"frames,entropy\n1024,{entropy}\n")
+        (run_dir / "learner.csv").write_text(f"frames,entropy,policy_gradient_loss\n1024,0.9,0.01\n2048,{entropy},-0.01\n")
 
 
 def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_seed(tmp_path):
@@ -359,7 +359,7 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
     text = report.report(zoo, runs, out)
     assert "Chosen for MidNav (scratch's val return, mean over seeds): **b**" in text
     assert json.loads((out / "search_choice.json").read_text()) == {"MidNav": {"point": "b", "ppo": {}}}
-    assert "first 32 episodes" in text and "| a | scratch | 2 |" in text and "| 0.700 |" in text
+    assert "first 32 episodes" in text and "| a | scratch | 2 |" in text and "| 0.700 | 0.50 |" in text
     kept = sorted(str(p.relative_to(out)) for p in out.glob("search/*/MidNav/scratch/seed*/*"))
     assert "search/a/MidNav/scratch/seed1/learner.csv" in kept and "search/b/MidNav/scratch/seed2/results_val.json" in kept
     assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run

@@ -36,7 +36,8 @@ from budget import run_seconds  # noqa: E402
 HERE = Path(__file__).parent
 SMALL_OUTPUTS = ("config.json", "curves.csv", "learner.csv", "results_val.json", "compute.json")
 COLUMNS = ("point", "agent", "seed", "PPO changes", "val return (SE)", "success", "SPL", "coverage m²",
-           "first train return", "last train return", "last test return", "last entropy", "frames/s")
+           "first train return", "last train return", "last test return", "last entropy", "updates with surrogate loss > 0",
+           "frames/s")
 
 
 def run_summary(run_dir: Path) -> dict:
@@ -56,18 +57,31 @@ def run_summary(run_dir: Path) -> dict:
     for metric in ("success", "spl", "coverage_m2"):
         values = [e[metric] for e in episodes if e[metric] is not None]
         summary[metric] = float(np.mean(values)) if values else None
-    summary["entropy_last"] = last_entropy(run_dir)
+    rows = _learner_rows(run_dir)
+    summary["entropy_last"] = float(rows[-1]["entropy"]) if rows else None
+    summary["updates_uphill"] = updates_uphill(rows)
     return summary
 
 
-def last_entropy(run_dir: Path) -> float | None:
-    """The policy's mean entropy at the run's last update (learner.csv; runs before study-2.1 have none)."""
+def _learner_rows(run_dir: Path) -> list[dict]:
+    """learner.csv's rows, one an update (runs before study-2.1 have none)."""
     path = run_dir / "learner.csv"
     if not path.is_file():
-        return None
+        return []
     with path.open() as f:
-        rows = list(csv.DictReader(f))
-    return float(rows[-1]["entropy"]) if rows else None
+        return list(csv.DictReader(f))
+
+
+def updates_uphill(rows: list[dict]) -> float | None:
+    """The share of updates whose clipped surrogate loss (SB3's ``policy_gradient_loss``, the mean
+    over the update's minibatches of the loss each met) is above 0. A minibatch's loss is 0 at the
+    rollout's own policy (ratio 1, advantages normalised per minibatch); steps along the policy term
+    lower it on the minibatches that follow, steps along something else (the value loss through a
+    shared tower) leave it at 0 give or take: about half the updates above 0 means the policy's
+    steps are not following its advantages."""
+    if not rows:
+        return None
+    return float(np.mean([float(r["policy_gradient_loss"]) > 0 for r in rows]))
 
 
 def _changes(point: dict) -> str:
@@ -84,7 +98,7 @@ def _row(point: str, agent: str, seed: int, changes: str, r: dict | None) -> str
     return (f"| {point} | {agent} | {seed} | {changes} | {r['val_return']:.3f} ({r['val_return_se']:.3f}) | "
             f"{_fmt(r['success'])} | {_fmt(r['spl'])} | {_fmt(r['coverage_m2'], 1)} | "
             f"{_fmt(r['train_return_first'])} | {_fmt(r['train_return_last'])} | {r['test_return_last']:.3f} | "
-            f"{_fmt(r['entropy_last'])} | {r['frames_per_second']:.0f} |")
+            f"{_fmt(r['entropy_last'])} | {_fmt(r['updates_uphill'], 2)} | {r['frames_per_second']:.0f} |")
 
 
 def report(zoo_path: Path, runs: Path, out: Path) -> str:
@@ -100,7 +114,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
              "about two of them are not evidence. The train return is the mean of the episodes that ended in the "
              "last rollouts before each curve point; the test return is the main test building's first "
              f"{(zoo.get('run') or {}).get('eval_episodes', 8)} episodes; the last entropy is the policy's mean "
-             "entropy in the last update (learner.csv; ln 3 = 1.099 is uniform). frames/s is training frames over training seconds (compute.json) with whatever else "
+             "entropy in the last update (learner.csv; ln 3 = 1.099 is uniform); the next column is the share of updates whose clipped surrogate loss (averaged over the minibatches) is above 0: near 0.5, the policy's steps are not following its advantages (learner.csv). frames/s is training frames over training seconds (compute.json) with whatever else "
              "shared the machine: a cost record, not a speed benchmark.", ""]
     chosen, spent = {}, 0.0
     for task in zoo["tasks"]:
