@@ -54,7 +54,7 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
         raise click.ClickException(str(error)) from None
     frozen = len(expected_episodes(task, split)) * len(results.seeds)
     partial = len(results.episodes) < frozen
-    out = out or Path("results") / f"{_file_safe(results.agent)}_{task}_{split}{'_partial' if partial else ''}.json"
+    out = out or _results_path(results.agent, task, split, partial)
     out.parent.mkdir(parents=True, exist_ok=True)
     save(results, out)
     returns = [e["return"] for e in results.episodes]
@@ -63,30 +63,37 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
                f"mean return {sum(returns) / len(returns):.3f} -> {out}")
 
 
-def _file_safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+def _results_path(agent: str, task: str, split: str, partial: bool) -> Path:
+    """Where `evaluate` and `merge-results` write by default: results/<agent>_<task>_<split>[_partial].json."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in agent)
+    return Path("results") / f"{safe}_{task}_{split}{'_partial' if partial else ''}.json"
 
 
 @click.command("merge-results")
 @click.argument("results", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
-              help="The merged file (default: results/<agent>_<task>_<split>.json, as `evaluate` names it).")
-def merge_results(results, out):
+              help="The merged file (default: results/<agent>_<task>_<split>.json, as `evaluate` names it, "
+                   "..._partial.json for partial results).")
+@click.option("--allow-partial", is_flag=True,
+              help="Merge results that miss frozen episodes (a `--quick` sweep's): the merged file is partial too, "
+                   "for compare and plot bars with --allow-partial; boards refuse it.")
+def merge_results(results, out, allow_partial):
     """One results file of every seed from one agent's per-seed results files (a sweep's runs:
     RUN_DIR/results_test.json), for `midbench submit`, without evaluating again."""
-    from .results import ResultsError, load, merge, save
+    from .results import ResultsError, expected_episodes, load, merge, save
 
     try:
-        merged = merge([load(path) for path in results])
+        merged = merge([load(path, allow_partial) for path in results])
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
-    out = out or Path("results") / f"{_file_safe(merged.agent)}_{merged.task}_{merged.split}.json"
+    partial = len(merged.episodes) < len(expected_episodes(merged.task, merged.split)) * len(merged.seeds)
+    out = out or _results_path(merged.agent, merged.task, merged.split, partial)
     if out.resolve() in {path.resolve() for path in results}:
         raise click.ClickException(f"--out {out} is one of the files being merged; name another file")
     out.parent.mkdir(parents=True, exist_ok=True)
     save(merged, out)
     click.echo(f"{merged.agent} on {merged.task} {merged.split}: seeds {merged.seeds}, {len(merged.episodes)} "
-               f"episodes -> {out}")
+               f"episodes{' (partial: not for a board)' if partial else ''} -> {out}")
 
 
 def _load_board(paths, allow_partial):

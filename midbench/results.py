@@ -340,7 +340,7 @@ def _check_coverage(document: dict, source: str, allow_partial: bool) -> None:
                 raise ResultsError(f"{source}: seed {seed} lacks {len(expected) - len(seen[seed])} of the "
                                    f"{len(expected)} frozen {document['split']} episodes (first missing: "
                                    f"{missing[1]}); to look at partial results anyway, pass --allow-partial "
-                                   "to compare or plot bars (rows marked partial; not for claims)")
+                                   "to compare, plot bars or merge-results (marked partial; not for claims)")
 
 
 def _check_physical(document: dict, source: str) -> None:

@@ -164,6 +164,23 @@ def test_one_agents_per_seed_files_merge_into_one_and_mismatches_are_refused(tmp
         merge([seed0, copy])  # seed 0's episodes again, named seed 3: one sample, not two
 
 
+def test_partial_per_seed_files_merge_into_a_partial_file_only_when_asked(tmp_path, monkeypatch):
+    """A `--quick` sweep's runs score a few episodes: merge-results refuses them, says how, and with
+    --allow-partial writes results/<agent>_<task>_<split>_partial.json (never the complete name)."""
+    whole = made_up_results("MidNav", "feature:normal", [0, 1], -5.0)
+    per_seed = [save(Results("MidNav", "val", "feature:normal", [e for e in whole.episodes if e["seed"] == seed][:3],
+                             [seed]), tmp_path / f"s{seed}.json") for seed in (0, 1)]
+    monkeypatch.chdir(tmp_path)
+    refused = CliRunner().invoke(main, ["merge-results", *map(str, per_seed)])
+    assert refused.exit_code == 1 and "pass --allow-partial to compare, plot bars or merge-results" in refused.output
+    merged = CliRunner().invoke(main, ["merge-results", *map(str, per_seed), "--allow-partial"])
+    assert merged.exit_code == 0 and "(partial: not for a board)" in merged.output, merged.output
+    out = tmp_path / "results" / "feature_normal_MidNav_val_partial.json"
+    assert load(out, allow_partial=True).seeds == [0, 1] and len(load(out, allow_partial=True).episodes) == 6
+    with pytest.raises(ResultsError, match="lacks"):
+        load(out)
+
+
 def test_skeletons_match_look_alikes_and_only_them():
     from midbench.names import skeleton
 
