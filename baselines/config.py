@@ -32,8 +32,9 @@ class PPOConfig:
     vf_coef: float = 0.5  # stable-baselines3's; the paper's released configs use 1e-3 (benchmarks/study/search_2.1.yaml)
     max_grad_norm: float = 0.5
     # PPO learns from the env's rewards times this (curves and results keep the env's). With returns
-    # of SD about 10, the value loss's gradient on the shared tower swamps the policy's (PROTOCOL.md,
-    # "The value loss's scale"); advantages are normalised per minibatch, so only the value sees it.
+    # of SD about 10, the value loss on the shared tower crowds out the policy's steps (PROTOCOL.md,
+    # "Behaviour clones of the seeker"); advantages are normalised per minibatch, so only the value
+    # loss sees the scale.
     reward_scale: float = 1.0
 
 

@@ -329,7 +329,7 @@ def behaviour_clone(model, demos: dict, epochs: int, value_on_tower: bool = Fals
     to their returns; the greedy action's accuracy, the negative log-likelihood and the value's R^2
     on the 10 % held out. The value loss trains the value head only, on the policy's features; with
     ``value_on_tower`` it trains the shared tower as well, weighted by ``vf_coef`` as in PPO's loss
-    (on MidPlan blind that swamps the cross-entropy: PROTOCOL.md, "The value loss's scale")."""
+    (on MidPlan blind that slows the cross-entropy's fit: PROTOCOL.md, "Behaviour clones of the seeker")."""
     policy, rng = model.policy, np.random.default_rng(2)
     zeros = torch.zeros(model.observation_space["rgb"].shape)
     order = rng.permutation(len(demos["actions"]))
@@ -423,7 +423,7 @@ def _clone(model, detour: str, demo_frames: int, epochs: int, dagger: int, dagge
            report) -> list[dict]:
     """Behaviour-clone the seeker into ``model`` (then its DAgger rounds); a row of fit figures a round."""
     demos = demonstrations(model, detour, demo_frames)
-    rounds = [{"episodes": demos["episodes"], "success": demos["success"],
+    rounds = [{"episodes": demos["episodes"], "success": demos["success"], "returns SD": float(demos["returns"].std()),
                **behaviour_clone(model, demos, epochs, value_on_tower)}]
     report(json.dumps(rounds[-1]))
     for round_ in range(1, dagger + 1):

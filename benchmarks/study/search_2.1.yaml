@@ -28,10 +28,12 @@
 # train. So the points still to run went to MidPlan blind first, in the order ent1e-2, batch64,
 # released, vf1e-3 (seed 2002), lr3e-4: a copy of this file with the points reordered, which the
 # sweep accepts (a run's identity is its settings, not the file).
-# Later still (2026-12-22, PROTOCOL.md, "The value loss's scale"): a behaviour clone of the seeker
-# cannot be fitted while the value loss of returns with an SD of 10 shares the tower (held-out
-# accuracy 0.69, against 0.95 without it or with the returns scaled by 0.1). So the point
-# lr3e-4_rs0.1 went first on MidPlan blind (a file with that point alone, as above):
+# Later still (2026-12-22, PROTOCOL.md, "Behaviour clones of the seeker, and the value loss's
+# scale"): a behaviour clone of the seeker fits worse while the value loss of returns with an SD
+# of 10 shares the tower (held-out accuracy 0.877, against 0.950 without it and 0.948 with the
+# rewards scaled by 0.1), and at value weight 0.5 about half of PPO's updates end with the
+# surrogate loss above 0. So the point lr3e-4_rs0.1 went first on MidPlan blind (a file with that
+# point alone, as above): val -14.62 and -15.16, no better than the others.
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
 #       --tasks MidNav --agents scratch > search-2.1.log 2>&1 &
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
@@ -49,4 +51,4 @@ search:
   released: {vf_coef: 0.001}                             # midlevel-reps' Gibson configs: lr 1e-4, entropy 1e-4, value 1e-3
   lr3e-4_ent1e-2_batch64: {learning_rate: 3.0e-4, ent_coef: 0.01, batch_size: 64}   # 4x the minibatch steps
   lr3e-4: {learning_rate: 3.0e-4}                        # the pilot's (study-2.0's) setting: the control
-  lr3e-4_rs0.1: {learning_rate: 3.0e-4, reward_scale: 0.1}   # returns of SD about 1 (PROTOCOL.md, "The value loss's scale")
+  lr3e-4_rs0.1: {learning_rate: 3.0e-4, reward_scale: 0.1}   # returns of SD about 1 (PROTOCOL.md, "Behaviour clones of the seeker")
