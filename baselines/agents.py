@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from midbench.features import FEATURES, check_feature
+from midbench.names import CONTROL_AGENTS
 
-FIXED = ("scratch", "blind", "random_projection", "pixels", "random_actions")
+FIXED = CONTROL_AGENTS  # the agents without features (midbench.names: no other name may look like them)
 RANDOM_PROJECTION_SEED = 10_000
 ALLOWED = ("scratch, blind, random_projection, pixels, random_actions, feature:<name>, max_coverage:k<k>, "
            "random_set:k<k>, random_set:k<k>:s<seed>, encoder:<path to an encoder file>")

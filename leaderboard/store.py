@@ -38,6 +38,7 @@ from sqlalchemy import (
     func,
     select,
 )
+from sqlalchemy import text as sql_text
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 
@@ -59,6 +60,7 @@ DEFAULT_CAPS = {"daily_cap": 5,  # test submissions
 SPLIT_CAPS = {"test": "daily_cap", "val": "val_daily_cap"}  # the cap of a split's submissions a user a UTC day
 MAX_SUBMISSION_BYTES = 16 * 1024 * 1024
 MAX_USER_NAME = 40
+ADD_USER_LOCK = 0x6D6964  # PostgreSQL's advisory lock that serialises add_user (look-alike names have no unique index)
 USER_NAME = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_USER_NAME}}}")
 
 metadata = MetaData()
@@ -239,6 +241,8 @@ class Store:
         token = secrets.token_urlsafe(32)
         try:
             with self._writing() as connection:
+                if connection.dialect.name == "postgresql":  # no row to lock yet: one add_user at a time
+                    connection.execute(sql_text("SELECT pg_advisory_xact_lock(:key)"), {"key": ADD_USER_LOCK})
                 if connection.execute(select(users.c.id).where(users.c.name == name)).first():
                     raise ValueError(f"user {name!r} exists already")
                 for other in {REFERENCE_USER, *connection.execute(select(users.c.name)).scalars()}:

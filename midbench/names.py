@@ -13,6 +13,8 @@ from __future__ import annotations
 import functools
 import unicodedata
 
+# The zoo's control agents (``midbench.baselines.agents.FIXED``): names no other agent may look like.
+CONTROL_AGENTS = ("scratch", "blind", "random_projection", "pixels", "random_actions")
 ASCII_LOOK_ALIKES = (("rn", "m"), ("vv", "w"), ("1", "l"), ("i", "l"), ("|", "l"), ("0", "o"), ("_", "-"))
 
 

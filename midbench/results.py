@@ -39,7 +39,8 @@ import midbench
 from midbench.envs import splits
 from midbench.envs.buildings import CHALLENGE, CHALLENGE_LIKE
 from midbench.envs.tasks import TASKS, TaskSpec
-from midbench.names import skeleton
+
+from .names import CONTROL_AGENTS, skeleton
 
 SCHEMA = "midbench.results/1"
 EPISODE_FIELDS = {"seed": int, "building": str, "episode_id": str, "return": float, "success": (bool, type(None)),
@@ -279,9 +280,7 @@ def valid_agent_name(name) -> bool:
 
 
 def _looks_like_a_control(name: str) -> bool:
-    from midbench.baselines.agents import FIXED  # the zoo's control agents (not imported with this module)
-
-    return name not in FIXED and skeleton(name) in {skeleton(control) for control in FIXED}
+    return name not in CONTROL_AGENTS and skeleton(name) in {skeleton(control) for control in CONTROL_AGENTS}
 
 
 def _letter_scripts(name: str) -> set[str]:

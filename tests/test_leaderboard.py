@@ -540,6 +540,16 @@ def test_concurrent_add_user_of_one_name_gives_one_user_and_clean_errors(board_d
         outcomes = list(pool.map(add, range(8)))
     assert sum("exists already" in o for o in outcomes) == 7 and len(set(outcomes)) == 2
 
+    def add_look_alike(name):  # one name up to case: one user, however the eight race
+        try:
+            return Store(db).add_user(name)
+        except ValueError as error:
+            return "refused" if "looks like" in str(error) else str(error)
+
+    with ThreadPoolExecutor(8) as pool:
+        outcomes = list(pool.map(add_look_alike, ["dave", "Dave", "DAVE", "dAve", "daVe", "davE", "DaVe", "DAvE"]))
+    assert outcomes.count("refused") == 7
+
 
 @BOTH_DATABASES
 def test_tokens_can_be_rotated_and_revoked_and_names_are_plain_ascii(board_db):
