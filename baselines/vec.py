@@ -95,9 +95,9 @@ class VecBlind(VecEnvWrapper):
 def make_training_env(task: str, spec: AgentSpec, encoder, n_envs: int, seed: int, split: str = "train",
                       channels_last_images: bool = False, resolution: int = 64, reward_scale: float = 1.0):
     """The training env of a zoo run: ``n_envs`` seeded envs of ``task`` (seeds ``seed * 1000 + rank``),
-    rendered at ``resolution``, the agent's view (blind zeros, or frames encoded by ``encoder``) and
-    the paper's 4-frame stack, the rewards times ``reward_scale``; images get SB3's usual transpose unless ``channels_last_images`` (the
-    bf16 path keeps them as rendered)."""
+    rendered at ``resolution``, the agent's view (blind zeros, or frames encoded by ``encoder``), the
+    paper's 4-frame stack and the rewards times ``reward_scale``; images get SB3's usual transpose
+    unless ``channels_last_images`` (the bf16 path keeps them as rendered)."""
 
     def make(rank: int):
         def thunk():

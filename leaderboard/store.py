@@ -243,9 +243,9 @@ class Store:
             with self._writing() as connection:
                 if connection.dialect.name == "postgresql":  # no row to lock yet: one add_user at a time
                     connection.execute(sql_text("SELECT pg_advisory_xact_lock(:key)"), {"key": ADD_USER_LOCK})
-                if connection.execute(select(users.c.id).where(users.c.name == name)).first():
-                    raise ValueError(f"user {name!r} exists already")
                 for other in {REFERENCE_USER, *connection.execute(select(users.c.name)).scalars()}:
+                    if other == name:
+                        raise ValueError(f"user {name!r} exists already")
                     if skeleton(other) == skeleton(name):  # a few hundred users: compared here, in the write lock
                         raise ValueError(f"user name {name!r} looks like the existing user {other!r} (case, or "
                                          "look-alikes such as l, I and 1, or O and 0); choose another")

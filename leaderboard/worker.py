@@ -6,8 +6,8 @@ sees the challenge directory at the same path.
 
 The challenge split's directory must lie outside everything the sandbox mounts (the Python
 installation, MidBench's source, the agent's directory), which :func:`check_hidden` checks before
-any job runs and every sandbox checks again where it is built (a Ray node too). While a job runs, a heartbeat goes to the store every
-:data:`HEARTBEAT_SECONDS`; a worker that dies stops beating, and its job is queued again.
+any job runs and every sandbox checks again where it is built (a Ray node too). While a job runs,
+a heartbeat goes to the store every :data:`HEARTBEAT_SECONDS`; a worker that dies stops beating, and its job is queued again.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from midbench.agents import AgentError
 from midbench.envs.challenge import ChallengeData
 from midbench.evaluate import DEFAULT_STEP_LIMIT, evaluate_challenge
 from midbench.results import Results
-from midbench import sandbox
 from midbench.sandbox import DEFAULT_LIMITS, Limits, SandboxedAgentFile, mounted_directories
+from midbench.sandbox import check_hidden as check_mounts
 
 from .queue import JobQueue, unpack
 
@@ -32,7 +32,7 @@ HEARTBEAT_SECONDS = 30.0
 
 def check_hidden(challenge: ChallengeData) -> None:
     """Refuse a challenge directory the sandbox would show to agents."""
-    sandbox.check_hidden([challenge.root], mounted_directories())
+    check_mounts([challenge.root], mounted_directories())
 
 
 def _beating(queue: JobQueue, job_id: int, worker: str, seconds: float) -> threading.Event:

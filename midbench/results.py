@@ -22,6 +22,7 @@ it, an evaluation that does not cover every frozen episode of its split for ever
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -280,7 +281,12 @@ def valid_agent_name(name) -> bool:
 
 
 def _looks_like_a_control(name: str) -> bool:
-    return name not in CONTROL_AGENTS and skeleton(name) in {skeleton(control) for control in CONTROL_AGENTS}
+    return name not in CONTROL_AGENTS and skeleton(name) in _control_skeletons()
+
+
+@functools.lru_cache(maxsize=1)
+def _control_skeletons() -> frozenset[str]:
+    return frozenset(skeleton(control) for control in CONTROL_AGENTS)
 
 
 def _letter_scripts(name: str) -> set[str]:

@@ -29,6 +29,7 @@ stops the agent, the evaluation ends with an :class:`~midbench.agents.AgentError
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib.util
 import json
 import os
@@ -192,6 +193,7 @@ REFUSED_SYSCALLS = (
 NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000)
 
 
+@functools.lru_cache(maxsize=1)
 def seccomp_program() -> bytes:
     """The compiled BPF filter bwrap installs in the sandbox (``--seccomp``): everything allowed but
     :data:`REFUSED_SYSCALLS` and a clone into new namespaces (EPERM), and clone3 (ENOSYS, whose flags
@@ -217,13 +219,12 @@ def seccomp_program() -> bytes:
         return program.read()
 
 
-def bwrap_command(agent_dir: Path, limits: Limits, python: str = sys.executable, seccomp_fd: int | None = None) -> list[str]:
+def bwrap_command(agent_dir: Path, limits: Limits, seccomp_fd: int, python: str = sys.executable) -> list[str]:
     """The bubblewrap command line that runs the sandbox host on ``agent_dir``'s agent, with the
     seccomp program readable at ``seccomp_fd`` (an fd the child inherits)."""
     command = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--clearenv", "--cap-drop", "ALL",
-               "--proc", "/proc", "--dev", "/dev", "--size", str(limits.tmp_bytes), "--tmpfs", "/tmp"]
-    if seccomp_fd is not None:
-        command += ["--seccomp", str(seccomp_fd)]
+               "--seccomp", str(seccomp_fd), "--proc", "/proc", "--dev", "/dev", "--size", str(limits.tmp_bytes),
+               "--tmpfs", "/tmp"]
     for directory in SYSTEM_DIRECTORIES:
         command += ["--ro-bind-try", directory, directory]
     for file in SYSTEM_FILES:
@@ -337,18 +338,18 @@ class SandboxedAgentFile:
         if not self.path.is_file() or self.path.suffix != ".py":
             raise AgentError(f"agent file {self.path} does not exist or is not a Python file (.py)")
         check_hidden(hidden, [*mounted_directories(), self.path.parent])
+        program = seccomp_program()  # before the cgroups: a machine without one leaves nothing behind
         self.limits = limits
         self._cgroups = _Cgroups(f"{CGROUP_PREFIX}{os.getpid()}-{id(self)}", limits)
         self._stderr = bytearray()
         self._what: str | None = None  # the call in progress, as the harness names it
         self._started = time.monotonic()
-        program = seccomp_program()
         read_end, write_end = os.pipe()
         os.write(write_end, program)  # a few hundred bytes: well within the pipe's buffer
         os.close(write_end)
         try:
             # bwrap itself is pid 1 inside, and /proc/1/environ shows its environment: give it nothing to leak
-            self._process = subprocess.Popen(bwrap_command(self.path.parent, limits, seccomp_fd=read_end),
+            self._process = subprocess.Popen(bwrap_command(self.path.parent, limits, read_end),
                                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                              env=BWRAP_ENVIRONMENT, preexec_fn=self._limit_child,
                                              start_new_session=True, pass_fds=(read_end,))

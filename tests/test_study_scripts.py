@@ -470,3 +470,11 @@ def test_the_observed_detour_is_a_function_of_what_blind_sees():
     assert diagnose.observed_detour(stack((5, 0.05), (5, 0.05))) == 1  # blocked: the first left turn
     assert diagnose.observed_detour(stack((5, 0.05), (5, -0.19), (5, -0.43), (5, -0.67))) == 0  # walks on
     assert diagnose.observed_detour(stack((5, -0.67), (4.9, -0.69), (4.8, -0.71), (4.7, -0.73))) == 2  # homes
+
+
+def test_clone_s_ppo_fields_take_each_field_s_type_and_refuse_unknown_ones():
+    diagnose = _script("diagnose")
+    assert diagnose._ppo_fields(["learning_rate=3e-4", "n_epochs=4"]) == {"learning_rate": 3e-4, "n_epochs": 4}
+    for bad in ("lr=3e-4", "learning_rate="):
+        with pytest.raises(SystemExit, match="expected FIELD=VALUE with FIELD one of learning_rate"):
+            diagnose._ppo_fields([bad])

@@ -34,12 +34,16 @@ needs_bwrap = pytest.mark.skipif(not bwrap_available(), reason="bubblewrap (bwra
 
 
 def _zip(files: dict[str, str] | list[tuple[str, str]]) -> bytes:
-    """A stored (uncompressed) zip of ``files``; a list of (name, text) may name a path twice."""
+    """A stored (uncompressed) zip of ``files``; a list of (name, text) may name a path twice. Its
+    members have one fixed time: the bytes (and the test ids made of them) are the same in every
+    process, as pytest-xdist's workers must collect the same ids."""
     buffer = io.BytesIO()
     with warnings.catch_warnings(), zipfile.ZipFile(buffer, "w") as archive:
         warnings.simplefilter("ignore")  # zipfile warns of a duplicate name: the point of some archives here
         for name, text in files.items() if isinstance(files, dict) else files:
-            archive.writestr(name, text)
+            member = zipfile.ZipInfo(name, date_time=(2026, 1, 1, 0, 0, 0))
+            member.external_attr = 0o600 << 16  # what writestr(name, ...) gives a file
+            archive.writestr(member, text)
     return buffer.getvalue()
 
 

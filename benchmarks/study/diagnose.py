@@ -6,7 +6,8 @@ a test of the learner (issue 37).
     python3 benchmarks/study/diagnose.py seeker [--task MidNav|MidPlan] [--episodes 80]
         [--detour scripted|stack|observed|none] [--sighted] [--search-turn P]
     python3 benchmarks/study/diagnose.py clone [--detour stack|observed] [--demo-frames 20480] [--epochs 15]
-        [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--critic-warmup F] [--clone-file PT] [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
+        [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--critic-warmup F] [--clone-file PT]
+        [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -76,7 +77,8 @@ def gradient_norms(run_dir: Path, rollouts: int) -> list[dict]:
     if spec.encodes:
         raise SystemExit(f"{run_dir}: gradients probes the image towers of scratch and blind runs only")
     venv = make_training_env(config["task"], spec, None, config["ppo"]["n_envs"], PROBE_ENV_SEED,
-                             channels_last_images=precision == "bf16", reward_scale=config["ppo"].get("reward_scale", 1.0))
+                             channels_last_images=precision == "bf16",
+                             reward_scale=config["ppo"].get("reward_scale", 1.0))
     model = MidBenchPPO.load(run_dir / "model.zip", env=venv, device="cpu")
     rows = []
     model.train = lambda: rows.append(_terms(model))  # the rollout is probed instead of learned from
@@ -144,7 +146,8 @@ def episode_probe(run_dir: Path, episodes: int) -> dict:
                "entropy median": float(np.median(entropy)), "entropy q10, q90": [float(q) for q in np.quantile(entropy, [0.1, 0.9])],
                "uniform entropy": math.log(len(ACTION_MEANINGS))}
     if TASKS[task].goal_reaching:
-        geodesic, straight, success = (np.array([r[key] for r in records], float) for key in ("geodesic", "straight", "success"))
+        geodesic, straight, success = (np.array([r[key] for r in records], float)
+                                       for key in ("geodesic", "straight", "success"))
         summary["success"] = float(success.mean())
         summary["success by geodesic start distance (m)"] = _buckets(geodesic, success, (0, 1, 2, 3, math.inf))
         summary["success by detour (geodesic / straight line)"] = _buckets(
@@ -336,11 +339,12 @@ def behaviour_clone(model, demos: dict, epochs: int, value_on_tower: bool = Fals
     held, fit = order[: len(order) // 10], order[len(order) // 10:]
 
     def forward(index):
-        observations = {"rgb": zeros.expand(len(index), *zeros.shape), "target": torch.as_tensor(demos["target"][index])}
-        features = policy.extract_features(observations)
+        targets = torch.as_tensor(demos["target"][index])
+        features = policy.extract_features({"rgb": zeros.expand(len(index), *zeros.shape), "target": targets})
         distribution = policy._get_action_dist_from_latent(policy.mlp_extractor.forward_actor(features))
-        values = policy.value_net(policy.mlp_extractor.forward_critic(features if value_on_tower else features.detach()))
-        return distribution.log_prob(torch.as_tensor(demos["actions"][index]).long()), values.flatten().float(), distribution
+        critic_input = features if value_on_tower else features.detach()
+        values = policy.value_net(policy.mlp_extractor.forward_critic(critic_input)).flatten().float()
+        return distribution.log_prob(torch.as_tensor(demos["actions"][index]).long()), values, distribution
 
     optimizer = torch.optim.Adam(policy.parameters(), lr=learning_rate)
     policy.set_training_mode(True)
@@ -483,7 +487,8 @@ def main() -> None:
     clone.add_argument("--every", type=int, default=20_480, help="frames between curve points")
     clone.add_argument("--episodes", type=int, default=40, help="train episodes a curve point")
     clone.add_argument("--seed", type=int, default=CLONE_SEED)
-    clone.add_argument("--ppo", nargs="*", default=[], metavar="FIELD=VALUE", help="PPOConfig fields, e.g. learning_rate=3e-4")
+    clone.add_argument("--ppo", nargs="*", default=[], metavar="FIELD=VALUE",
+                       help="PPOConfig fields, e.g. learning_rate=3e-4")
     clone.add_argument("--value-on-tower", action="store_true",
                        help="the clone's value loss trains the shared tower too, weighted by vf_coef as in PPO")
     clone.add_argument("--critic-warmup", type=int, default=0,
@@ -517,7 +522,7 @@ def _ppo_fields(pairs: list[str]) -> dict:
         name, _, value = pair.partition("=")
         if not hasattr(defaults, name) or not value:
             raise SystemExit(f"--ppo {pair!r}: expected FIELD=VALUE with FIELD one of {', '.join(asdict(defaults))}")
-        fields[name] = type(getattr(defaults, name))(float(value)) if isinstance(getattr(defaults, name), float) else int(value)
+        fields[name] = float(value) if isinstance(getattr(defaults, name), float) else int(value)
     return fields
 
 
