@@ -16,6 +16,9 @@ from .agents import directory_name, parse_agent
 # What a run's final evaluation scores: one split, or both (test first; a study scores every seed on
 # both, val to choose among agents and test to report them).
 FINAL_SPLITS = {"test": ("test",), "val": ("val",), "both": ("test", "val")}
+# The reference study's (precision, device) on every machine (benchmarks/study/study.yaml's `run:`,
+# held equal by a test): a run that resolves to another is not the learner of the reference board.
+REFERENCE_COMPUTE = ("bf16", "cpu")
 
 
 @dataclass
@@ -61,6 +64,14 @@ class RunConfig:
         """The (precision, device) this run resolves to on this machine."""
         device = numerics.resolve_device(self.device)
         return numerics.resolve_precision(self.precision, device), device
+
+    def learner_warning(self) -> str | None:
+        """What to say where this run's learner is not the reference study's, else None."""
+        if self.compute() == REFERENCE_COMPUTE:
+            return None
+        return (f"this run resolves to {'/'.join(self.compute())}, the reference study's learner is "
+                f"{'/'.join(REFERENCE_COMPUTE)} (--precision bf16 --device cpu, on any CPU): compare it with agents "
+                "trained the same way, not with the reference board")
 
     def check(self) -> None:
         if self.task not in TASKS:

@@ -1,8 +1,8 @@
 """The training envs of a zoo agent: stable-baselines3 vector envs with what the agent sees.
 
 ``make_training_env(task, spec, encoder, n_envs, seed)``: ``n_envs`` train-split envs in one
-process (``DummyVecEnv``: on two cores a step costs less than a process round trip, see the
-README's speed table), each under ``Monitor`` (episode returns); then
+process (``DummyVecEnv``: on two cores a step costs less than a process round trip, see
+docs/performance.md), each under ``Monitor`` (episode returns); then
 
 - blind: the frame replaced by zeros (:class:`VecBlind`);
 - encoding agents: the frame replaced by ``features``, one batched call of the frozen encoder for

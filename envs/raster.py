@@ -5,7 +5,7 @@ floor: see ``meshes.py``), compiled by numba.
 Why not pybullet's TinyRenderer (still available as ``renderer="tiny"``): it pays for every
 covered pixel, overdraw included, and on this project's 2-core machine
 ``midbench bench --envs MidNav-v0 --resolutions 64 --renderer tiny`` spends about ten times
-longer rendering a step than ``--renderer raster`` (the README has the figures). This rasteriser
+longer rendering a step than ``--renderer raster`` (docs/performance.md has the figures). This rasteriser
 does the same job: pinhole camera, near-plane clipping, back-face culling, perspective-correct
 texture coordinates, and one of two texture filters (``FILTERS``):
 

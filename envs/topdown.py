@@ -4,7 +4,8 @@ The map is drawn from the navigable-floor grid (so it works for scanned meshes t
 agent fits on in light grey, floor blocked by furniture in mid grey, walls and outside in dark
 grey; revealed exploration cells tinted green, the path in blue from the episode's start (a blue
 ring), the agent as a red disc with its heading, the MidNav crate as a brown square and the MidPlan
-goal as a green ring; a small legend names what is drawn.
+goal as a green ring. A strip under the map and the view names what is drawn, so the legend
+never hides part of the map.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from .navgrid import CELL
 from .simulator import AGENT_RADIUS
 from .tasks import CRATE_SIZE
 
-HEIGHT = 256  # pixels of the whole frame
+HEIGHT = 256  # pixels of the map and of the first-person view
+LEGEND_HEIGHT = 14  # pixels of the legend's strip below them
 AGENT, PATH, CRATE, GOAL, REVEALED = (220, 40, 40, 255), (40, 90, 230, 255), (150, 95, 40, 255), (20, 160, 60, 255), \
     (60, 200, 90, 90)
 
@@ -41,6 +43,19 @@ class TopDownView:
         return x, y
 
     def frame(self, pose, path, first_person: np.ndarray, crate=None, goal=None, revealed=None) -> np.ndarray:
+        """The map beside the first-person view (both ``HEIGHT`` pixels high), the legend below."""
+        image = self.map(pose, path, crate, goal, revealed)
+        view = Image.fromarray(first_person).resize((HEIGHT, HEIGHT), Image.NEAREST)
+        canvas = Image.new("RGB", (image.width + 4 + HEIGHT, HEIGHT + LEGEND_HEIGHT), (255, 255, 255))
+        canvas.paste(image, (0, (HEIGHT - image.height) // 2))
+        canvas.paste(view, (image.width + 4, 0))
+        marks = [("agent", AGENT), ("start, path", PATH), ("crate", CRATE if crate is not None else None),
+                 ("goal", GOAL if goal is not None else None), ("revealed", REVEALED if revealed else None)]
+        _legend(ImageDraw.Draw(canvas), [(name, colour) for name, colour in marks if colour is not None])
+        return np.asarray(canvas)
+
+    def map(self, pose, path, crate=None, goal=None, revealed=None) -> Image.Image:
+        """The top-down map with what the episode has done on it."""
         image = self.base.copy()
         draw = ImageDraw.Draw(image, "RGBA")
         if revealed is not None:
@@ -70,28 +85,14 @@ class TopDownView:
         draw.ellipse([ax - r, ay - r, ax + r, ay + r], fill=AGENT)
         hx, hy = self._px((pose.x + 0.5 * math.cos(pose.yaw), pose.y + 0.5 * math.sin(pose.yaw)))
         draw.line([(ax, ay), (hx, hy)], fill=AGENT, width=2)
-        marks = [("agent", AGENT), ("start, path", PATH), ("crate", CRATE if crate is not None else None),
-                 ("goal", GOAL if goal is not None else None), ("revealed", REVEALED if revealed else None)]
-        _legend(draw, image.size, (ax, ay), [(name, colour) for name, colour in marks if colour is not None])
-        view = Image.fromarray(first_person).resize((HEIGHT, HEIGHT), Image.NEAREST)
-        canvas = Image.new("RGB", (image.width + 4 + HEIGHT, HEIGHT), (255, 255, 255))
-        canvas.paste(image, (0, (HEIGHT - image.height) // 2))
-        canvas.paste(view, (image.width + 4, 0))
-        return np.asarray(canvas)
+        return image
 
 
-def _legend(draw: ImageDraw.ImageDraw, size: tuple[int, int], agent: tuple[float, float],
-            entries: list[tuple[str, tuple]]) -> None:
-    """A colour swatch and a name per entry on a translucent white box, in the map's corner
-    farthest from the agent (so it never hides it)."""
+def _legend(draw: ImageDraw.ImageDraw, entries: list[tuple[str, tuple]]) -> None:
+    """A colour swatch and a name per entry, side by side in the strip below the pictures."""
     font = ImageFont.load_default()
-    line = 11
-    box = (int(18 + max(draw.textlength(name, font=font) for name, _ in entries)), 4 + line * len(entries))
-    right, bottom = size[0] - box[0] - 2, size[1] - box[1] - 2
-    corners = [(2, 2), (right, 2), (2, bottom), (right, bottom)]
-    x0, y0 = max(corners, key=lambda c: math.hypot(c[0] + box[0] / 2 - agent[0], c[1] + box[1] / 2 - agent[1]))
-    draw.rectangle([x0, y0, x0 + box[0], y0 + box[1]], fill=(255, 255, 255, 200))
-    for k, (name, colour) in enumerate(entries):
-        y = y0 + 3 + k * line
-        draw.rectangle([x0 + 3, y + 1, x0 + 10, y + 8], fill=colour[:3] + (255,))
-        draw.text((x0 + 14, y - 1), name, fill=(20, 20, 20, 255), font=font)
+    x, y = 3, HEIGHT + 3
+    for name, colour in entries:
+        draw.rectangle([x, y + 1, x + 7, y + 8], fill=colour[:3])
+        draw.text((x + 11, y - 1), name, fill=(20, 20, 20), font=font)
+        x += 11 + int(draw.textlength(name, font=font)) + 12

@@ -1,6 +1,6 @@
 """Wrap a trained stable-baselines3 model as a MidBench agent.
 
-Train one (README, "stable-baselines3"), save it with ``model.save("ppo_midplan")``, then
+Train one (docs/zoo.md, "stable-baselines3 directly"), save it with ``model.save("ppo_midplan")``, then
 
     MIDBENCH_SB3_MODEL=ppo_midplan.zip midbench evaluate examples/sb3_agent.py --task MidPlan --split val
 

@@ -22,8 +22,8 @@ from midbench.envs.buildings import CHALLENGE  # the split the server evaluates 
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 5  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap); a
-# store recomputes boards of another format on opening
+FORMAT = 6  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
+# 6: rr_unstable); a store recomputes boards of another format on opening
 COUNTERPART = {"test": CHALLENGE, CHALLENGE: "test"}  # the split an entry's gap is measured against
 METRICS = ("success", "spl", "coverage_m2")
 
@@ -84,7 +84,8 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
         _finite_or_none(row)
     return {"format": FORMAT, "task": task, "split": split, "q": Q,
             "control": entry_key(control) if control else None,
-            "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes}
+            "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes,
+            "rr_unstable": calibrate is not None and comparison.unstable}
 
 
 def _add_gap(row: dict, split: str, other: float | None) -> None:

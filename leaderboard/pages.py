@@ -7,8 +7,10 @@ pages at the same relative paths: ``index.html``, ``boards/<task>-<split>.html``
 from __future__ import annotations
 
 import io
+import re
 
 from jinja2 import DictLoader, Environment, select_autoescape
+from markupsafe import Markup, escape
 
 from midbench.envs import splits
 from midbench.envs.buildings import CHALLENGE
@@ -17,13 +19,22 @@ from midbench.results import EVALUATED_SPLITS
 
 from .board import COUNTERPART, REFERENCE_USER
 
-STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:80em;line-height:1.4}
-table{border-collapse:collapse}
-td,th{padding:.25em .45em;border-bottom:1px solid #ddd;text-align:right;white-space:nowrap}
-td.name{white-space:normal;min-width:12em;max-width:22em;overflow-wrap:anywhere}
-td.l,th.l{text-align:left}th{cursor:pointer;white-space:nowrap}th[data-order=asc]::after{content:" \\25B2"}
-th[data-order=desc]::after{content:" \\25BC"}td.date{white-space:nowrap}tr.sig td{background:#e8f5e9}
-.note{color:#8a6d3b}.how{background:#f6f8fa;padding:.6em 1em;border-radius:4px;max-width:60em}"""
+# The board's table fits a 1,400 px window with every column (tests/test_leaderboard.py): headers,
+# names, dates and notes wrap, names only where breakable() lets them.
+STYLE = """body{font-family:system-ui,sans-serif;margin:2em 1.5em;line-height:1.4}p,.how{max-width:60em}
+table{border-collapse:collapse;font-size:.92em}
+td,th{padding:.25em .4em;border-bottom:1px solid #ddd;text-align:right;white-space:nowrap;vertical-align:top}
+th{cursor:pointer;white-space:normal;vertical-align:bottom}
+td.name{white-space:normal;min-width:9em;max-width:17em;overflow-wrap:break-word}
+td.user{white-space:normal;max-width:12em;overflow-wrap:break-word}
+td.date,td.note{white-space:normal}td.note{min-width:8em;max-width:16em}td.date span,td small{white-space:nowrap}
+td.name small{display:block}
+td.l,th.l{text-align:left}th[data-order=asc]::after{content:" \\25B2"}
+th[data-order=desc]::after{content:" \\25BC"}tr.sig td{background:#e8f5e9}
+.note{color:#8a6d3b}.how{background:#f6f8fa;padding:.6em 1em;border-radius:4px}
+.unstable{background:#fff3cd;padding:.6em 1em;border-radius:4px}"""
+
+BREAK_AFTER = re.compile(r"(?<=[:_@/.-])")  # where a long agent or user name may wrap: after its separators
 
 SORT_SCRIPT = """<script>
 document.querySelectorAll("table.sortable th").forEach((th, column) => th.addEventListener("click", () => {
@@ -55,18 +66,23 @@ board's entries. Submit with <code>midbench submit RESULTS --server URL --token 
 BOARD = """{% extends "base" %}{% block body %}
 <p>MidBench {{ version }}: every entry is a complete evaluation (every frozen {{ board.split }} episode,
 for each seed: one seed is one trained policy). {{ plural(board.entries | length, "entry", "entries") }}.</p>
+{% if board.rr_unstable %}<p class="unstable" id="unstable"><b>RR_blind is unstable on this board</b>: the
+reference blind's mean return is close to the task's floor r_min ({{ r_min }}), so the ratio magnifies small
+differences (and below r_min turns over, giving the worst entries the largest values). The chart shows each
+entry's mean return instead; read mean return, success and SPL, not RR_blind.</p>{% endif %}
 {% if has_chart %}<p><img id="chart" src="{{ board.task }}-{{ board.split }}.png"
-alt="RR_blind of each entry with its 95% interval"></p>{% endif %}
+alt="{{ 'mean return' if board.rr_unstable else 'RR_blind' }} of each entry"></p>{% endif %}
 <table id="board" class="sortable"><thead><tr><th>rank</th><th class="l">agent</th><th class="l">submitter</th>
 <th>RR_blind</th><th>95% interval</th>{% if explore %}<th>coverage m²</th>{% else %}<th>success</th><th>SPL</th>
 {% endif %}<th>mean return</th><th>p vs scratch</th><th>q</th><th>significant</th><th>seeds</th><th>episodes</th>
 {% if gaps %}<th>{{ other }} return</th><th>gap test - challenge</th>{% endif %}
-<th class="l">submitted (UTC)</th><th class="l">curves</th><th class="l">note</th></tr></thead><tbody>
+<th class="l">submitted (UTC)</th><th class="l">note</th></tr></thead><tbody>
 {% macro cell(v) %}<td data-value="{{ num(v) }}">{{ fmt(v) }}</td>{% endmacro %}
 {% for e in board.entries %}<tr class="{{ 'sig' if e.significant else '' }}"><td>{{ e.rank }}</td>
-<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ e.agent }}</a>{% if e.encoder %}
-<small class="encoder">{{ "{:,}".format(e.encoder.parameters) }} parameters</small>{% endif %}</td>
-<td class="l">{{ e.user }} <small>({{ "reference" if e.reference else ("verified" if e.verified
+<td class="l name"><a href="../submissions/{{ e.id }}.html">{{ breakable(e.agent) }}</a>{% if e.encoder %}
+<small class="encoder">{{ "{:,}".format(e.encoder.parameters) }} parameters</small>{% endif %}{% if e.curves %}
+<small><a href="../submissions/{{ e.id }}.html#curves">learning curves</a></small>{% endif %}</td>
+<td class="l user">{{ breakable(e.user) }} <small>({{ "reference" if e.reference else ("verified" if e.verified
 else "self-reported") }})</small></td>
 {{ cell(e.rr_blind) }}<td data-value="{{ num(e.rr_low) }}">{% if e.rr_low is not none %}[{{ fmt(e.rr_low) }},
 {{ fmt(e.rr_high) }}]{% else %}-{% endif %}</td>
@@ -74,8 +90,7 @@ else "self-reported") }})</small></td>
 {{ cell(e.mean_return) }}{{ cell(e.p_value) }}{{ cell(e.q_value) }}
 <td>{{ "yes" if e.significant else ("control" if e.key == board.control else "") }}</td>
 <td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td>
-{% if gaps %}{{ cell(e.counterpart_return) }}{{ cell(e.gap) }}{% endif %}<td class="l date">{{ e.created }}</td>
-<td class="l">{% if e.curves %}<a href="../submissions/{{ e.id }}.html#curves">curves</a>{% endif %}</td>
+{% if gaps %}{{ cell(e.counterpart_return) }}{{ cell(e.gap) }}{% endif %}<td class="l date">{% for part in e.created.split(" ") %}<span>{{ part }}</span> {% endfor %}</td>
 <td class="l note">{{ e.note }}</td></tr>{% endfor %}
 </tbody></table>{% for n in board.notes %}<p class="note">{{ n }}</p>{% endfor %}
 <div class="how"><h2>How to read this</h2>
@@ -136,7 +151,8 @@ _environment.globals.update(
                                          f"{v:.3g}" if isinstance(v, float) and 0 < abs(v) < 1e-3 else
                                          f"{v:.3f}" if isinstance(v, float) else str(v)),
     num=lambda v: "-1e308" if v is None else repr(float(v)),  # sort keys: a missing value sorts lowest
-    plural=lambda n, one, many: f"{n} {one if n == 1 else many}")
+    plural=lambda n, one, many: f"{n} {one if n == 1 else many}",
+    breakable=lambda name: Markup("<wbr>").join(escape(part) for part in BREAK_AFTER.split(name)))
 _templates = {name: _environment.get_template(name) for name in ("index", "board", "submission", "job")}
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, comma_list, option_group
+from .cli_options import SEED, SPLIT_CHOICE, TASK_CHOICE, THREADS, comma_list, option_group
 from .evaluate import DEFAULT_STEP_LIMIT
 
 
@@ -39,13 +39,17 @@ def _seeds(text: str | None) -> list[int] | None:
               show_default=True, help="Seconds an agent may take per observation.")
 @click.option("--bank", "bank_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Feature bank directory for agents with FEATURES (default: the shipped bank).")
+@THREADS
 def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_building, workers, batch, step_limit,
-             bank_dir):
+             bank_dir, threads):
     """Run AGENT_FILE on the frozen episodes of a split and write a results file."""
+    import torch
+
     from .agents import AgentError
     from .evaluate import evaluate as run_evaluation
     from .results import expected_episodes, save
 
+    torch.set_num_threads(threads)  # the agent's, where it runs in this process (workers run one thread each)
     try:
         results = run_evaluation(agent_file, task, split, _seeds(seeds),
                                  buildings.split(",") if buildings else None, episodes_per_building, batch, workers,

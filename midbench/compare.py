@@ -60,6 +60,12 @@ class TaskComparison:
     rows: list[Row]
     warnings: list[str] = field(default_factory=list)
 
+    @property
+    def unstable(self) -> bool:
+        """RR_blind cannot rank this task: blind's return is close to r_min (or below it, where the
+        ratio turns over and the worst agents get the largest values)."""
+        return any(UNSTABLE in row.note for row in self.rows)
+
 
 Board = dict[tuple[str, str], dict[str, dict[int, list[dict]]]]  # (task, split) -> agent -> seed -> episodes
 
@@ -119,7 +125,7 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
         if name not in agents:
             raise CompareError(f"{task} {split}: the {role} agent {name!r} has no results; agents: {sorted(agents)}. "
                                "No reference results ship while study-2.1 runs: make scratch's and blind's under the "
-                               "study's protocol (README, \"Reference results of your own\"), or name another "
+                               "study's protocol (docs/scoring.md, \"Reference results of your own\"), or name another "
                                "agent with --control / --calibrate")
     if test not in scoring.TESTS:
         raise CompareError(f"test {test!r} is not allowed; allowed: {', '.join(scoring.TESTS)}")

@@ -39,24 +39,34 @@ def plain_text(draw):
 
 @plain_text
 def rr_bars(comparison: TaskComparison, path: str | Path) -> Path:
-    """Horizontal bars of RR_blind with their intervals; significant agents green and starred."""
+    """Horizontal bars of RR_blind with their intervals; significant agents green and starred. Where
+    RR_blind is unstable (:attr:`TaskComparison.unstable`), the bars are mean returns from the task's
+    r_min instead, and the title says why."""
     rows = comparison.rows[::-1]
     fig, ax = plt.subplots(figsize=(7, 0.35 * len(rows) + 1.5))
     y = np.arange(len(rows))
     colours = [CONTROL if r.agent == comparison.control else SIGNIFICANT if r.significant else OTHER for r in rows]
-    ax.barh(y, [r.rr_blind for r in rows], color=colours)
-    ax.errorbar([r.rr_blind for r in rows], y, xerr=[[r.rr_blind - r.rr_low for r in rows],
-                                                      [r.rr_high - r.rr_blind for r in rows]],
-                fmt="none", ecolor="black", capsize=2, linewidth=0.8)
+    if comparison.unstable:
+        r_min = TASKS[comparison.task].r_min
+        ax.barh(y, [r.mean_return - r_min for r in rows], left=r_min, color=colours)
+        ax.axvline(r_min, color="black", linewidth=1)
+        ax.set_xlabel(f"mean return (bars from the floor r_min = {r_min:g})")
+        why = f"\nRR_blind is unstable ({_shortened(comparison.calibrate)} near r_min): mean return instead"
+    else:
+        ax.barh(y, [r.rr_blind for r in rows], color=colours)
+        ax.errorbar([r.rr_blind for r in rows], y, xerr=[[r.rr_blind - r.rr_low for r in rows],
+                                                          [r.rr_high - r.rr_blind for r in rows]],
+                    fmt="none", ecolor="black", capsize=2, linewidth=0.8)
+        ax.axvline(1.0, color="black", linestyle=":", linewidth=1)
+        ax.set_xlabel("reward relative to blind (1 = blind), 95% bootstrap interval")
+        why = ""
     ax.set_yticks(y, [_shortened(r.agent) + (" *" if r.significant else "") + (" (partial)" if r.partial else "")
                       for r in rows])
     for bar, row in zip(ax.patches, rows, strict=True):
         if row.partial:
             bar.set_hatch("//")
-    ax.axvline(1.0, color="black", linestyle=":", linewidth=1)
-    ax.set_xlabel("reward relative to blind (1 = blind), 95% bootstrap interval")
     ax.set_title(f"{comparison.task} {comparison.split}: * better than {comparison.control} "
-                 f"(test {comparison.test}, BH Q = {comparison.q:g})", fontsize=9)
+                 f"(test {comparison.test}, BH Q = {comparison.q:g}){why}", fontsize=9)
     return _save(fig, path)
 
 
@@ -181,13 +191,12 @@ def _shortened(label: str, limit: int = 32) -> str:
 
 
 def _save(fig, path):
-    """Write the figure as PNG to ``path`` (a file path, or a binary file object) and close it."""
+    """Write the figure as PNG to ``path`` (a file path, or a binary file object) and close it; its
+    bounding box holds every label and title, however long."""
     fig.tight_layout()
-    if hasattr(path, "write"):
-        fig.savefig(path, dpi=110, format="png")
-    else:
+    if not hasattr(path, "write"):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png", bbox_inches="tight")
     plt.close(fig)
     return path

@@ -11,6 +11,8 @@ from conftest import ENV_IDS
 from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import FrameStackObservation
 
+from midbench.envs.topdown import HEIGHT, LEGEND_HEIGHT
+
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_check_env_passes_without_warnings(env_id, make_env):
@@ -71,11 +73,18 @@ def test_render_shows_map_beside_first_person_view(env_id, make_env):
     for action in [0, 0, 1, 0, 0]:
         env.step(action)
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[0] == 256
-    assert frame.shape[1] > 256 + 100  # the map is beside the 256-pixel first-person view
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[0] == HEIGHT + LEGEND_HEIGHT
+    assert frame.shape[1] > HEIGHT + 100  # the map is beside the 256-pixel first-person view
     # the first-person half is the current observation, upscaled
-    view = frame[:, -256:]
+    view = frame[:HEIGHT, -HEIGHT:]
     assert (view[::8, ::8] == env.unwrapped.frame).all()
     # the agent (red) is drawn on the map
-    map_half = frame[:, :-260]
+    map_half = frame[:HEIGHT, :-HEIGHT - 4]
     assert ((map_half[..., 0] > 200) & (map_half[..., 1] < 60)).any()
+    # the legend has a strip of its own under both pictures: nothing is drawn over the map
+    unwrapped = env.unwrapped
+    drawn = np.asarray(unwrapped._topdown.map(unwrapped.pose, unwrapped.path, **unwrapped._render_marks()))
+    top = (HEIGHT - drawn.shape[0]) // 2
+    assert (frame[top:top + drawn.shape[0], :drawn.shape[1]] == drawn).all()
+    strip = frame[HEIGHT:]
+    assert ((strip[..., 0] > 200) & (strip[..., 1] < 60)).any()  # the agent's swatch

@@ -1,4 +1,4 @@
-"""The layers' import direction (README, "Architecture"), read from the source's import statements.
+"""The layers' import direction (docs/contributing.md, "Architecture"), read from the source's import statements.
 
 envs (the environments) import nothing else of MidBench; features (the bank) only envs and the
 shared helpers; the harness (results, scoring, evaluation, pictures) never the zoo, the leaderboard

@@ -309,3 +309,27 @@ def test_ctrl_c_inside_agent_code_still_interrupts(tmp_path):
     assert process.returncode != 0
     assert "Aborted" in output and "not a Ctrl-C" not in output, output
     assert not (tmp_path / "r.json").exists()
+
+
+def test_an_evaluation_runs_one_torch_thread_unless_told_otherwise(tmp_path, monkeypatch):
+    """Beside another process, torch's default of a thread a core made an evaluation 5x slower."""
+    agent = _write(tmp_path, "threads.py", """
+        import torch
+        NAME = "threads"
+        class Forward:
+            def act(self, observation):
+                return 0
+        def make_agent(seed):
+            open("threads.txt", "a").write(f"{torch.get_num_threads()}\\n")
+            return Forward()
+        """)
+    monkeypatch.chdir(tmp_path)
+    before = torch.get_num_threads()
+    try:
+        for extra in ([], ["--threads", "2"]):
+            result = CliRunner().invoke(main, ["evaluate", str(agent), "--task", "MidNav", "--split", "val",
+                                               "--episodes", "1", *extra])
+            assert result.exit_code == 0, result.output
+    finally:
+        torch.set_num_threads(before)
+    assert (tmp_path / "threads.txt").read_text().split() == ["1", "2"]

@@ -108,7 +108,7 @@ def test_api_against_a_real_database(server, store_and_token):
     best = ours[0]
     assert best["significant"] and best["rr_blind"] > 1 and best["user"] == "alice" and best["seeds"] == [0, 1, 2, 3, 4]
     page = httpx.get(server.url + "/boards/MidNav-val.html").text
-    assert "feature:normal" in page and "RR_blind" in page
+    assert "feature:<wbr>normal" in page and "RR_blind" in page  # the name may wrap after its colon
     submission = httpx.get(server.url + f"/api/submissions/{best['id']}").json()
     assert submission["agent"] == "feature:normal"
     assert submission["episodes"] == 5 * len(expected_episodes("MidNav", "val"))
@@ -671,3 +671,78 @@ def test_an_encoder_card_attached_to_an_encoder_entry(server, store_and_token, t
     assert refused.exit_code == 1 and "the entry is agent 'not_an_encoder'" in refused.output  # nothing sent
     board = httpx.get(server.url + "/api/boards/MidNav/val").json()
     assert not any(e["agent"] == "not_an_encoder" for e in board["entries"])
+
+
+LONG_NAMES = ("encoder:my_resnet18_pretrained_on_imagenet@128px", "feature:segment_unsup25d", "random_set:k3:s12",
+              "max_coverage:k4", "feature:depth_euclidean", "random_projection", "random_actions")
+# Every place a name's rendered text wraps comes right after one of its separators, never inside a word.
+WRAPS_INSIDE_WORDS = """
+const inside = [];
+for (const cell of document.querySelectorAll("#board td.name a, #board td.user")) {
+  const walker = document.createTreeWalker(cell, NodeFilter.SHOW_TEXT);
+  let previous = null;
+  for (let node = walker.nextNode(); node; node = walker.nextNode()) {
+    for (let i = 0; i < node.length; i++) {
+      const range = document.createRange(); range.setStart(node, i); range.setEnd(node, i + 1);
+      const box = range.getClientRects()[0];
+      if (!box || !node.data[i].trim()) { previous = null; continue; }
+      if (previous && box.top > previous.top + 2 && !":_@/.-".includes(previous.character)) {
+        inside.push(cell.textContent.trim());
+      }
+      previous = {top: box.top, character: node.data[i]};
+    }
+  }
+}
+return inside;"""
+
+
+def _long_named_board(tmp_path, task: str, blind_mean: float) -> Path:
+    """A board of every column a val board has (reference scratch and blind, RR_blind, tests, an
+    encoder card) with long agent and user names, exported as the static site."""
+    store = Store(str(tmp_path / f"{task}.sqlite"), _reference_dir(tmp_path / f"reference-{task}", tasks=(task,),
+                  agents=(("scratch", blind_mean + 1), ("blind", blind_mean))))
+    token = store.add_user("alice_the_long_named_submitter")
+    for offset, agent in enumerate(LONG_NAMES):
+        store.submit(token, _body(task, agent, seeds=(0, 1, 2, 3, 4), mean=blind_mean + 4 - offset))
+    export_site(store, tmp_path / f"site-{task}")
+    return tmp_path / f"site-{task}" / "boards" / f"{task}-val.html"
+
+
+def test_the_board_fits_1400_pixels_and_breaks_names_only_between_their_parts(tmp_path):
+    page = _long_named_board(tmp_path, "MidNav", -6.0)
+    driver = _browser()  # 1,400 px wide
+    try:
+        driver.get(page.as_uri())
+        width = driver.execute_script("return window.innerWidth")
+        assert driver.execute_script("return document.documentElement.scrollWidth") <= width
+        assert driver.execute_script("return document.getElementById('board').getBoundingClientRect().right") <= width
+        assert driver.execute_script(WRAPS_INSIDE_WORDS) == []
+        headers = driver.execute_script("return Array.from(document.querySelectorAll('#board th'), h => h.textContent)")
+        assert len(headers) == 15 and "seeds" in headers and "note" in headers
+        assert not driver.find_elements("id", "unstable")
+    finally:
+        driver.quit()
+
+
+def test_a_board_whose_blind_is_near_r_min_says_so_and_charts_mean_returns(tmp_path, monkeypatch):
+    """MidPlan's blind near its floor (-20): RR_blind would magnify noise and, below the floor, give
+    the worst agents the longest bars; the board says so at the top and its chart shows returns."""
+    import midbench.plots
+
+    _long_named_board(tmp_path, "MidNav", -6.0)
+    page = _long_named_board(tmp_path, "MidPlan", -19.8)
+    text = page.read_text()
+    assert text.index('id="unstable"') < text.index('id="chart"') < text.index('id="board"')
+    drawn = []
+    monkeypatch.setattr(midbench.plots, "_save", lambda fig, path: drawn.append(fig.axes[0]))
+    board = Store(str(tmp_path / "MidPlan.sqlite")).board("MidPlan", "val")
+    assert board["rr_unstable"] and not Store(str(tmp_path / "MidNav.sqlite")).board("MidNav", "val")["rr_unstable"]
+    from midbench.leaderboard.pages import board_chart
+
+    board_chart(board)
+    axes = drawn[0]
+    assert axes.get_xlabel().startswith("mean return")
+    ends = [bar.get_x() + bar.get_width() for bar in axes.patches]  # the bars from the bottom up
+    assert ends == pytest.approx([e["mean_return"] for e in board["entries"][::-1]])  # each at its mean return
+    assert {bar.get_x() for bar in axes.patches} == {TASKS["MidPlan"].r_min}
+    assert "unstable" in axes.get_title()

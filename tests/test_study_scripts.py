@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from midbench.baselines.config import REFERENCE_COMPUTE, RunConfig
 from midbench.baselines.sweep import load_zoo
 from midbench.cli import main
 
@@ -478,3 +479,13 @@ def test_clone_s_ppo_fields_take_each_field_s_type_and_refuse_unknown_ones():
     for bad in ("lr=3e-4", "learning_rate="):
         with pytest.raises(SystemExit, match="expected FIELD=VALUE with FIELD one of learning_rate"):
             diagnose._ppo_fields([bad])
+
+
+def test_train_warns_where_its_learner_is_not_the_reference_studys():
+    """The study's files name the learner `REFERENCE_COMPUTE` says (one fact, held in two places),
+    and a run that resolves to another precision or device is told so."""
+    for name in ("study.yaml", "pilot_2.1.yaml", "search_2.1.yaml"):
+        assert {(r.precision, r.device) for r in load_zoo(STUDY / name)} == {REFERENCE_COMPUTE}, name
+    assert RunConfig(task="MidNav", agent="scratch", precision="bf16", device="cpu").learner_warning() is None
+    warning = RunConfig(task="MidNav", agent="scratch", precision="fp32", device="cpu").learner_warning()
+    assert "fp32/cpu" in warning and "bf16/cpu" in warning and "not with the reference board" in warning
