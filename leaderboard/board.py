@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from midbench import compare
 from midbench.envs.buildings import CHALLENGE  # the split the server evaluates agents on itself (verified)
+from midbench.results import frozen_episode_count
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
@@ -57,19 +59,25 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
     :data:`COUNTERPART` (test for a challenge board, challenge for a test board), for the gap."""
     entries = {entry_key(r): _episodes(json.loads(r["metrics"])) for r in rows}
     by_key = {entry_key(r): r for r in rows}
+    frozen = frozen_episode_count(task, split)
+    missing = {k: note for k, seeds in entries.items() if (note := compare.partial_note(seeds, frozen))}
+    partial = set(missing)  # a local store's smoke tests (Store.submit's allow_partial): after every complete entry
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []
     if calibrate is None:
         notes.append("No reference blind entry yet: RR_blind divides by the benchmark's own blind agent's reward, so "
                      "there is no calibration and no significance; entries are ranked by mean return until the "
                      "reference results include blind.")
-        ranked = sorted(entries, key=lambda k: -np.mean([np.mean([e["return"] for e in eps])
-                                                         for eps in entries[k].values()]))
-        table = [_row(by_key[k], None, entries[k]) for k in ranked]
+        ranked = sorted(entries, key=lambda k: (k in partial, -np.mean([np.mean([e["return"] for e in eps])
+                                                                         for eps in entries[k].values()])))
+        table = [_row(by_key[k], None, entries[k], note=missing.get(k, "")) for k in ranked]
     else:
         against = entry_key(control) if control is not None else entry_key(calibrate)
-        comparison = compare.compare_task(entries, task, split, against, entry_key(calibrate), Q)
-        table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None) for r in comparison.rows]
+        comparison = compare.compare_task({k: v for k, v in entries.items() if k not in partial}, task, split, against,
+                                          entry_key(calibrate), Q)
+        rows = comparison.rows + _partial_rows(entries, partial, task, split, against, entry_key(calibrate))
+        table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None and not r.partial)
+                 for r in rows]
         if control is None:
             notes.append("No reference scratch entry yet: RR_blind is computed, but the significance tests (each "
                          "entry against the benchmark's own scratch agent) wait for the reference results to "
@@ -86,6 +94,15 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
             "control": entry_key(control) if control else None,
             "calibration": entry_key(calibrate) if calibrate else None, "entries": table, "notes": notes,
             "rr_unstable": calibrate is not None and comparison.unstable}
+
+
+def _partial_rows(entries: dict, partial: set[str], task: str, split: str, control: str, calibrate: str) -> list:
+    """The partial entries' rows: RR_blind beside the complete entries, no test (never a claim)."""
+    if not partial:
+        return []
+    keep = partial | {control, calibrate}
+    rows = compare.compare_task({k: v for k, v in entries.items() if k in keep}, task, split, control, calibrate, Q).rows
+    return [replace(r, p_value=None, q_value=None, significant=False) for r in rows if r.agent in partial]
 
 
 def _add_gap(row: dict, split: str, other: float | None) -> None:
@@ -115,7 +132,7 @@ def _encoder_summary(data: str | None) -> dict | None:
     return {"name": card["name"], "parameters": card["parameters"]}
 
 
-def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
+def _row(stored: dict, compared, episodes: dict, tested: bool = False, note: str = "") -> dict:
     returns = [e["return"] for eps in episodes.values() for e in eps]
     seed_means = {seed: float(np.mean([e["return"] for e in eps])) for seed, eps in sorted(episodes.items())}
     row = {"id": stored["id"], "key": entry_key(stored), "agent": stored["agent"], "user": stored["user"],
@@ -123,7 +140,7 @@ def _row(stored: dict, compared, episodes: dict, tested: bool = False) -> dict:
            "mean_return": float(np.mean(returns)), "seed_mean_returns": list(seed_means.values()),
            **{m: _mean(episodes, m) for m in METRICS},
            "rr_blind": None, "rr_low": None, "rr_high": None, "p_value": None, "q_value": None,
-           "significant": False, "note": "", "curves": bool(stored.get("has_curves")),
+           "significant": False, "note": note, "curves": bool(stored.get("has_curves")),
            "encoder": _encoder_summary(stored.get("encoder"))}
     if compared is not None:
         row.update(rr_blind=compared.rr_blind, rr_low=compared.rr_low, rr_high=compared.rr_high, note=compared.note)

@@ -367,14 +367,16 @@ class Store:
             connection.execute(meta.insert().values(key=name, value=str(cap)))
 
     # --- submissions ------------------------------------------------------------------------------
-    def submit(self, token: str | None, body: bytes, now: datetime | None = None) -> int:
-        """Check and store a results file; returns its id. SubmissionError says why it is refused."""
+    def submit(self, token: str | None, body: bytes, now: datetime | None = None, allow_partial: bool = False) -> int:
+        """Check and store a results file; returns its id. SubmissionError says why it is refused.
+        ``allow_partial`` (a local store's smoke test, never the server's): a results file that misses
+        frozen episodes is taken too; its entry is marked partial and ranked after every complete one."""
         if len(body) > MAX_SUBMISSION_BYTES:
             raise SubmissionError(f"the submission is {len(body)} bytes; at most {MAX_SUBMISSION_BYTES} are taken", 413)
         now = _utc(now)
         with self._writing() as connection:
             user = self._user(connection, token)
-            results = self._checked(body)
+            results = self._checked(body, allow_partial)
             self._check_cap(connection, user, results, now)
             return self._insert(connection, user.id, results, body, now)
 
@@ -384,9 +386,9 @@ class Store:
         return DEFAULT_CAPS[name] if value is None else int(value)
 
     @staticmethod
-    def _checked(body: bytes) -> Results:
-        try:
-            return parse(body, "the submission")  # complete: every frozen episode of the split, every seed
+    def _checked(body: bytes, allow_partial: bool = False) -> Results:
+        try:  # complete unless allowed: every frozen episode of the split, every seed
+            return parse(body, "the submission", allow_partial=allow_partial)
         except ResultsError as error:
             raise SubmissionError(str(error), 422) from None
 

@@ -239,13 +239,18 @@ def worker(db, name, once, cpu_seconds, memory_mb, backend, address):
 @click.option("--task", type=TASK_CHOICE, help="With --agent: the task.")
 @click.option("--encoder", "encoder_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also attach the card (name, parameters, SHA-256) of this encoder file to an encoder:<NAME> entry.")
-def submit(results, server, db, token, agent_path, files_dir, task, curves_path, encoder_path):
+@click.option("--allow-partial", is_flag=True,
+              help="With --db: take a results file that misses frozen episodes (a smoke test; its entry is marked "
+                   "partial, ranked after every complete one and tested against nothing).")
+def submit(results, server, db, token, agent_path, files_dir, task, curves_path, encoder_path, allow_partial):
     """Submit a results file to a leaderboard server (--server) or a local store (--db); or, with
     --agent, an agent for the server to evaluate itself on its hidden challenge split."""
     from .results import ResultsError, load
 
     if (server is None) == (db is None):
         raise click.UsageError("give exactly one of --server URL and --db DB")
+    if allow_partial and db is None:
+        raise click.UsageError("--allow-partial is for a local store (--db): a server takes complete results only")
     if server is not None and not server.startswith(("http://", "https://")):
         raise click.BadParameter(f"{server!r} has no scheme; allowed: an http:// or https:// URL, "
                                  f"e.g. http://{server}", param_hint="--server")
@@ -255,14 +260,14 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
         _submit_agent(agent_path, files_dir, task, server, db, token)
         return
     try:
-        agent = load(results).agent  # the same checks the board makes, before anything is sent
+        agent = load(results, allow_partial=allow_partial).agent  # the board's checks, before anything is sent
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
     body = results.read_bytes()
     attachments = _attachments(agent, encoder_path, curves_path)
     with_what = (" with its " + " and ".join(what for what, *_ in attachments)) if attachments else ""
     if db is not None:
-        submission_id = _submit_to_store(db, token, body, attachments)
+        submission_id = _submit_to_store(db, token, body, attachments, allow_partial)
         click.echo(f"stored as submission {submission_id} in {db}{with_what}")
     else:
         stored = _submit_to_server(server, token, body, attachments)
@@ -297,10 +302,10 @@ def _refusal_as_error():
         raise click.ClickException(str(error)) from None
 
 
-def _submit_to_store(db, token, body: bytes, attachments) -> int:
+def _submit_to_store(db, token, body: bytes, attachments, allow_partial: bool) -> int:
     with _refusal_as_error():
         store = _store(db)
-        submission_id = store.submit(token, body)
+        submission_id = store.submit(token, body, allow_partial=allow_partial)
         attach = {"curves": store.attach_curves, "encoder": store.attach_encoder}
         for _, route, _, content in attachments:
             attach[route](token, submission_id, content)

@@ -111,6 +111,12 @@ def _mean_of(seeds: dict[int, list[dict]], metric: str) -> float | None:
     return None if not values or values[0] is None else float(np.mean(values))
 
 
+def partial_note(seeds: dict[int, list[dict]], frozen: int) -> str:
+    """"partial: N of M episodes" where a seed of an agent misses some of the ``frozen`` episodes, else ""."""
+    fewest = min(len(episodes) for episodes in seeds.values())
+    return f"partial: {fewest} of {frozen} episodes" if fewest < frozen else ""
+
+
 def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str, control: str = "scratch",
                  calibrate: str = "blind", q: float = 0.2, test: str = "seeds", reps: int = 2000,
                  seed: int = 0) -> TaskComparison:
@@ -137,12 +143,11 @@ def compare_task(agents: dict[str, dict[int, list[dict]]], task: str, split: str
     for name, seeds in sorted(agents.items()):
         agent_means = np.array([v.mean() for v in returns[name].values()])
         rr = scoring.relative_reward_interval(agent_means, blind_means, r_min, reps, bootstrap_seed(seed, name))
-        fewest = min(len(e) for e in seeds.values())
-        notes = ([UNSTABLE] if rr.unstable else []) + ([f"partial: {fewest} of {frozen} episodes"] if fewest < frozen
-                                                       else [])
+        missing = partial_note(seeds, frozen)
+        notes = ([UNSTABLE] if rr.unstable else []) + ([missing] if missing else [])
         rows.append(Row(name, len(seeds), sum(len(e) for e in seeds.values()), float(agent_means.mean()),
                         rr.estimate, rr.low, rr.high, _mean_of(seeds, "success"), _mean_of(seeds, "spl"),
-                        _mean_of(seeds, "coverage_m2"), note="; ".join(notes), partial=fewest < frozen))
+                        _mean_of(seeds, "coverage_m2"), note="; ".join(notes), partial=bool(missing)))
     tested = [row for row in rows if row.agent != control]
     p = [scoring.compare_agents(returns[row.agent], returns[control], test) for row in tested]
     adjusted, rejected = scoring.benjamini_hochberg(p, q)

@@ -158,11 +158,18 @@ def test_off_64_resolution_is_in_the_results_name(tmp_path):
     assert json.loads((run_dir / "compute.json").read_text())["torch_threads"] == 2
 
 
+# Each map example on every task; the ResNet-18 (a 512-D vector, and most of this test's time at
+# batch 1) on MidPlan, and GOOD, a vector encoder too, on the other two: a vector's wiring into each
+# task's policy is the same whatever the encoder computes.
+EXAMPLE_RUNS = [(example, task) for example in ("small_cnn", "bank_normal") for task in ("MidNav", "MidExplore", "MidPlan")]
+EXAMPLE_RUNS += [("resnet18", "MidPlan"), ("vector", "MidNav"), ("vector", "MidExplore")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["MidNav", "MidExplore", "MidPlan"])
-@pytest.mark.parametrize("example", ["small_cnn", "bank_normal", "resnet18"])
+@pytest.mark.parametrize("example, task", EXAMPLE_RUNS)
 def test_each_example_encoder_trains_on_each_task(tmp_path, task, example):
-    config = RunConfig(task=task, agent=f"encoder:{EXAMPLES / (example + '.py')}", seed=0, frames=512,
+    path = _write(tmp_path, GOOD, "vector.py") if example == "vector" else EXAMPLES / f"{example}.py"
+    config = RunConfig(task=task, agent=f"encoder:{path}", seed=0, frames=512,
                        eval_every=512, eval_episodes=1, checkpoint_every=256, final_split="val", final_episodes=1,
                        ppo=PPOConfig(n_envs=2, n_steps=128, batch_size=128, n_epochs=1))  # two updates, a checkpoint
     results = load(train_run(config, tmp_path, progress=False), allow_partial=True)

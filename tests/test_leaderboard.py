@@ -746,3 +746,36 @@ def test_a_board_whose_blind_is_near_r_min_says_so_and_charts_mean_returns(tmp_p
     assert ends == pytest.approx([e["mean_return"] for e in board["entries"][::-1]])  # each at its mean return
     assert {bar.get_x() for bar in axes.patches} == {TASKS["MidPlan"].r_min}
     assert "unstable" in axes.get_title()
+
+
+def test_a_local_store_takes_partial_results_marked_and_ranked_after_complete_ones(tmp_path):
+    """The encoder flow's smoke test (`sweep --quick`, `merge-results --allow-partial`) ends on a local
+    board: the partial entry is stored only when asked, marked, ranked after every complete entry
+    whatever its return, and tested against nothing; a server is never sent one."""
+    store_path = tmp_path / "local.sqlite"
+    store = Store(str(store_path), _reference_dir(tmp_path / "reference", tasks=("MidNav",)))
+    token = store.add_user("alice")
+    complete = made_up_results("MidNav", "feature:normal", [0, 1, 2], -5.0)
+    partial = made_up_results("MidNav", "encoder:mine", [0, 1, 2], 5.0)
+    first_three = {}
+    for building, episode_id in expected_episodes("MidNav", "val"):
+        first_three.setdefault(building, []).append(episode_id)
+    kept = {(b, i) for b, ids in first_three.items() for i in ids[:3]}  # 9 of each seed's 120 episodes
+    partial.episodes = [e for e in partial.episodes if (e["building"], e["episode_id"]) in kept]
+    partial_file, complete_file = tmp_path / "mine_partial.json", tmp_path / "normal.json"
+    save(partial, partial_file)
+    save(complete, complete_file)
+    with pytest.raises(SubmissionError, match="missing"):
+        store.submit(token, partial_file.read_bytes())
+    store.submit(token, complete_file.read_bytes())
+    refused = CliRunner().invoke(main, ["submit", str(partial_file), "--server", "http://127.0.0.1:9", "--token", token,
+                                        "--allow-partial"])
+    assert refused.exit_code == 2 and "a server takes complete results only" in refused.output
+    taken = CliRunner().invoke(main, ["submit", str(partial_file), "--db", str(store_path), "--token", token,
+                                      "--allow-partial"])
+    assert taken.exit_code == 0, taken.output
+    entries = Store(str(store_path)).board("MidNav", "val")["entries"]
+    assert [e["agent"] for e in entries] == ["feature:normal", "scratch", "blind", "encoder:mine"]
+    mine = entries[-1]
+    assert mine["note"].startswith("partial: 9 of 120 episodes") and mine["rr_blind"] > entries[0]["rr_blind"]
+    assert mine["p_value"] is None and not mine["significant"] and entries[0]["p_value"] is not None
