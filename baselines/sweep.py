@@ -49,10 +49,12 @@ ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
 TASK_KEYS = {"ppo", "extra_seeds"}
 
 
-def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str] | None = None) -> list[RunConfig]:
+def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str] | None = None,
+             points: list[str] | None = None) -> list[RunConfig]:
     """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs.
     ``agents`` replaces the file's agents (its settings, seeds and extra seeds of those agents
-    kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks."""
+    kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks and
+    ``points`` only those of its search's points."""
     path = Path(path)
     try:
         zoo = yaml.safe_load(path.read_text())
@@ -71,7 +73,8 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
     if not isinstance(search, dict) or not all(isinstance(v, dict) for v in search.values()):
         raise ValueError(f"{path}: search maps point names to PPOConfig fields, e.g. {{lr3e-4: {{learning_rate: "
                          "3.0e-4}}}")
-    settings = _only_tasks(path, _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]]), tasks)
+    search = _only(path, "search point", {str(name): point for name, point in search.items()}, points)
+    settings = _only(path, "task", _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]]), tasks)
     agents = [str(a) for a in zoo["agents"]] if agents is None else list(dict.fromkeys(agents))
     checks = [("run", overrides, run_fields), ("ppo", ppo, ppo_fields)]
     checks += [(f"search point {name!r}", point, ppo_fields) for name, point in search.items()]
@@ -123,13 +126,14 @@ def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:
     return settings
 
 
-def _only_tasks(path: Path, settings: dict[str, dict], tasks: list[str] | None) -> dict[str, dict]:
-    if tasks is None:
-        return settings
-    strangers = [t for t in tasks if t not in settings]
+def _only(path: Path, what: str, named: dict[str, dict], chosen: list[str] | None) -> dict[str, dict]:
+    """The entries of ``named`` (a file's tasks or search points) that ``chosen`` names, all where None."""
+    if chosen is None:
+        return named
+    strangers = [name for name in chosen if name not in named]
     if strangers:
-        raise ValueError(f"{path} has no task {', '.join(strangers)}; its tasks: {', '.join(settings)}")
-    return {task: own for task, own in settings.items() if task in tasks}
+        raise ValueError(f"{path} has no {what} {', '.join(strangers)}; its {what}s: {', '.join(named)}")
+    return {name: own for name, own in named.items() if name in chosen}
 
 
 def is_finished(config: RunConfig, out: str | Path) -> bool:

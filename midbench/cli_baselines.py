@@ -117,10 +117,12 @@ def _plan(task, agent, seed, frames, eval_every, eval_episodes, final_split, fin
               "encoder:my_encoder.py under benchmarks/study/study.yaml, the reference study's protocol).")
 @click.option("--tasks", callback=optional_comma_list,
               help="Comma-separated tasks of the file to run (default: all of them).")
+@click.option("--points", callback=optional_comma_list,
+              help="Comma-separated points of the file's search to run (default: all of them).")
 @click.option("--quick", is_flag=True,
               help=f"Every run with {QUICK_FLAGS} instead of the file's: a smoke test of the whole flow, whose "
                    "results are partial (use another --out than the real runs').")
-def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, quick):
+def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, points, quick):
     """Run every task x agent x seed of a zoo file; finished runs are skipped. Create OUT/DRAIN to
     stop it cleanly: no run starts after that, and those in flight finish."""
     from dataclasses import replace
@@ -128,7 +130,7 @@ def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, quick):
     from midbench.baselines.sweep import DRAIN, draining, is_finished, load_zoo, run_local, run_ray
 
     try:
-        runs = load_zoo(zoo, agents, tasks)
+        runs = load_zoo(zoo, agents, tasks, points)
         if quick:
             runs = [replace(r, **QUICK, checkpoint_every=QUICK["eval_every"]) for r in runs]
         if dry_run:

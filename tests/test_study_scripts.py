@@ -153,6 +153,12 @@ def test_another_agent_runs_under_the_studys_protocol():
     listed = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", encoder, "--tasks",
                                        "MidNav, MidExplore", "--dry-run", "--out", "nowhere"])
     assert listed.exit_code == 0 and len(listed.output.splitlines()) == 6 and "MidPlan" not in listed.output
+    search = CliRunner().invoke(main, ["sweep", str(STUDY / "search_2.1.yaml"), "--points", "lr3e-4_rs0.1",
+                                       "--tasks", "MidExplore", "--agents", "scratch", "--dry-run", "--out", "nowhere"])
+    assert search.exit_code == 0 and [line.split()[:2] for line in search.output.splitlines()] == [
+        ["lr3e-4_rs0.1", "MidExplore"]] * 2  # its two seeds
+    unknown = CliRunner().invoke(main, ["sweep", str(STUDY / "search_2.1.yaml"), "--points", "lr9", "--dry-run"])
+    assert unknown.exit_code == 1 and "has no search point lr9; its search points: lr3e-4_vf1e-3," in unknown.output
     nothing = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", " , ", "--dry-run"])
     assert nothing.exit_code == 2 and "'--agents': names nothing" in nothing.output
 
