@@ -450,6 +450,23 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     same = ("success", "return", "collisions")
     assert {k: again["curve"][0][k] for k in same} == {k: first["curve"][0][k] for k in same}
     assert again["curve"][1]["last update"]["approx_kl"] >= 0
+    assert {"greedy success", "greedy return"} <= set(again["curve"][1])
+
+
+class _Leaning:
+    """An agent that prefers forward (0.6), then left (0.3), then right (0.1), whatever it sees."""
+
+    def probabilities(self, observations, episode_starts):
+        return np.array([[0.6, 0.3, 0.1]])
+
+
+def test_play_samples_the_distribution_or_takes_its_most_probable_action():
+    diagnose = _script("diagnose")
+    sampled, _ = diagnose.play(_Leaning(), "MidPlan", 2)
+    greedy, probabilities = diagnose.play(_Leaning(), "MidPlan", 2, greedy=True)
+    assert set(np.concatenate([r["actions"] for r in greedy])) == {0} and len(probabilities) > 0
+    actions = np.concatenate([r["actions"] for r in sampled])
+    assert 0.45 < np.mean(actions == 0) < 0.75 and np.mean(actions == 1) > 0.15
 
 
 def test_the_observed_detour_is_a_function_of_what_blind_sees():

@@ -110,9 +110,10 @@ def _terms(model: MidBenchPPO) -> dict:
             "returns SD": float(batch.returns.std())}
 
 
-def play(agent, task: str, episodes: int) -> tuple[list[dict], np.ndarray]:
+def play(agent, task: str, episodes: int, greedy: bool = False) -> tuple[list[dict], np.ndarray]:
     """The agent on train-split episodes (seeds 7000, 7001, ...; actions sampled from its distribution
-    with a generator of its own): one record an episode, and every step's action distribution."""
+    with a generator of its own, or its most probable action where ``greedy``): one record an
+    episode, and every step's action distribution."""
     env = gym.make(TASKS[task].env_id, split="train")
     probabilities, records = [], []
     rng = np.random.default_rng(0)
@@ -122,7 +123,8 @@ def play(agent, task: str, episodes: int) -> tuple[list[dict], np.ndarray]:
         record = {"geodesic": info.get("geodesic_distance"), "straight": info.get("distance_to_goal"), "actions": []}
         while not done:
             distribution = agent.probabilities({key: value[None] for key, value in observation.items()}, first)[0]
-            action = int(rng.choice(len(distribution), p=distribution / distribution.sum()))
+            action = int(distribution.argmax() if greedy else rng.choice(len(distribution),
+                                                                          p=distribution / distribution.sum()))
             probabilities.append(distribution)
             observation, reward, terminated, truncated, info = env.step(action)
             record["actions"].append(action)
@@ -409,8 +411,11 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
     agent = ZooAgent(model, spec, seed=seed)
     while True:
         records, probabilities = play(agent, "MidPlan", episodes)
+        greedy, _ = play(agent, "MidPlan", episodes, greedy=True)  # its decisions, without its sampling noise
         row = {"frames": int(model.num_timesteps), "success": float(np.mean([r["success"] for r in records])),
                "return": float(np.mean([r["return"] for r in records])),
+               "greedy success": float(np.mean([r["success"] for r in greedy])),
+               "greedy return": float(np.mean([r["return"] for r in greedy])),
                "collisions": float(np.mean([r["collisions"] for r in records])),
                "entropy median": float(np.median(_entropy(probabilities))),
                "last update": model.last_update[1] if model.last_update else None}
