@@ -73,10 +73,11 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
         table = [_row(by_key[k], None, entries[k], note=missing.get(k, "")) for k in ranked]
     else:
         against = entry_key(control) if control is not None else entry_key(calibrate)
-        comparison = compare.compare_task({k: v for k, v in entries.items() if k not in partial}, task, split, against,
+        apart = partial - {against, entry_key(calibrate)}  # the reference entries calibrate and control all the same
+        comparison = compare.compare_task({k: v for k, v in entries.items() if k not in apart}, task, split, against,
                                           entry_key(calibrate), Q)
-        rows = comparison.rows + _partial_rows(entries, partial, task, split, against, entry_key(calibrate))
-        table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None and not r.partial)
+        rows = comparison.rows + _partial_rows(entries, apart, task, split, against, entry_key(calibrate))
+        table = [_row(by_key[r.agent], r, entries[r.agent], tested=control is not None and r.agent not in apart)
                  for r in rows]
         if control is None:
             notes.append("No reference scratch entry yet: RR_blind is computed, but the significance tests (each "

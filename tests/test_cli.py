@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from PIL import Image
 
 from midbench.cli import main
+from midbench.envs.topdown import HEIGHT, LEGEND_HEIGHT
 
 
 def test_demo_prints_returns_and_writes_pictures(tmp_path):
@@ -19,7 +20,7 @@ def test_demo_prints_returns_and_writes_pictures(tmp_path):
     for env_id in ("MidNav-v0", "MidExplore-v0", "MidPlan-v0"):
         assert env_id in result.output
         picture = Image.open(tmp_path / f"{env_id}.png")
-        assert picture.height == 256 and picture.width > 400
+        assert picture.height == HEIGHT + LEGEND_HEIGHT and picture.width > 400  # the legend's strip below
     assert result.output.count("  return ") == 3
 
 

@@ -8,6 +8,7 @@ from click.testing import CliRunner
 from PIL import Image
 
 from midbench.cli import main
+from midbench.envs.topdown import HEIGHT
 from midbench.gallery import contact_sheet, frame_statistics, random_views, saturation
 
 
@@ -51,5 +52,5 @@ def test_demo_renders_the_first_person_view_at_its_resolution(tmp_path):
     result = CliRunner().invoke(main, ["demo", "--steps", "3", "--out", str(tmp_path), "--resolution", "128"])
     assert result.exit_code == 0, result.output
     picture = np.asarray(Image.open(tmp_path / "MidNav-v0.png"))
-    view = picture[:, -256:]
-    assert view.shape[0] == 256 and not np.array_equal(view[1::4], view[2::4])  # 128 rendered, not 64 blown up
+    view = picture[:HEIGHT, -HEIGHT:]  # the legend's strip below left out
+    assert view.shape[0] == HEIGHT and not np.array_equal(view[1::4], view[2::4])  # 128 rendered, not 64 blown up
