@@ -109,6 +109,7 @@ def test_the_taskonomy_example_refuses_without_weights_and_loads_with_them(tmp_p
     assert file.shape == (8, 16, 16) and file.encode(FRAMES[:2]).shape == (2, 8, 16, 16)
 
 
+@pytest.mark.slow
 def test_the_bank_normal_file_gives_feature_normal_s_observations_and_first_update(tmp_path):
     """In fp32 (bf16 layouts may pick other kernels): identical features, and after one rollout and
     one PPO update identical policy weights, hence the same first-update loss."""
@@ -142,6 +143,7 @@ def test_a_changed_encoder_file_is_refused(tmp_path):
         load_run(results.parent)
 
 
+@pytest.mark.slow
 def test_off_64_resolution_is_in_the_results_name(tmp_path):
     path = _write(tmp_path, GOOD.replace("stride=4", "stride=8") + "NAME = 'wide'\nRESOLUTION = 128\n")
     result = CliRunner().invoke(main, ["train", "--task", "MidPlan", "--agent", f"encoder:{path}", "--frames", "128",

@@ -77,6 +77,7 @@ def test_lockstep_batches_give_the_same_episodes_as_one_at_a_time(tmp_path):
     assert [e["episode_id"] for e in a.episodes] == [e.episode_id for e in frozen]
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_same_results(tmp_path):
     batched = _write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD))
     kwargs = dict(task="MidNav", split="val", seeds=[0, 1], episodes_per_building=2, progress=False)
@@ -242,6 +243,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from Linux's /proc")
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
 def test_workers_end_with_the_evaluation(how, tmp_path):
@@ -275,6 +277,7 @@ def test_workers_end_with_the_evaluation(how, tmp_path):
             os.killpg(process.pid, signal.SIGKILL)
 
 
+@pytest.mark.slow
 def test_ctrl_c_inside_agent_code_still_interrupts(tmp_path):
     """A KeyboardInterrupt the agent raises is its error; a real Ctrl-C while its act() runs is not."""
     import signal

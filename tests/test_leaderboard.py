@@ -70,7 +70,9 @@ def board_db(request, tmp_path) -> str:
 
 
 # The store's and the server's guarantees that hang on the database's locking run on both.
-BOTH_DATABASES = pytest.mark.parametrize("board_db", ["sqlite", "postgresql"], indirect=True)
+# PostgreSQL's runs are in the full suite, not the edit loop's (-m "not slow"): a cluster and a database each.
+BOTH_DATABASES = pytest.mark.parametrize("board_db", ["sqlite", pytest.param("postgresql", marks=pytest.mark.slow)],
+                                         indirect=True)
 
 
 def _rows(db: str, sql: str) -> list[tuple]:
@@ -160,6 +162,7 @@ def _hostile_bodies(valid: bytes) -> list[tuple[str, bytes]]:
     return cases
 
 
+@pytest.mark.slow
 def test_hundreds_of_malformed_and_hostile_submissions_are_refused_cleanly(server, store_and_token):
     store, token = store_and_token
     valid = _body("MidNav", "scratch")
@@ -238,6 +241,7 @@ def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, st
     assert server.submit(json.dumps(twin).encode(), token).status_code == 201
 
 
+@pytest.mark.slow
 @BOTH_DATABASES
 def test_a_server_killed_mid_submission_leaves_the_store_intact(board_db, store_and_token):
     store, token = store_and_token

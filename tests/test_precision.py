@@ -126,6 +126,7 @@ def test_onednn_bf16_products_are_rounded_once_too():
     _assert_rounded_once(_kernels_module().products(seed=3))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("agent", ["scratch", "feature:depth_zbuffer"])
 def test_bf16_training_never_takes_torch_s_slow_bf16_convolution(agent, bank_dir):
     """Rollout, the log-probabilities' recomputation and the epochs' forward and backward passes all
@@ -215,6 +216,7 @@ def test_bf16_frozen_encoders_stay_close_to_fp32_and_store_what_autocast_compute
     assert np.array_equal(bf16, encode_frames([float32_weights], rgb, "bf16"))  # bit for bit
 
 
+@pytest.mark.slow
 def test_a_bf16_run_records_its_compute_resumes_in_it_and_evaluates_in_it(tmp_path, bank_dir):
     config = RunConfig(task="MidPlan", agent="feature:depth_zbuffer", frames=128, eval_every=64, eval_episodes=1,
                        checkpoint_every=64, final_split="val", final_episodes=1, bank=str(bank_dir),

@@ -109,6 +109,7 @@ def test_mip_pyramid_halves_each_level_and_keeps_the_mean():
         assert np.allclose(level.mean((0, 1)), image.mean((0, 1)), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_mipmapped_textures_shimmer_less_and_change_only_texture_colours():
     from midbench.gallery import frame_statistics, random_views
 

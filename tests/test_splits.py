@@ -151,6 +151,7 @@ def test_split_hashes_differ_and_are_stable():
     assert hashes[("MidNav", "test")] == splits.split_hash("MidNav", "test")
 
 
+@pytest.mark.slow
 def test_make_splits_reproduces_the_shipped_data_byte_for_byte():
     result = subprocess.run([sys.executable, "-m", "midbench.cli", "make-splits", "--check"],
                             capture_output=True, text=True)

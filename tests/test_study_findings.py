@@ -275,6 +275,7 @@ def test_the_top_three_get_their_extra_seeds_in_the_zoo_file_once(made_up_study,
         top_three.with_extra_seeds("tasks:\n  MidNav: {}\n", {"MidNav": ["feature:normal"]})
 
 
+@pytest.mark.slow
 def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_final(made_up_study, tmp_path):
     """top_three.py gives MidNav's semantic and MidExplore's geometric top three seeds 3 and 4, which then
     land far worse on every split. The choice stands (the report's and the shipped policies' top three stay
