@@ -67,9 +67,10 @@ class RunConfig:
 
     def learner_warning(self) -> str | None:
         """What to say where this run's learner is not the reference study's, else None."""
-        if self.compute() == REFERENCE_COMPUTE:
+        resolved = self.compute()
+        if resolved == REFERENCE_COMPUTE:
             return None
-        return (f"this run resolves to {'/'.join(self.compute())}, the reference study's learner is "
+        return (f"this run resolves to {'/'.join(resolved)}, the reference study's learner is "
                 f"{'/'.join(REFERENCE_COMPUTE)} (--precision bf16 --device cpu, on any CPU): compare it with agents "
                 "trained the same way, not with the reference board")
 

@@ -102,8 +102,8 @@ def _partial_rows(entries: dict, partial: set[str], task: str, split: str, contr
     if not partial:
         return []
     keep = partial | {control, calibrate}
-    rows = compare.compare_task({k: v for k, v in entries.items() if k in keep}, task, split, control, calibrate, Q).rows
-    return [replace(r, p_value=None, q_value=None, significant=False) for r in rows if r.agent in partial]
+    beside = compare.compare_task({k: v for k, v in entries.items() if k in keep}, task, split, control, calibrate, Q)
+    return [replace(r, p_value=None, q_value=None, significant=False) for r in beside.rows if r.agent in partial]
 
 
 def _add_gap(row: dict, split: str, other: float | None) -> None:

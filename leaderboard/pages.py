@@ -90,7 +90,8 @@ else "self-reported") }})</small></td>
 {{ cell(e.mean_return) }}{{ cell(e.p_value) }}{{ cell(e.q_value) }}
 <td>{{ "yes" if e.significant else ("control" if e.key == board.control else "") }}</td>
 <td>{{ e.seeds | length }}</td><td>{{ e.episodes }}</td>
-{% if gaps %}{{ cell(e.counterpart_return) }}{{ cell(e.gap) }}{% endif %}<td class="l date">{% for part in e.created.split(" ") %}<span>{{ part }}</span> {% endfor %}</td>
+{% if gaps %}{{ cell(e.counterpart_return) }}{{ cell(e.gap) }}{% endif %}
+<td class="l date">{% for part in e.created.split(" ") %}<span>{{ part }}</span> {% endfor %}</td>
 <td class="l note">{{ e.note }}</td></tr>{% endfor %}
 </tbody></table>{% for n in board.notes %}<p class="note">{{ n }}</p>{% endfor %}
 <div class="how"><h2>How to read this</h2>

@@ -82,8 +82,9 @@ def train(context, task, agent, seed, frames, out, eval_every, eval_episodes, fi
                        ppo=PPOConfig(learning_rate=learning_rate, ent_coef=ent_coef, vf_coef=vf_coef,
                                      reward_scale=reward_scale, n_envs=n_envs,
                                      n_steps=n_steps, n_epochs=epochs, batch_size=batch_size))
-    if config.learner_warning():
-        click.echo(f"warning: {config.learner_warning()}", err=True)
+    warning = config.learner_warning()
+    if warning:
+        click.echo(f"warning: {warning}", err=True)
     try:
         results = train_run(config, out)
     except ValueError as error:

@@ -163,7 +163,8 @@ def test_off_64_resolution_is_in_the_results_name(tmp_path):
 # Each map example on every task; the ResNet-18 (a 512-D vector, and most of this test's time at
 # batch 1) on MidPlan, and GOOD, a vector encoder too, on the other two: a vector's wiring into each
 # task's policy is the same whatever the encoder computes.
-EXAMPLE_RUNS = [(example, task) for example in ("small_cnn", "bank_normal") for task in ("MidNav", "MidExplore", "MidPlan")]
+EXAMPLE_RUNS = [(example, task) for example in ("small_cnn", "bank_normal")
+                for task in ("MidNav", "MidExplore", "MidPlan")]
 EXAMPLE_RUNS += [("resnet18", "MidPlan"), ("vector", "MidNav"), ("vector", "MidExplore")]
 
 
