@@ -47,7 +47,7 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
 
     from .agents import AgentError
     from .evaluate import evaluate as run_evaluation
-    from .results import expected_episodes, save
+    from .results import frozen_episode_count, save
 
     torch.set_num_threads(threads)  # the agent's, where it runs in this process (workers run one thread each)
     try:
@@ -56,7 +56,7 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
                                  step_limit, bank_dir)
     except (AgentError, ValueError) as error:
         raise click.ClickException(str(error)) from None
-    frozen = len(expected_episodes(task, split)) * len(results.seeds)
+    frozen = frozen_episode_count(task, split) * len(results.seeds)
     partial = len(results.episodes) < frozen
     out = out or _results_path(results.agent, task, split, partial)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -84,13 +84,13 @@ def _results_path(agent: str, task: str, split: str, partial: bool) -> Path:
 def merge_results(results, out, allow_partial):
     """One results file of every seed from one agent's per-seed results files (a sweep's runs:
     RUN_DIR/results_test.json), for `midbench submit`, without evaluating again."""
-    from .results import ResultsError, expected_episodes, load, merge, save
+    from .results import ResultsError, frozen_episode_count, load, merge, save
 
     try:
         merged = merge([load(path, allow_partial) for path in results])
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
-    partial = len(merged.episodes) < len(expected_episodes(merged.task, merged.split)) * len(merged.seeds)
+    partial = len(merged.episodes) < frozen_episode_count(merged.task, merged.split) * len(merged.seeds)
     out = out or _results_path(merged.agent, merged.task, merged.split, partial)
     if out.resolve() in {path.resolve() for path in results}:
         raise click.ClickException(f"--out {out} is one of the files being merged; name another file")
