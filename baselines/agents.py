@@ -95,6 +95,11 @@ def random_set(k: int, seed: int) -> tuple[str, ...]:
     return tuple(FEATURES[i] for i in sorted(chosen))
 
 
+# (k, the affinity table's numbers) -> the set: each ILP takes a tenth of a second, and a zoo file names
+# each set once a seed (study.yaml: 27 times)
+_SELECTED: dict[tuple, tuple[str, ...]] = {}
+
+
 def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:
     from midbench.features import affinity as affinities
     from midbench.features.selection import select
@@ -102,4 +107,8 @@ def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:
     if affinity == "auto":
         affinity = "midbench" if affinities.midbench_available() else "taskonomy"
     table = affinities.load(affinity)
-    return tuple(select(table.transfers(), table.sources, table.targets, k).features)
+    transfers = table.transfers()
+    key = (k, tuple(table.sources), tuple(table.targets), repr(transfers))
+    if key not in _SELECTED:
+        _SELECTED[key] = tuple(select(transfers, table.sources, table.targets, k).features)
+    return _SELECTED[key]

@@ -12,8 +12,6 @@ from __future__ import annotations
 import csv
 import io
 
-from midbench.plots import plain_text
-
 FIELDS = ["frames", "split", "mean_return", "episodes"]
 OPTIONAL_FIELDS = ["success", "mean_length"]  # written since study-2.1; not stored
 SPLITS = ("train", "test")
@@ -68,9 +66,14 @@ def parse_curves(text: bytes | str) -> list[dict]:
     return rows
 
 
-@plain_text
 def curves_png(rows: list[dict], title: str) -> bytes:
     """Train (solid) and main-test-building (dashed) return against frames, as PNG bytes."""
+    from midbench.plots import plain_text  # matplotlib: only when something is drawn (the server starts faster)
+
+    return plain_text(_draw)(rows, title)
+
+
+def _draw(rows: list[dict], title: str) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -22,6 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import numpy as np
@@ -29,12 +30,14 @@ from tqdm import tqdm
 
 from midbench.envs import splits
 from midbench.envs.buildings import CHALLENGE
-from midbench.envs.challenge import ChallengeData
 from midbench.envs.tasks import TASKS
 
 from .agents import AgentError, AgentSource, load_agent_file, results_name
 from .features.observation import encode_observations
 from .results import EVALUATED_SPLITS, Results, episode_record
+
+if TYPE_CHECKING:
+    from midbench.envs.challenge import ChallengeData
 
 CHUNK = 25  # episodes of one seed and building per job
 DEFAULT_STEP_LIMIT = 2.0  # seconds per observation

@@ -218,6 +218,7 @@ def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent):
     assert found[0] == found[1] and len(found[0]) == 3
 
 
+@pytest.mark.slow
 def test_a_final_split_of_both_scores_test_then_val(tmp_path):
     config = _tiny_run(tmp_path, agent="random_actions", final_split="both")
     assert config.final_splits == ("test", "val")
@@ -307,6 +308,7 @@ def test_corrupt_checkpoint_and_bad_input_give_clear_errors(tmp_path):
     assert result.exit_code == 2 and "MidFly" in result.output
 
 
+@pytest.mark.slow
 def test_train_quick_says_what_it_will_do_and_scores_a_few_val_episodes(tmp_path):
     """--quick (issue 39): the quick settings where an option is not given (--frames is, here), the
     plan printed before the run, a final val evaluation on one episode a building: partial."""

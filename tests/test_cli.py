@@ -90,9 +90,11 @@ def test_submit_names_a_missing_scheme(tmp_path):
     assert result.exit_code == 2 and "has no scheme" in result.output and "http://127.0.0.1:8000" in result.output
 
 
-def test_the_results_layer_and_the_leaderboard_import_without_the_simulator():
-    code = ("import sys, midbench.results, midbench.compare, midbench.leaderboard.server; "
-            "print(sorted(m for m in ('pybullet', 'trimesh', 'numba', 'torch') if m in sys.modules))")
+def test_the_results_layer_the_cli_and_the_leaderboard_import_without_the_simulator_or_pyplot():
+    """What a command or the server does not use, it does not import: each costs start-up time (the
+    simulator's meshes half a second, pyplot as much) in every `midbench` command and server start."""
+    code = ("import sys, midbench.results, midbench.compare, midbench.cli, midbench.leaderboard.server; "
+            "print(sorted(m for m in ('pybullet', 'trimesh', 'numba', 'torch', 'matplotlib.pyplot') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
 

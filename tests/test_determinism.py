@@ -5,6 +5,7 @@ import sys
 
 import pytest
 from conftest import ENV_IDS
+from edit_loop import representatives
 
 ROLLOUT = """
 import hashlib, sys
@@ -35,7 +36,7 @@ def _digest_in_subprocess(env_id, split, seed):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()[-1]
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", representatives(ENV_IDS, keep=["MidNav-v0"]))
 def test_same_seed_same_bytes_in_two_processes(env_id):
     namespace = {}
     exec(ROLLOUT, namespace)

@@ -126,6 +126,7 @@ def test_the_bank_normal_file_gives_feature_normal_s_observations_and_first_upda
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
 
 
+@pytest.mark.slow
 def test_a_changed_encoder_file_is_refused(tmp_path):
     path = tmp_path / "mine.py"
     shutil.copy(EXAMPLES / "small_cnn.py", path)

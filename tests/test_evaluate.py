@@ -48,6 +48,7 @@ def _write(tmp_path, name, text):
     return path
 
 
+@pytest.mark.slow
 def test_example_agents_run_and_write_loadable_results(tmp_path):
     out = tmp_path / "random.json"
     result = CliRunner().invoke(main, ["evaluate", str(EXAMPLES / "random_agent.py"), "--task", "MidNav", "--split",
@@ -170,6 +171,7 @@ def test_agent_file_attributes():
         evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", buildings=["nowhere"], progress=False)
 
 
+@pytest.mark.slow
 def test_a_whole_building_is_every_frozen_episode_of_it_in_order():
     results = evaluate(EXAMPLES / "scripted_agent.py", "MidNav", "val", buildings=["nav_val_01"], progress=False)
     frozen = splits.load_episodes("MidNav", "nav_val_01")
@@ -200,6 +202,7 @@ def test_envs_made_once_per_building_give_the_same_episodes_as_fresh_ones(tmp_pa
     assert reused == fresh
 
 
+@pytest.mark.slow
 def test_an_error_is_printed_after_the_progress_bar_not_on_it(tmp_path):
     agent = _write(tmp_path, "fails.py", """
         NAME = "fails"

@@ -180,6 +180,7 @@ def test_hundreds_of_malformed_and_hostile_submissions_are_refused_cleanly(serve
     assert server.submit(valid, token).status_code == 201
 
 
+@pytest.mark.slow
 @BOTH_DATABASES
 def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     store, token = store_and_token
@@ -194,6 +195,7 @@ def test_fifty_concurrent_submissions_are_all_stored(server, store_and_token):
     assert len(store.board("MidPlan", "val")["entries"]) == reference + 50
 
 
+@pytest.mark.slow
 @BOTH_DATABASES
 def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, store_and_token):
     _, token = store_and_token  # the server's cap is 2 test submissions a day
@@ -207,6 +209,7 @@ def test_the_daily_cap_and_duplicates_hold_under_concurrent_submissions(server, 
     assert codes == [201] + [409] * 9  # a lost race is a duplicate, never a 5xx
 
 
+@pytest.mark.slow
 @BOTH_DATABASES
 def test_the_val_cap_holds_under_a_burst(server, store_and_token):
     """40 junk val entries in 22 s once moved the reference agents' q-values (issue 38)."""
@@ -289,6 +292,7 @@ def _browser():
     return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
 
 
+@pytest.mark.slow
 def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
     from selenium.webdriver.common.by import By
 

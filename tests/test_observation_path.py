@@ -26,6 +26,7 @@ from midbench.baselines.zoo_agent import ZooAgent
 from midbench.envs.tasks import TASKS
 from midbench.features.bank import shipped_bank
 
+from edit_loop import representatives
 from rollout_helpers import collect_rollout
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "encoders"
@@ -105,7 +106,7 @@ def _channels_last(observations: dict, policy) -> dict:
 
 
 @pytest.mark.parametrize("agent", KINDS, ids=lambda a: a.split("/")[-1])
-@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("task", representatives(TASKS, keep=["MidExplore"]))  # MidExplore: frames and a map
 def test_every_entry_point_sees_what_the_update_sees_in_both_precisions(task, agent):
     fp32, spec = _model(task, agent, "fp32")
     bf16, _ = _model(task, agent, "bf16")

@@ -4,11 +4,12 @@ agent never inside geometry (checked against pybullet and the navigable floor at
 import numpy as np
 import pytest
 from conftest import ENV_IDS
+from edit_loop import representatives
 
 from midbench.envs.simulator import AGENT_RADIUS
 
 
-@pytest.mark.parametrize("split", ["train", "test"])
+@pytest.mark.parametrize("split", representatives(["train", "test"], keep=["train"]))
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_long_random_run_keeps_every_invariant(env_id, split, make_env):
     env = make_env(env_id, split=split, resolution=32)

@@ -183,6 +183,7 @@ def test_the_working_directory_and_the_rest_of_sys_path_are_not_mounted(tmp_path
     assert "secret-token" not in source.output()
 
 
+@pytest.mark.slow
 def test_half_a_reply_written_into_the_reply_pipe_fails_the_agent_within_its_start_limit(tmp_path):
     """An agent that finds the host's reply pipe (fstat on its descriptors) and writes a length it
     never fills used to leave the harness reading for ever."""

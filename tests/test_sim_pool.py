@@ -66,6 +66,7 @@ def test_the_pool_is_keyed_by_task_building_resolution_and_renderer():
     again.close()
 
 
+@pytest.mark.slow
 def test_memory_stays_flat_over_200_environments():
     def rss_mib() -> float:
         with open("/proc/self/statm") as statm:

@@ -9,6 +9,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from edit_loop import representatives
 
 from midbench.envs import splits
 from midbench.envs.buildings import BuildingSpec, data_path, sha256_file
@@ -99,7 +100,7 @@ def test_split_areas_are_the_papers(task, train_area, test_area):
     assert len(splits.buildings(task, "test")) >= 10 and len(splits.buildings(task, "val")) >= 3
 
 
-@pytest.mark.parametrize("task", splits.TASKS)
+@pytest.mark.parametrize("task", representatives(splits.TASKS, keep=["MidNav"]))
 def test_frozen_episodes_are_valid(task):
     from midbench.envs.freeze import episodes_per_building
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from click.testing import CliRunner
 
 from midbench.baselines.config import REFERENCE_COMPUTE, RunConfig
@@ -451,6 +452,20 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     assert {k: again["curve"][0][k] for k in same} == {k: first["curve"][0][k] for k in same}
     assert again["curve"][1]["last update"]["approx_kl"] >= 0
     assert {"greedy success", "greedy return"} <= set(again["curve"][1])
+    noisy = diagnose.clone_probe(frames=4096, every=256, episodes=1, ppo=small, clone_file=clone_file, noise=2,
+                                 report=rows.append)
+    assert [row["frames"] for row in noisy["curve"]] == [0, 256]  # the noise replaces PPO's further points
+    assert [row["draw"] for row in noisy["noise"]] == [0, 1] and noisy["noise"][0]["weight change norm"] > 0
+
+
+def test_the_noise_control_moves_each_tensor_as_far_as_ppo_did_in_a_random_direction():
+    diagnose = _script("diagnose")
+    start = {"a": torch.zeros(3, 4), "b": torch.ones(5)}
+    norms = {"a": 0.5, "b": 2.0}
+    first, again, other = (diagnose.perturbed(start, norms, seed) for seed in (0, 0, 1))
+    for name in start:
+        assert float((first[name] - start[name]).norm()) == pytest.approx(norms[name], rel=1e-5)
+        assert torch.equal(first[name], again[name]) and not torch.allclose(first[name], other[name])
 
 
 class _Leaning:

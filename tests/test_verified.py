@@ -155,6 +155,7 @@ def test_what_a_sandboxed_agent_says_of_itself_is_checked_like_a_submission(queu
     assert "agent name" in failed["error"] and jobs.store.submission_ids() == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("archive, entry", [(FILE_AND_FOLDER, "x/agent.py"), (DAMAGED, "agent.py")],
                          ids=["file-and-folder", "damaged"])
 def test_a_poison_job_fails_and_the_worker_takes_the_next(queue, challenge, archive, entry):

@@ -7,7 +7,7 @@ a test of the learner (issue 37).
         [--detour scripted|stack|observed|none] [--sighted] [--search-turn P]
     python3 benchmarks/study/diagnose.py clone [--detour stack|observed] [--demo-frames 20480] [--epochs 15]
         [--dagger 2] [--dagger-epochs 5] [--value-on-tower] [--critic-warmup F] [--clone-file PT]
-        [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--out FILE]
+        [--frames 81920] [--every 20480] [--episodes 40] [--ppo FIELD=VALUE ...] [--noise DRAWS] [--out FILE]
 
 ``gradients``: for fresh rollouts of the run's own training env (its task, agent and precision,
 env seed 77, not the run's), the norm of the gradient that each term of PPO's loss puts on the
@@ -375,7 +375,7 @@ def behaviour_clone(model, demos: dict, epochs: int, value_on_tower: bool = Fals
 def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 15, dagger: int = 2,
                 dagger_epochs: int = 5, frames: int = 81_920, every: int = 20_480, episodes: int = 40,
                 ppo: dict | None = None, seed: int = CLONE_SEED, value_on_tower: bool = False, critic_warmup: int = 0,
-                clone_file: Path | None = None, report=print) -> dict:
+                clone_file: Path | None = None, noise: int = 0, report=print) -> dict:
     """Does PPO keep a good policy it starts from? MidPlan blind (the study's network and PPO,
     ``ppo`` overriding :class:`PPOConfig` fields) is behaviour-cloned from the :class:`Seeker`
     with ``detour`` (``epochs`` on its demonstrations, then ``dagger`` rounds of ``demo_frames`` that
@@ -385,7 +385,9 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
     see :func:`behaviour_clone`. ``critic_warmup``: frames of PPO's updates that move the value head
     alone first (the policy as cloned), so that PPO starts with a critic of the clone's own returns.
     ``clone_file``: the clone's weights, loaded from it if it exists (the cloning skipped, the PPO
-    settings this call's), else saved to it. ``report`` gets each curve row as it lands."""
+    settings this call's), else saved to it. ``noise``: after PPO's first ``every`` frames, that many
+    draws of the clone with random weight changes of PPO's size instead (:func:`_noise_rows`), then
+    stop. ``report`` gets each curve row as it lands."""
     from midbench.baselines.config import PPOConfig, RunConfig
     from midbench.baselines.train import _new_model
     from midbench.baselines.zoo_agent import ZooAgent
@@ -409,23 +411,60 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
     if critic_warmup:
         _warm_up_critic(model, critic_warmup)
     agent = ZooAgent(model, spec, seed=seed)
+    cloned = {name: p.detach().clone() for name, p in model.policy.named_parameters()}
     while True:
-        records, probabilities = play(agent, "MidPlan", episodes)
-        greedy, _ = play(agent, "MidPlan", episodes, greedy=True)  # its decisions, without its sampling noise
-        row = {"frames": int(model.num_timesteps), "success": float(np.mean([r["success"] for r in records])),
-               "return": float(np.mean([r["return"] for r in records])),
-               "greedy success": float(np.mean([r["success"] for r in greedy])),
-               "greedy return": float(np.mean([r["return"] for r in greedy])),
-               "collisions": float(np.mean([r["collisions"] for r in records])),
-               "entropy median": float(np.median(_entropy(probabilities))),
+        row = {"frames": int(model.num_timesteps), **_scores(agent, episodes),
                "last update": model.last_update[1] if model.last_update else None}
         summary["curve"].append(row)
         report(json.dumps(row))
+        if noise and len(summary["curve"]) == 2:
+            summary["noise"] = _noise_rows(model.policy, agent, cloned, noise, episodes, report)
+            break
         if model.num_timesteps >= frames:
             break
         model.learn(every, reset_num_timesteps=False)
     venv.close()
     return summary
+
+
+def _scores(agent, episodes: int) -> dict:
+    """The agent on MidPlan's first ``episodes`` train episodes: sampled, and greedy (its decisions
+    without its sampling noise)."""
+    records, probabilities = play(agent, "MidPlan", episodes)
+    greedy, _ = play(agent, "MidPlan", episodes, greedy=True)
+    return {"success": float(np.mean([r["success"] for r in records])),
+            "return": float(np.mean([r["return"] for r in records])),
+            "greedy success": float(np.mean([r["success"] for r in greedy])),
+            "greedy return": float(np.mean([r["return"] for r in greedy])),
+            "collisions": float(np.mean([r["collisions"] for r in records])),
+            "entropy median": float(np.median(_entropy(probabilities)))}
+
+
+def _noise_rows(policy, agent, cloned: dict, draws: int, episodes: int, report) -> list[dict]:
+    """The control for PPO's first step away from the clone: ``draws`` copies of the clone, each
+    weight tensor moved by Gaussian noise of the norm PPO moved it by (draw k from generator seed k),
+    scored like a curve point. If these lose what PPO lost, any step of that size breaks the clone
+    (closed-loop fragility); if they keep it, PPO's direction is what hurts."""
+    parameters = dict(policy.named_parameters())
+    moved = {name: float((parameters[name].detach() - start).norm()) for name, start in cloned.items()}
+    rows = []
+    with torch.no_grad():
+        for draw in range(draws):
+            for name, weights in perturbed(cloned, moved, draw).items():
+                parameters[name].copy_(weights)
+            rows.append({"draw": draw, "weight change norm": math.sqrt(sum(v * v for v in moved.values())),
+                         **_scores(agent, episodes)})
+            report(json.dumps(rows[-1]))
+    return rows
+
+
+def perturbed(start: dict, norms: dict, seed: int) -> dict:
+    """Each tensor of ``start`` moved in a random direction (generator ``seed``) by its ``norms``."""
+    generator, out = torch.Generator().manual_seed(seed), {}
+    for name, weights in start.items():
+        direction = torch.randn(weights.shape, generator=generator)
+        out[name] = weights + direction * (norms[name] / max(float(direction.norm()), 1e-12))
+    return out
 
 
 def _clone(model, detour: str, demo_frames: int, epochs: int, dagger: int, dagger_epochs: int, value_on_tower: bool,
@@ -499,6 +538,8 @@ def main() -> None:
     clone.add_argument("--critic-warmup", type=int, default=0,
                        help="frames of PPO that train the value head alone before PPO trains the policy")
     clone.add_argument("--clone-file", type=Path, help="the clone's weights: loaded if the file exists, else saved")
+    clone.add_argument("--noise", type=int, default=0, metavar="DRAWS",
+                       help="after PPO's first --every frames, DRAWS clones moved by random changes of PPO's size, then stop")
     clone.add_argument("--out", type=Path, help="also write the summary here (JSON)")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -513,7 +554,7 @@ def main() -> None:
         summary = clone_probe(args.detour, args.demo_frames, args.epochs, args.dagger, args.dagger_epochs,
                               args.frames, args.every, args.episodes,
                               _ppo_fields(args.ppo), args.seed, args.value_on_tower, args.critic_warmup,
-                              args.clone_file, report=lambda line: print(line, flush=True))
+                              args.clone_file, args.noise, report=lambda line: print(line, flush=True))
         if args.out:
             args.out.write_text(json.dumps(summary, indent=1) + "\n")
 
