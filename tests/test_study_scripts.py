@@ -434,7 +434,8 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     """diagnose.py clone: a clone fitted to the seeker's demonstrations picks the seeker's action on
     held-out steps far more often than the majority action would; a DAgger round adds the states
     the clone drives to; the clone is kept in a file, and a second probe loads it, warms its critic
-    up without moving the policy (it plays the same episodes the same way) and trains it by PPO."""
+    up without moving the policy (it plays the same episodes the same way), trains it by PPO, and
+    plays copies of it moved by noise of PPO's step's size."""
     diagnose = _script("diagnose")
     rows, small = [], {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
     clone_file = tmp_path / "clone.pt"
@@ -444,18 +445,15 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     assert clone["held-out accuracy"] > clone["majority action share"] + 0.2 and clone["success"] > 0.3
     assert dagger["dagger round"] == 1 and dagger["demonstration steps"] > clone["demonstration steps"]
     assert clone_file.is_file() and len(rows) == 4  # the seeker, two fits, one curve point
-    again = diagnose.clone_probe(frames=256, every=256, episodes=1, ppo=small, clone_file=clone_file,
-                                 critic_warmup=128, report=rows.append)
+    again = diagnose.clone_probe(frames=4096, every=256, episodes=1, ppo=small, clone_file=clone_file,
+                                 critic_warmup=128, noise=2, report=rows.append)
     assert again["clone"] == [{"loaded from": str(clone_file)}]
-    assert [row["frames"] for row in again["curve"]] == [0, 256]
+    assert [row["frames"] for row in again["curve"]] == [0, 256]  # the noise's draws replace PPO's further points
     same = ("success", "return", "collisions")
     assert {k: again["curve"][0][k] for k in same} == {k: first["curve"][0][k] for k in same}
     assert again["curve"][1]["last update"]["approx_kl"] >= 0
     assert {"greedy success", "greedy return"} <= set(again["curve"][1])
-    noisy = diagnose.clone_probe(frames=4096, every=256, episodes=1, ppo=small, clone_file=clone_file, noise=2,
-                                 report=rows.append)
-    assert [row["frames"] for row in noisy["curve"]] == [0, 256]  # the noise replaces PPO's further points
-    assert [row["draw"] for row in noisy["noise"]] == [0, 1] and noisy["noise"][0]["weight change norm"] > 0
+    assert [row["draw"] for row in again["noise"]] == [0, 1] and again["noise"][0]["weight change norm"] > 0
 
 
 def test_the_noise_control_moves_each_tensor_as_far_as_ppo_did_in_a_random_direction():
