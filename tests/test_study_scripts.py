@@ -454,6 +454,7 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     assert again["curve"][1]["last update"]["approx_kl"] >= 0
     assert {"greedy success", "greedy return"} <= set(again["curve"][1])
     assert [row["draw"] for row in again["noise"]] == [0, 1] and again["noise"][0]["weight change norm"] > 0
+    assert again["ppo step norms"]["action_net.weight"] > 0
 
 
 def test_the_noise_control_moves_each_tensor_as_far_as_ppo_did_in_a_random_direction():

@@ -418,7 +418,8 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
         summary["curve"].append(row)
         report(json.dumps(row))
         if noise and len(summary["curve"]) == 2:
-            summary["noise"] = _noise_rows(model.policy, agent, cloned, noise, episodes, report)
+            summary["ppo step norms"], summary["noise"] = _noise_rows(model.policy, agent, cloned, noise, episodes,
+                                                                      report)
             break
         if model.num_timesteps >= frames:
             break
@@ -440,11 +441,12 @@ def _scores(agent, episodes: int) -> dict:
             "entropy median": float(np.median(_entropy(probabilities)))}
 
 
-def _noise_rows(policy, agent, cloned: dict, draws: int, episodes: int, report) -> list[dict]:
+def _noise_rows(policy, agent, cloned: dict, draws: int, episodes: int, report) -> tuple[dict, list[dict]]:
     """The control for PPO's first step away from the clone: ``draws`` copies of the clone, each
     weight tensor moved by Gaussian noise of the norm PPO moved it by (draw k from generator seed k),
     scored like a curve point. If these lose what PPO lost, any step of that size breaks the clone
-    (closed-loop fragility); if they keep it, PPO's direction is what hurts."""
+    (closed-loop fragility); if they keep it, PPO's direction is what hurts. Returns PPO's step's
+    norm per tensor and a row a draw."""
     parameters = dict(policy.named_parameters())
     moved = {name: float((parameters[name].detach() - start).norm()) for name, start in cloned.items()}
     rows = []
@@ -455,7 +457,7 @@ def _noise_rows(policy, agent, cloned: dict, draws: int, episodes: int, report) 
             rows.append({"draw": draw, "weight change norm": math.sqrt(sum(v * v for v in moved.values())),
                          **_scores(agent, episodes)})
             report(json.dumps(rows[-1]))
-    return rows
+    return moved, rows
 
 
 def perturbed(start: dict, norms: dict, seed: int) -> dict:
