@@ -59,7 +59,7 @@ SPENT = [HERE / "pilot_2.1", HERE / "set_aside"]
 SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
-BUDGET_CORE_HOURS = 40.0  # issue 12
+BUDGET_CORE_HOURS = 120.0  # issue 37 (study-2.1; study-2.0 had 40, issue 12)
 
 
 def _runs(directories) -> list[tuple[dict, dict, int]]:

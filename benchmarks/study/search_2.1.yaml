@@ -34,6 +34,9 @@
 # rewards scaled by 0.1), and at value weight 0.5 about half of PPO's updates end with the
 # surrogate loss above 0. So the point lr3e-4_rs0.1 went first on MidPlan blind (a file with that
 # point alone, as above): val -14.62 and -15.16, no better than the others.
+# Later (2026-12-22, 15:04-): MidExplore scratch's first runs, seed 2001 at lr3e-4 and lr3e-4_rs0.1
+# (val 2.43 and 3.27; uniform random actions 2.21 and 2.13, benchmarks/study/yardsticks_2.1/), then
+# lr3e-4_rs0.1 on MidNav scratch (--points lr3e-4_rs0.1 --tasks MidNav --agents scratch).
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
 #       --tasks MidNav --agents scratch > search-2.1.log 2>&1 &
 #   OMP_NUM_THREADS=1 nohup midbench sweep benchmarks/study/search_2.1.yaml --out runs/search-2.1 --workers 2 \
