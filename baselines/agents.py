@@ -21,6 +21,7 @@ so the CLI and zoo files can check a name cheaply (the encoders are in :mod:`.fr
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,20 +96,19 @@ def random_set(k: int, seed: int) -> tuple[str, ...]:
     return tuple(FEATURES[i] for i in sorted(chosen))
 
 
-# (k, the affinity table's numbers) -> the set: each ILP takes a tenth of a second, and a zoo file names
-# each set once a seed (study.yaml: 27 times)
-_SELECTED: dict[tuple, tuple[str, ...]] = {}
-
-
 def max_coverage_set(k: int, affinity: str = "auto") -> tuple[str, ...]:
     from midbench.features import affinity as affinities
-    from midbench.features.selection import select
 
     if affinity == "auto":
         affinity = "midbench" if affinities.midbench_available() else "taskonomy"
     table = affinities.load(affinity)
-    transfers = table.transfers()
-    key = (k, tuple(table.sources), tuple(table.targets), repr(transfers))
-    if key not in _SELECTED:
-        _SELECTED[key] = tuple(select(transfers, table.sources, table.targets, k).features)
-    return _SELECTED[key]
+    return _selected(tuple(table.transfers()), tuple(table.sources), tuple(table.targets), k)
+
+
+@functools.lru_cache(maxsize=None)
+def _selected(transfers: tuple, sources: tuple, targets: tuple, k: int) -> tuple[str, ...]:
+    """Each ILP takes a tenth of a second, and a zoo file names each set once a seed (study.yaml:
+    27 times): solved once a process for each table's numbers and k."""
+    from midbench.features.selection import select
+
+    return tuple(select(list(transfers), list(sources), list(targets), k).features)

@@ -411,7 +411,7 @@ def clone_probe(detour: str = "stack", demo_frames: int = 20_480, epochs: int = 
     if critic_warmup:
         _warm_up_critic(model, critic_warmup)
     agent = ZooAgent(model, spec, seed=seed)
-    cloned = {name: p.detach().clone() for name, p in model.policy.named_parameters()}
+    cloned = {name: p.detach().clone() for name, p in model.policy.named_parameters()} if noise else None
     while True:
         row = {"frames": int(model.num_timesteps), **_scores(agent, episodes),
                "last update": model.last_update[1] if model.last_update else None}
