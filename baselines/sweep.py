@@ -50,11 +50,12 @@ TASK_KEYS = {"ppo", "extra_seeds"}
 
 
 def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str] | None = None,
-             points: list[str] | None = None) -> list[RunConfig]:
+             points: list[str] | None = None, seeds: list[int] | None = None) -> list[RunConfig]:
     """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs.
     ``agents`` replaces the file's agents (its settings, seeds and extra seeds of those agents
-    kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks and
-    ``points`` only those of its search's points."""
+    kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks,
+    ``points`` only those of its search's points and ``seeds`` only the runs of those seeds (a
+    block of seed indices, as the study spreads its seeds over machines)."""
     path = Path(path)
     try:
         zoo = yaml.safe_load(path.read_text())
@@ -88,10 +89,10 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
         for agent in agents:
             for task, own in settings.items():
                 extra = own.get("extra_seeds") or {}
-                seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
-                if len(set(seeds)) != len(seeds):
-                    raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({seeds}); give each once")
-                for seed in seeds:
+                agent_seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
+                if len(set(agent_seeds)) != len(agent_seeds):
+                    raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({agent_seeds}); give each once")
+                for seed in agent_seeds:
                     config = RunConfig(task=task, agent=str(agent), seed=seed,
                                        frames=int(zoo.get("frames", 100_000)),
                                        ppo=PPOConfig(**{**ppo, **(own.get("ppo") or {}), **point}),
@@ -101,7 +102,17 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
                     except ValueError as error:
                         raise ValueError(f"{path}: {error}") from None
                     runs.append(config)
-    return runs
+    return _of_seeds(path, runs, seeds)
+
+
+def _of_seeds(path: Path, runs: list[RunConfig], seeds: list[int] | None) -> list[RunConfig]:
+    if seeds is None:
+        return runs
+    strangers = sorted(set(seeds) - {r.seed for r in runs})
+    if strangers:
+        raise ValueError(f"{path} has no run of seed {', '.join(map(str, strangers))}; its seeds: "
+                         f"{', '.join(map(str, sorted({r.seed for r in runs})))}")
+    return [r for r in runs if r.seed in seeds]
 
 
 def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:

@@ -120,10 +120,13 @@ def _plan(task, agent, seed, frames, eval_every, eval_episodes, final_split, fin
               help="Comma-separated tasks of the file to run (default: all of them).")
 @click.option("--points", callback=optional_comma_list,
               help="Comma-separated points of the file's search to run (default: all of them).")
+@click.option("--seeds", callback=optional_comma_list,
+              help="Comma-separated seeds of the file to run (default: all of them), e.g. one block of seed "
+                   "indices of the study at a time.")
 @click.option("--quick", is_flag=True,
               help=f"Every run with {QUICK_FLAGS} instead of the file's: a smoke test of the whole flow, whose "
                    "results are partial (use another --out than the real runs').")
-def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, points, quick):
+def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, points, seeds, quick):
     """Run every task x agent x seed of a zoo file; finished runs are skipped. Create OUT/DRAIN to
     stop it cleanly: no run starts after that, and those in flight finish."""
     from dataclasses import replace
@@ -131,7 +134,7 @@ def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, points, q
     from midbench.baselines.sweep import DRAIN, draining, is_finished, load_zoo, run_local, run_ray
 
     try:
-        runs = load_zoo(zoo, agents, tasks, points)
+        runs = load_zoo(zoo, agents, tasks, points, _seed_numbers(seeds))
         if quick:
             runs = [replace(r, **QUICK, checkpoint_every=QUICK["eval_every"]) for r in runs]
         if dry_run:
@@ -147,6 +150,13 @@ def sweep(zoo, out, backend, workers, address, dry_run, agents, tasks, points, q
         left = sum(not is_finished(r, out) for r in runs)
         click.echo(f"drained ({out / DRAIN} exists): {left} runs not finished; delete that file and run this again "
                    "to go on")
+
+
+def _seed_numbers(seeds: list[str] | None) -> list[int] | None:
+    try:
+        return None if seeds is None else [int(seed) for seed in seeds]
+    except ValueError:
+        raise click.BadParameter(f"{seeds} are not all whole numbers", param_hint="--seeds") from None
 
 
 @click.command("bench-train")

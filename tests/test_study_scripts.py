@@ -158,6 +158,12 @@ def test_another_agent_runs_under_the_studys_protocol():
                                        "--tasks", "MidExplore", "--agents", "scratch", "--dry-run", "--out", "nowhere"])
     assert search.exit_code == 0 and [line.split()[:2] for line in search.output.splitlines()] == [
         ["lr3e-4_rs0.1", "MidExplore"]] * 2  # its two seeds
+    block = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--tasks", "MidPlan", "--agents",
+                                      "scratch", "--seeds", "1,3", "--dry-run", "--out", "nowhere"])
+    assert block.exit_code == 0 and [line.split()[-4] for line in block.output.splitlines()] == ["1", "3"]
+    assert [r.seed for r in load_zoo(STUDY / "study.yaml", ["scratch"], ["MidPlan"], seeds=[4])] == [4]
+    with pytest.raises(ValueError, match="has no run of seed 12; its seeds: 0, 1, 2, 3, 4"):
+        load_zoo(STUDY / "study.yaml", ["scratch"], ["MidPlan"], seeds=[1, 12])
     unknown = CliRunner().invoke(main, ["sweep", str(STUDY / "search_2.1.yaml"), "--points", "lr9", "--dry-run"])
     assert unknown.exit_code == 1 and "has no search point lr9; its search points: lr3e-4_vf1e-3," in unknown.output
     nothing = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", " , ", "--dry-run"])
