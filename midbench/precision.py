@@ -11,11 +11,14 @@
 
 bf16's matrix products (convolutions, their backward, ``mm``/``addmm``/``bmm``) compute on bf16
 values with float32 accumulation and round each result to bf16 once: the arithmetic oneDNN
-documents for its bf16 primitives, which torch uses on a CPU where oneDNN has bf16 kernels (AVX-512
-or AMX). Elsewhere (an AVX2-only CPU) torch falls back to its own bf16 convolution, which rounds
-partial sums to bf16 (less exact) and is several times slower; there :func:`matrix_kernels` runs
-those products as float32 kernels on the bf16 values, rounding each result once: the same arithmetic
-as oneDNN's, up to the order of summation (tests/test_precision.py holds both to the float64 result).
+documents for its bf16 primitives, which run where the CPU has bf16 instructions (AVX-512 BF16 or
+AMX). Elsewhere :func:`matrix_kernels` runs those products as float32 kernels on the bf16 values,
+rounding each result once: the same arithmetic as oneDNN's, up to the order of summation
+(tests/test_precision.py holds both to the float64 result). On an AVX2-only CPU torch would fall
+back to its own bf16 convolution, which rounds partial sums to bf16 (less exact) and is several
+times slower; on an AVX-512 CPU without bf16 instructions torch takes oneDNN's bf16 kernels
+(emulated: its check asks only for AVX-512 BW, VL and DQ), which train scratch at about half the
+speed of float32 kernels on the same values.
 
 Devices: ``cpu``, ``cuda``, or ``auto`` (CUDA when torch sees a GPU, else the CPU).
 
@@ -44,7 +47,7 @@ def hardware() -> dict:
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "cpu_bf16": cpu_has_bf16(),
         "cpu_amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
-        "bf16_kernels": "onednn" if onednn_has_bf16() else "float32 on bf16 values",
+        "bf16_kernels": "onednn" if bf16_in_onednn() else "float32 on bf16 values",
         "cuda": torch.cuda.get_device_name(0) if cuda else None,
         "torch_threads": torch.get_num_threads(),
     }
@@ -66,6 +69,12 @@ def onednn_has_bf16() -> bool:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
     except (AttributeError, RuntimeError):  # a torch build without oneDNN
         return False
+
+
+def bf16_in_onednn() -> bool:
+    """Whether bf16 products run in oneDNN's kernels: where oneDNN has them and the CPU has bf16
+    instructions to run them on (elsewhere, float32 kernels on the bf16 values: the module's docstring)."""
+    return onednn_has_bf16() and cpu_has_bf16()
 
 
 def resolve_device(device: str) -> str:
@@ -103,9 +112,10 @@ def autocast(precision: str, device_type: str):
 
 
 def matrix_kernels(precision: str, device_type: str, force: bool = False):
-    """The context bf16 work (forward and backward) runs in: on a CPU whose oneDNN has no bf16
-    kernels (or with ``force``), :class:`Float32MatrixKernels`; else nothing (torch's own kernels)."""
-    if precision != "bf16" or device_type != "cpu" or (onednn_has_bf16() and not force):
+    """The context bf16 work (forward and backward) runs in: on a CPU where bf16 products do not run
+    in oneDNN (:func:`bf16_in_onednn`; or with ``force``), :class:`Float32MatrixKernels`; else nothing
+    (torch's own kernels)."""
+    if precision != "bf16" or device_type != "cpu" or (bf16_in_onednn() and not force):
         return contextlib.nullcontext()
     from torch.utils._python_dispatch import _get_current_dispatch_mode_stack
 

@@ -83,8 +83,9 @@ def _assert_rounded_once(found: dict) -> None:
         assert measured["relative_error"] <= 1.8e-3, (name, measured)  # bf16's rounding: about 1.65e-3
 
 
-def test_bf16_products_take_float32_kernels_only_where_onednn_has_no_bf16_ones():
-    onednn = numerics.onednn_has_bf16()
+def test_bf16_products_take_float32_kernels_unless_onednn_has_bf16_instructions_to_run_on():
+    onednn = numerics.onednn_has_bf16() and numerics.cpu_has_bf16()
+    assert numerics.bf16_in_onednn() == onednn
     assert numerics.hardware()["bf16_kernels"] == ("onednn" if onednn else "float32 on bf16 values")
     for precision, device in (("fp32", "cpu"), ("bf16", "cuda")):
         assert isinstance(numerics.matrix_kernels(precision, device, force=True), contextlib.nullcontext)

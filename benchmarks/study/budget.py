@@ -90,9 +90,10 @@ KERNEL_NAMES = {"onednn": "oneDNN's bf16 kernels", "float32 on bf16 values": "fl
 
 def machine_kind(document: dict) -> str:
     """The kind of machine a run's config.json says it trained on: the kernels its bf16 products ran in
-    (``run_kernels``) and the CPU unit under them. oneDNN's bf16 kernels run on AMX, on AVX-512's
-    bf16 instructions and, emulated, on any AVX-512 (torch's ``mkldnn_bf16_device_check`` asks only for
-    AVX-512 BW, VL and DQ), at different speeds and with other kernels, so the unit tells them apart."""
+    (``run_kernels``) and the CPU unit under them. oneDNN's bf16 kernels run on AMX and on AVX-512's
+    bf16 instructions (runs recorded before 2026-12-23 took them, emulated, on any AVX-512 too), and
+    float32 kernels on AVX2 and on AVX-512 without bf16 instructions, at different speeds, so the unit
+    tells them apart."""
     kernels = run_kernels(document)
     hardware = document.get("compute", {}).get("hardware", {})
     unit = "AMX" if hardware.get("cpu_amx") else hardware.get("cpu_capability", "an unrecorded CPU")
