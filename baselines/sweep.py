@@ -28,11 +28,13 @@ every task before the next agent starts. Finished runs (their results files exis
 run that was stopped resumes from its checkpoint, and a run that another process is training is
 left to it, so a sweep can be started again (or twice at once) until it is done. A file named
 ``DRAIN`` in the sweep's ``--out`` drains it: no run starts after the file appears, and those in
-flight finish (stop a sweep that way before its machine goes, and no run's work is lost with it).
+flight finish (stop a sweep that way before its machine goes, and no run's work is lost with it);
+its workers end with it however it ends (a run killed so resumes from its last checkpoint).
 """
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import fields
 from multiprocessing import get_context
@@ -40,6 +42,8 @@ from pathlib import Path
 
 import yaml
 from tqdm import tqdm
+
+from midbench.evaluate import die_with_parent
 
 from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
@@ -185,7 +189,9 @@ def run_local(runs: list[RunConfig], out: str | Path, workers: int = 1) -> list[
             done.append(_train_unless_busy(config, out))
             bar.update()
     else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        # a worker ends with the sweep, however the sweep ends: a run resumes from its last checkpoint
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=die_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(_train_quietly, config, str(out)) for config in todo]
             for future in as_completed(futures):
                 done.append(future.result())

@@ -264,8 +264,8 @@ class _Slot:
 _worker_runner: ChunkRunner | None = None
 
 
-def _die_with_parent(parent: int) -> None:
-    """A worker ends when the evaluation that started it (process ``parent``) ends, even by
+def die_with_parent(parent: int) -> None:
+    """A worker ends when the evaluation or sweep that started it (process ``parent``) ends, even by
     SIGKILL: the kernel's parent-death signal on Linux, elsewhere a thread that watches the parent's pid."""
     if os.getppid() != parent:  # it died while this worker was still importing
         os._exit(1)
@@ -295,7 +295,7 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 def _worker_init(parent, path, task, split, batch, step_limit, bank_dir):
     import torch
 
-    _die_with_parent(parent)
+    die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the workers
     torch.set_num_threads(1)
     global _worker_runner

@@ -1,7 +1,9 @@
 """The baseline zoo: agent names, policy towers, stacking, PPO runs that write, resume and skip,
 sweeps (local pool and a local Ray instance), and stable-baselines3 on every env."""
 
+import contextlib
 import csv
+import fcntl
 import hashlib
 import io
 import json
@@ -390,6 +392,49 @@ def test_draining_a_sweep_lets_the_runs_in_flight_finish_and_starts_no_other(tmp
     assert all((d / "results_val.json").exists() for d in run_dirs[:2])
     assert not run_dirs[2].exists()
     assert "2 trained now" in output and "1 runs not finished" in output
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_takes_its_workers_with_it(tmp_path):
+    """SIGKILL of the sweep ends the runs in flight (their locks are free: a new sweep resumes them),
+    where the pool's workers used to train on as orphans beside the next sweep."""
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [pixels]").replace(
+        "frames: 128", "frames: 100000"))
+    out = tmp_path / "runs"
+    sweep = subprocess.Popen([sys.executable, "-m", "midbench.cli", "sweep", str(zoo), "--out", str(out),
+                              "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)  # its own process group, for the cleanup below
+    try:
+        _kill_sweep_and_wait_for_its_runs(sweep, [out / "MidPlan" / "pixels" / f"seed{seed}" / ".lock"
+                                                  for seed in (0, 1)])
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(sweep.pid, signal.SIGKILL)  # orphans the old code left behind
+
+
+def _kill_sweep_and_wait_for_its_runs(sweep: subprocess.Popen, locks: list[Path]) -> None:
+    deadline = time.time() + 120  # config.json is written under the lock: polling it first cannot steal a run
+    while not all((lock.parent / "config.json").exists() for lock in locks) and time.time() < deadline:
+        time.sleep(0.2)
+    assert all(_held(lock) for lock in locks), "the two runs never started"
+    sweep.kill()
+    sweep.wait()
+    deadline = time.time() + 30
+    while any(_held(lock) for lock in locks) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(_held(lock) for lock in locks), "a worker trains on after its sweep was killed"
+
+
+def _held(lock: Path) -> bool:
+    """Whether a process holds a run directory's lock (train's ``_locked``)."""
+    with lock.open("w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        return False
 
 
 def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
