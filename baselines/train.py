@@ -61,6 +61,13 @@ from .frame_encoder import FrameEncoder
 from .ppo import UPDATE_STATISTICS, MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
 
+# Episodes a run's evaluations (test curves, final splits) step in lockstep, one policy call a step:
+# a curve point's 32 episodes at once. Against 8, a frame's policy call costs about 40 % less for scratch
+# and half for a feature agent (1.8 -> 1.1 and 2.6 -> 1.3 ms, one thread, AVX-512); 32 envs hold
+# about 1.2 GB. The episodes do not depend on it (each samples from a stream of its own; in bf16 a
+# feature agent's probabilities moved by 3e-8 between batches of 32 and 8, float32's rounding).
+EVAL_BATCH = 32
+
 
 def _encoder_card(encoder) -> dict | None:
     """What a run records of an encoder file: enough to refuse a changed one and to name it."""
@@ -176,7 +183,7 @@ class Stopwatch:
                                          "resumed_at_frames": self.resumed_at_frames}, indent=1) + "\n")
 
 
-def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = 8) -> ChunkRunner:
+def policy_runner(agent: ZooAgent, name: str, task: str, split: str, batch: int = EVAL_BATCH) -> ChunkRunner:
     """The harness's chunk runner for an in-memory zoo agent (keep it to reuse its envs; close it)."""
     return ChunkRunner(RunAgentSource(agent, name, resolution=agent.resolution), task, split, batch, step_limit=60.0)
 
