@@ -20,6 +20,8 @@ A zoo file::
       MidNav: {}
       MidPlan:
         ppo: {learning_rate: 1.0e-3}       # over the file's ppo block
+        frames: 61440                      # over the file's frames
+        run: {eval_every: 10240}           # over the file's run block
         extra_seeds: {scratch: [3, 4]}     # more seeds for some of the agents
 
 Runs go in the order agent, task, seed (an agent's extra seeds right after its others), so a
@@ -50,7 +52,7 @@ from .train import RunBusy, train_run
 
 DRAIN = "DRAIN"  # in a sweep's out directory: start no more runs
 ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
-TASK_KEYS = {"ppo", "extra_seeds"}
+TASK_KEYS = {"ppo", "frames", "run", "extra_seeds"}
 
 
 def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str] | None = None,
@@ -84,6 +86,7 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
     checks = [("run", overrides, run_fields), ("ppo", ppo, ppo_fields)]
     checks += [(f"search point {name!r}", point, ppo_fields) for name, point in search.items()]
     checks += [(f"task {task}'s ppo", own.get("ppo") or {}, ppo_fields) for task, own in settings.items()]
+    checks += [(f"task {task}'s run", own.get("run") or {}, run_fields) for task, own in settings.items()]
     for name, given, allowed in checks:
         bad = sorted(set(given) - allowed)
         if bad:
@@ -98,9 +101,9 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
                     raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({agent_seeds}); give each once")
                 for seed in agent_seeds:
                     config = RunConfig(task=task, agent=str(agent), seed=seed,
-                                       frames=int(zoo.get("frames", 100_000)),
+                                       frames=int(own.get("frames", zoo.get("frames", 100_000))),
                                        ppo=PPOConfig(**{**ppo, **(own.get("ppo") or {}), **point}),
-                                       variant=str(variant), **overrides)
+                                       variant=str(variant), **{**overrides, **(own.get("run") or {})})
                     try:
                         config.check()
                     except ValueError as error:
@@ -131,6 +134,11 @@ def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:
         bad = sorted(set(own) - TASK_KEYS)
         if bad:
             raise ValueError(f"{path}: task {task} has unknown keys {bad}; allowed: {sorted(TASK_KEYS)}")
+        for key in ("ppo", "run"):
+            if not isinstance(own.get(key) or {}, dict):
+                raise ValueError(f"{path}: task {task}'s {key} maps fields to values, e.g. {{eval_every: 10240}}")
+        if "frames" in own and (not isinstance(own["frames"], int) or isinstance(own["frames"], bool)):
+            raise ValueError(f"{path}: task {task}'s frames is a whole number of frames, not {own['frames']!r}")
         extra = own.get("extra_seeds") or {}
         if not isinstance(extra, dict) or not all(isinstance(v, list) for v in extra.values()):
             raise ValueError(f"{path}: task {task}'s extra_seeds maps agents to lists of seeds, "

@@ -9,6 +9,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -447,6 +448,22 @@ def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
         ("MidPlan", "random_actions", 0, 4, 2), ("MidPlan", "random_actions", 1, 4, 2),
         ("MidNav", "pixels", 0, 1, 2), ("MidNav", "pixels", 1, 1, 2),
         ("MidPlan", "pixels", 0, 4, 2), ("MidPlan", "pixels", 1, 4, 2), ("MidPlan", "pixels", 5, 4, 2)]
+
+
+def test_a_zoo_file_gives_a_task_frames_and_run_settings_of_its_own(tmp_path):
+    zoo = tmp_path / "study.yaml"
+    zoo.write_text(ZOO.replace("tasks: [MidPlan]", "tasks:\n  MidNav:\n  MidPlan:\n    frames: 256\n"
+                               "    run: {eval_every: 64, eval_episodes: 2}"))
+    runs = {(r.task, r.agent, r.seed): r for r in load_zoo(zoo)}
+    nav, plan = runs[("MidNav", "pixels", 0)], runs[("MidPlan", "pixels", 0)]
+    assert (nav.frames, nav.eval_every, nav.eval_episodes, nav.final_episodes) == (128, 128, 1, 1)
+    assert (plan.frames, plan.eval_every, plan.eval_episodes, plan.final_episodes) == (256, 64, 2, 1)
+    for own, message in (("    run: {eval_evry: 64}", "task MidPlan's run has unknown fields ['eval_evry']"),
+                         ("    run: [64]", "task MidPlan's run maps fields to values"),
+                         ("    frames: 1e5", "task MidPlan's frames is a whole number of frames, not '1e5'")):
+        zoo.write_text(ZOO.replace("tasks: [MidPlan]", f"tasks:\n  MidPlan:\n{own}"))
+        with pytest.raises(ValueError, match=re.escape(message)):
+            load_zoo(zoo)
 
 
 def test_a_search_zoo_runs_each_point_in_its_own_directory(tmp_path):
