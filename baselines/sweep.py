@@ -26,7 +26,10 @@ A zoo file::
 
 Runs go in the order agent, task, seed (an agent's extra seeds right after its others), so a
 sweep stopped early leaves whole agents, and the zoo's first agents (its baselines) are done on
-every task before the next agent starts. Finished runs (their results files exist) are skipped, a
+every task before the next agent starts. With ``shuffle: N`` they go seed by seed instead (in
+increasing order), and within a seed in an order drawn from N and the seed: a study that lands on
+many machines, one after the other, gives every agent the same mix of them (a run's kind of machine
+cannot follow its agent), and a seed's order stays as it was when more seeds are added. Finished runs (their results files exist) are skipped, a
 run that was stopped resumes from its checkpoint, and a run that another process is training is
 left to it, so a sweep can be started again (or twice at once) until it is done. A file named
 ``DRAIN`` in the sweep's ``--out`` drains it: no run starts after the file appears, and those in
@@ -37,6 +40,7 @@ its workers end with it however it ends (a run killed so resumes from its last c
 from __future__ import annotations
 
 import os
+import random
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import fields
 from multiprocessing import get_context
@@ -51,7 +55,7 @@ from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
 
 DRAIN = "DRAIN"  # in a sweep's out directory: start no more runs
-ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search"}
+ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search", "shuffle"}
 TASK_KEYS = {"ppo", "frames", "run", "extra_seeds"}
 
 
@@ -109,7 +113,21 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
                     except ValueError as error:
                         raise ValueError(f"{path}: {error}") from None
                     runs.append(config)
+    if "shuffle" in zoo:
+        runs = _shuffled(path, runs, zoo["shuffle"])
     return _of_seeds(path, runs, seeds)
+
+
+def _shuffled(path: Path, runs: list[RunConfig], shuffle) -> list[RunConfig]:
+    """``runs`` seed by seed, each seed's runs in an order drawn from ``shuffle`` and the seed."""
+    if not isinstance(shuffle, int) or isinstance(shuffle, bool):
+        raise ValueError(f"{path}: shuffle is a whole number (the order's seed), not {shuffle!r}")
+    ordered = []
+    for seed in sorted({r.seed for r in runs}):
+        block = [r for r in runs if r.seed == seed]
+        random.Random(f"{shuffle}/{seed}").shuffle(block)
+        ordered += block
+    return ordered
 
 
 def _of_seeds(path: Path, runs: list[RunConfig], seeds: list[int] | None) -> list[RunConfig]:

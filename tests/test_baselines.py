@@ -466,6 +466,25 @@ def test_a_zoo_file_gives_a_task_frames_and_run_settings_of_its_own(tmp_path):
             load_zoo(zoo)
 
 
+def test_a_shuffled_zoo_goes_seed_by_seed_in_an_order_that_keeps_when_seeds_are_added(tmp_path):
+    zoo = tmp_path / "study.yaml"
+    text = ZOO.replace("tasks: [MidPlan]", "tasks: [MidPlan, MidNav]").replace(
+        "agents: [random_actions, pixels]", "agents: [random_actions, pixels, scratch, blind]") + "shuffle: 7\n"
+    zoo.write_text(text.replace("shuffle: 7\n", ""))
+    plain = load_zoo(zoo)
+    zoo.write_text(text)
+    runs = load_zoo(zoo)
+    assert sorted(map(repr, runs)) == sorted(map(repr, plain))  # the same runs, in another order
+    assert [r.seed for r in runs] == [0] * 8 + [1] * 8
+    assert [(r.agent, r.task) for r in runs[:8]] != [(r.agent, r.task) for r in plain if r.seed == 0]
+    assert [(r.agent, r.task) for r in runs[:8]] != [(r.agent, r.task) for r in runs[8:]]  # each seed its own
+    zoo.write_text(text.replace("seeds: [0, 1]", "seeds: [0, 1, 2]"))
+    assert load_zoo(zoo)[:16] == runs  # a seed added: the first seeds' order is kept
+    zoo.write_text(text.replace("shuffle: 7", "shuffle: yes"))
+    with pytest.raises(ValueError, match="shuffle is a whole number"):
+        load_zoo(zoo)
+
+
 def test_a_search_zoo_runs_each_point_in_its_own_directory(tmp_path):
     zoo = tmp_path / "search.yaml"
     zoo.write_text(ZOO.replace("agents: [random_actions, pixels]", "agents: [random_actions]").replace(
