@@ -6,6 +6,8 @@ A zoo file::
     tasks: [MidPlan, MidExplore]
     agents: [scratch, blind, "feature:normal"]
     seeds: [0, 1, 2]
+    agent_seeds:              # optional: agents with other seeds than the file's
+      "feature:normal": [0, 1]
     run:                      # optional: any RunConfig field (eval_every, final_episodes, ...)
       final_episodes: 10
     ppo:                      # optional: any PPOConfig field
@@ -55,7 +57,7 @@ from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
 
 DRAIN = "DRAIN"  # in a sweep's out directory: start no more runs
-ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "run", "ppo", "search", "shuffle"}
+ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "agent_seeds", "run", "ppo", "search", "shuffle"}
 TASK_KEYS = {"ppo", "frames", "run", "extra_seeds"}
 
 
@@ -95,12 +97,14 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
         bad = sorted(set(given) - allowed)
         if bad:
             raise ValueError(f"{path}: {name} has unknown fields {bad}; allowed: {sorted(allowed)}")
+    own_seeds = _agent_seeds(path, zoo.get("agent_seeds") or {}, [str(a) for a in zoo["agents"]])
     runs = []
     for variant, point in search.items():
         for agent in agents:
             for task, own in settings.items():
                 extra = own.get("extra_seeds") or {}
-                agent_seeds = [int(seed) for seed in list(zoo["seeds"]) + list(extra.get(str(agent), []))]
+                base = own_seeds.get(str(agent), zoo["seeds"])
+                agent_seeds = [int(seed) for seed in list(base) + list(extra.get(str(agent), []))]
                 if len(set(agent_seeds)) != len(agent_seeds):
                     raise ValueError(f"{path}: {agent} on {task} is given a seed twice ({agent_seeds}); give each once")
                 for seed in agent_seeds:
@@ -138,6 +142,16 @@ def _of_seeds(path: Path, runs: list[RunConfig], seeds: list[int] | None) -> lis
         raise ValueError(f"{path} has no run of seed {', '.join(map(str, strangers))}; its seeds: "
                          f"{', '.join(map(str, sorted({r.seed for r in runs})))}")
     return [r for r in runs if r.seed in seeds]
+
+
+def _agent_seeds(path: Path, given, agents: list[str]) -> dict[str, list]:
+    """``agent_seeds``: the agents that take other seeds than the file's ``seeds`` (a study's cut), checked."""
+    if not isinstance(given, dict) or not all(isinstance(v, list) for v in given.values()):
+        raise ValueError(f"{path}: agent_seeds maps agents to lists of seeds, e.g. {{max_coverage:k2: [0, 1, 2]}}")
+    strangers = sorted(set(given) - set(agents))
+    if strangers:
+        raise ValueError(f"{path}: agent_seeds names agents that are not in agents: {strangers}")
+    return {str(agent): seeds for agent, seeds in given.items()}
 
 
 def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:

@@ -450,6 +450,15 @@ def test_a_zoo_file_gives_each_task_its_own_ppo_and_extra_seeds(tmp_path):
         ("MidPlan", "pixels", 0, 4, 2), ("MidPlan", "pixels", 1, 4, 2), ("MidPlan", "pixels", 5, 4, 2)]
 
 
+def test_a_zoo_file_gives_some_agents_seeds_of_their_own(tmp_path):
+    zoo = tmp_path / "study.yaml"
+    zoo.write_text(ZOO + "agent_seeds: {pixels: [0]}\n")
+    assert [(r.agent, r.seed) for r in load_zoo(zoo)] == [("random_actions", 0), ("random_actions", 1), ("pixels", 0)]
+    zoo.write_text(ZOO + "agent_seeds: {scratch: [0]}\n")
+    with pytest.raises(ValueError, match=re.escape("agent_seeds names agents that are not in agents: ['scratch']")):
+        load_zoo(zoo)
+
+
 def test_a_zoo_file_gives_a_task_frames_and_run_settings_of_its_own(tmp_path):
     zoo = tmp_path / "study.yaml"
     zoo.write_text(ZOO.replace("tasks: [MidPlan]", "tasks:\n  MidNav:\n  MidPlan:\n    frames: 256\n"
