@@ -120,7 +120,7 @@ def test_a_flat_scratch_curve_gives_no_h1_level():
 def test_the_report_lists_what_is_missing(made_up_study):
     _, study, text, *_ = made_up_study
     assert len(study.runs) == len(study.expected) - 2
-    assert ("| MidNav | 32 | 39 | random_set:k2 (2); the top three single features' seeds 3 and 4 (6 runs: "
+    assert ("| MidNav | 32 | 48 | random_set:k2 (2); the top three single features' seeds 5-9 (15 runs: "
             "top_three.py adds them once every single feature has finished) |") in text
 
 
@@ -159,13 +159,13 @@ def test_h1_finds_the_fast_learners(made_up_study):
 
 def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
     _, _, text, out, _ = made_up_study
-    # the top three's seeds 3 and 4 are still to come: 18 of the single features' 24 runs
+    # the top three's seeds 5-9 are still to come: 18 of the single features' 33 runs
     assert ("| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far "
-            "(18 of 24 runs) |") in text
+            "(18 of 33 runs) |") in text
     assert ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced "
-            "so far (18 of 24 runs) |") in text
+            "so far (18 of 33 runs) |") in text
     assert "9 of 9 pairs reversed in both directions" in text
-    assert "With 3 seeds a side a seed test's smallest p is 0.05; with 5, 0.00397." in text
+    assert "With 3 seeds a side a seed test's smallest p is 0.05; with 8, 7.77e-05." in text
     assert "Single features in the top three of both tasks on test: none." in text
     for picture in ("h1_MidNav.png", "h2_MidNav.png", "h3_ranks.png", "universality.png"):
         assert (out / "figures" / picture).stat().st_size > 10_000
@@ -178,7 +178,7 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | reproduced so far" in text
     # 6 of 7 against the paper's 4 of 22: most agents helping contradicts exploration's finding
     assert f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026) | not reproduced so far" in text
-    assert "reproduced so far (32 of 39 runs)" in text  # random_set:k2's last seed, the top three's seeds 3 and 4
+    assert "reproduced so far (32 of 48 runs)" in text  # random_set:k2's last seed, the top three's seeds 5-9
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)
     shutil.rmtree(runs / "MidNav" / "feature-class_object" / "seed2")
@@ -187,7 +187,7 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert "| MidNav: rho main vs other test buildings | 0.93 | - | not yet |" in partial
     assert "Not yet: needs every single feature's runs on both MidNav and MidExplore" in partial
     explore_best = ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | "
-                    "reproduced so far (18 of 24 runs) |")
+                    "reproduced so far (18 of 33 runs) |")
     assert explore_best in partial
 
 
@@ -262,14 +262,14 @@ def test_the_top_three_get_their_extra_seeds_in_the_zoo_file_once(made_up_study,
     before = len(top_three.load_zoo(zoo))
     due = top_three.chosen(zoo, runs)
     assert due == {"MidNav": [f"feature:{f}" for f in SEMANTIC], "MidExplore": [f"feature:{f}" for f in GEOMETRIC]}
-    assert top_three.write(zoo, due) == 12
+    assert top_three.write(zoo, due) == 30
     text = zoo.read_text()
     assert "# scratch's extra seeds" in text and "ppo: {n_epochs: 4}" in text
-    assert '    extra_seeds: {scratch: [3, 4], "feature:depth_euclidean": [3, 4], "feature:reshading": [3, 4], ' \
-           '"feature:room_layout": [3, 4]}\n' in text
+    assert '    extra_seeds: {scratch: [3, 4], "feature:depth_euclidean": [5, 6, 7, 8, 9], "feature:reshading": ' \
+           '[5, 6, 7, 8, 9], "feature:room_layout": [5, 6, 7, 8, 9]}\n' in text
     runs_now = top_three.load_zoo(zoo)
-    assert len(runs_now) == before + 12
-    assert {r.seed for r in runs_now if r.agent == "feature:class_object"} == {0, 1, 2, 3, 4}
+    assert len(runs_now) == before + 30
+    assert {r.seed for r in runs_now if r.agent == "feature:class_object"} == {0, 1, 2, 5, 6, 7, 8, 9}
     assert top_three.chosen(zoo, runs) == {}  # chosen once: a second pass adds nothing
     with pytest.raises(ValueError, match="no '    extra_seeds"):
         top_three.with_extra_seeds("tasks:\n  MidNav: {}\n", {"MidNav": ["feature:normal"]})
@@ -277,7 +277,7 @@ def test_the_top_three_get_their_extra_seeds_in_the_zoo_file_once(made_up_study,
 
 @pytest.mark.slow
 def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_final(made_up_study, tmp_path):
-    """top_three.py gives MidNav's semantic and MidExplore's geometric top three seeds 3 and 4, which then
+    """top_three.py gives MidNav's semantic and MidExplore's geometric top three seeds 5-9, which then
     land far worse on every split. The choice stands (the report's and the shipped policies' top three stay
     the chosen ones, though others now rank higher on val), and the best feature, rank reversal and
     universality are final once those seeds are in."""
@@ -294,10 +294,10 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     top_three.write(zoo, due)
     waiting = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
     assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far (18 of " \
-           "24 runs) |" in waiting  # the chosen three's seeds 3 and 4 are in the zoo file now, not yet landed
+           "33 runs) |" in waiting  # the chosen three's seeds 5-9 are in the zoo file now, not yet landed
     for task, chosen, mean in (("MidNav", SEMANTIC, -20.0), ("MidExplore", GEOMETRIC, 0.0)):
         for feature in chosen:
-            for seed in (3, 4):
+            for seed in reference.EXTRA_SEEDS:
                 _write_run(runs, task, f"feature:{feature}", seed, mean, 8_000)
     landed = findings.read_study(zoo, runs)
     assert findings.top_on_val(landed, "MidNav") == [f"feature:{f}" for f in SEMANTIC]
@@ -309,7 +309,7 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     assert "| MidNav: best single feature (test) | class_object | feature:depth_euclidean | not reproduced |" in text
     assert "Top three single features on val: MidNav feature:class_object, feature:segment_semantic, " \
            "feature:class_scene;" in text
-    assert "So far:" not in text and "seeds 3 and 4 (6 runs" not in text
+    assert "So far:" not in text and "seeds 5-9 (15 runs" not in text
     assert "| MidNav: rho main vs other test buildings | 0.93 | " in text
     assert "rho main vs other test buildings | 0.93 | -" not in text
     rho_row = next(line for line in text.splitlines() if line.startswith("| MidNav: rho main vs other"))

@@ -4,6 +4,7 @@ committed pilot, search and study runs were removed, issue 37, and study-2.1's h
 
 import importlib.util
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -101,9 +102,9 @@ def test_the_budget_projection_counts_every_run_of_the_study(measured, tmp_path)
     assert costs["MidNav"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 2}
     assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
     runs = load_zoo(STUDY / "study.yaml")
-    top_three_seeds = sum(r.agent.startswith("feature:") and r.seed > 2 for r in runs)  # top_three.py adds them
-    assert top_three_seeds in (0, 6, 12, 18)
-    assert len(runs) == 3 * (31 * 3 + 2 * 2) + top_three_seeds  # 31 agents x 3 seeds, scratch and blind 2 more
+    top_three_seeds = sum(r.agent.startswith("feature:") and r.seed >= 5 for r in runs)  # top_three.py adds them
+    assert top_three_seeds in (0, 15, 30)  # MidNav's and MidExplore's, seeds 5-9
+    assert len(runs) == 3 * (25 * 5 + 6 * 3) + top_three_seeds  # 25 agents x 5 seeds, the 6 sets 3 (the cut)
     assert {(r.precision, r.device) for r in runs} == {("bf16", "cpu")}  # one learner, whatever the machine
     nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
     cost = budget.run_cost(nav, costs)
@@ -114,26 +115,30 @@ def test_the_budget_projection_counts_every_run_of_the_study(measured, tmp_path)
     assert budget.run_cost(random_actions, costs)["training"] == 0
     table = budget.table(STUDY / "study.yaml", measured, [], tmp_path / "no_study_runs_yet")
     assert f"| all | {len(runs)} |" in table and "| MidNav | " in table and " | 2 pilot/search runs | " in table
-    if top_three_seeds < 18:  # some task's top three still to come: projected apart
-        assert "Not in the file yet: the top three features' seeds 3 and 4 of " in table
+    if top_three_seeds < 30:  # some task's top three still to come: projected apart
+        assert "Not in the file yet: the top three features' seeds 5-9 of " in table
     else:
-        assert "top three features' seeds 3 and 4 are in the file" in table
+        assert "top three features' seeds 5-9 are in the file" in table
         assert "Not in the file yet" not in table
 
 
 def test_the_budget_says_which_tasks_top_three_are_still_to_be_added(measured):
     budget = _script("budget")
-    runs = load_zoo(STUDY / "study.yaml")
-    assert "are in the file" in budget.top_three_line(runs, 0.0)
-    # MidPlan before top_three.py chose its top three: its extra seeds are priced apart
-    before = [r for r in runs if not (r.task == "MidPlan" and r.agent.startswith("feature:") and r.seed > 2)]
+    study = load_zoo(STUDY / "study.yaml")
+    before = [r for r in study if r.seed < 5]  # before top_three.py chose: the extra seeds are priced apart
+    chosen = before + [replace(r, seed=seed) for r in before for seed in range(5, 10)
+                       if r.task in ("MidNav", "MidExplore") and r.seed == 0
+                       and r.agent in ("feature:normal", "feature:curvature", "feature:jigsaw")]
+    assert "seeds 5-9 are in the file" in budget.top_three_line(chosen, 0.0)
     line = budget.top_three_line(before, 1800.0)
-    assert line == ("Not in the file yet: the top three features' seeds 3 and 4 of MidPlan, 6 runs a task: "
-                    "0.5 core-hours more.")
+    assert line == ("Not in the file yet: the top three features' seeds 5-9 of MidNav, MidExplore, 15 runs a "
+                    "task: 0.5 core-hours more.")  # MidPlan has no top three (H3's tasks)
     costs = budget.unit_costs(measured)
-    feature = next(r for r in before if r.task == "MidPlan" and r.agent.startswith("feature:"))
-    assert budget.pending_seconds(runs, costs) == 0
-    assert budget.pending_seconds(before, costs) == pytest.approx(6 * sum(budget.run_cost(feature, costs).values()))
+    features = [next(r for r in before if r.task == task and r.agent.startswith("feature:"))
+                for task in ("MidNav", "MidExplore")]
+    assert budget.pending_seconds(chosen, costs) == 0
+    assert budget.pending_seconds(before, costs) == pytest.approx(
+        15 * sum(sum(budget.run_cost(feature, costs).values()) for feature in features))
 
 
 def test_another_agent_runs_under_the_studys_protocol():
@@ -142,25 +147,27 @@ def test_another_agent_runs_under_the_studys_protocol():
     encoder = "encoder:examples/encoders/small_cnn.py"
     study = {(r.task, r.agent, r.seed): r for r in load_zoo(STUDY / "study.yaml")}
     mine = load_zoo(STUDY / "study.yaml", agents=[encoder, "scratch"], tasks=["MidPlan"])
-    assert [(r.task, r.agent, r.seed) for r in mine] == [("MidPlan", encoder, s) for s in (0, 1, 2)] + [
-        ("MidPlan", "scratch", s) for s in range(5)]  # scratch keeps its extra seeds
+    assert sorted((r.agent, r.seed) for r in mine) == sorted(
+        [(encoder, s) for s in range(5)] + [("scratch", s) for s in range(5)])  # the study's seeds
+    assert [r.seed for r in mine] == sorted(r.seed for r in mine)  # the study's order: seed by seed
     for run in mine:
         reference = study[("MidPlan", "scratch", 0)]
-        assert (run.frames, run.ppo, run.protocol, run.precision, run.final_split) == (
-            reference.frames, reference.ppo, "study-2.0", "bf16", "both")
-    assert mine[3:] == [study[("MidPlan", "scratch", s)] for s in range(5)]
+        assert (run.task, run.frames, run.eval_every, run.eval_episodes, run.ppo, run.protocol, run.precision,
+                run.final_split) == (
+            "MidPlan", reference.frames, reference.eval_every, 32, reference.ppo, "study-2.1", "bf16", "both")
+    assert [r for r in mine if r.agent == "scratch"] == [study[("MidPlan", "scratch", s)] for s in range(5)]
     with pytest.raises(ValueError, match="has no task MidFoo; its tasks: MidNav, MidExplore, MidPlan"):
         load_zoo(STUDY / "study.yaml", tasks=["MidFoo"])
     listed = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--agents", encoder, "--tasks",
                                        "MidNav, MidExplore", "--dry-run", "--out", "nowhere"])
-    assert listed.exit_code == 0 and len(listed.output.splitlines()) == 6 and "MidPlan" not in listed.output
+    assert listed.exit_code == 0 and len(listed.output.splitlines()) == 10 and "MidPlan" not in listed.output
     search = CliRunner().invoke(main, ["sweep", str(STUDY / "search_2.1.yaml"), "--points", "lr3e-4_rs0.1",
                                        "--tasks", "MidExplore", "--agents", "scratch", "--dry-run", "--out", "nowhere"])
     assert search.exit_code == 0 and [line.split()[:2] for line in search.output.splitlines()] == [
         ["lr3e-4_rs0.1", "MidExplore"]] * 2  # its two seeds
     block = CliRunner().invoke(main, ["sweep", str(STUDY / "study.yaml"), "--tasks", "MidPlan", "--agents",
                                       "scratch", "--seeds", "1,3", "--dry-run", "--out", "nowhere"])
-    assert block.exit_code == 0 and [line.split()[-4] for line in block.output.splitlines()] == ["1", "3"]
+    assert block.exit_code == 0 and [line.split()[-5] for line in block.output.splitlines()] == ["1", "3"]
     assert [r.seed for r in load_zoo(STUDY / "study.yaml", ["scratch"], ["MidPlan"], seeds=[4])] == [4]
     with pytest.raises(ValueError, match="has no run of seed 12; its seeds: 0, 1, 2, 3, 4"):
         load_zoo(STUDY / "study.yaml", ["scratch"], ["MidPlan"], seeds=[1, 12])

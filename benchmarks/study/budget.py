@@ -47,7 +47,7 @@ from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.evaluate import plan_chunks
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from reference import EXTRA_RUNS, EXTRA_SEEDS, runs_to_add  # noqa: E402
+from reference import EXTRA_RUNS, EXTRA_SEEDS, runs_to_add, seed_list  # noqa: E402
 
 HERE = Path(__file__).parent
 # The runs a task's costs are measured on until the study has its own: study-2.1's pilot (report.py keeps its
@@ -55,7 +55,7 @@ HERE = Path(__file__).parent
 # set aside (study runs left out of the study, PROTOCOL.md). study-2.0's pilot, search and set-aside runs (the
 # earlier defaults) were removed with it.
 MEASURED = [HERE / "pilot_2.1"]
-SPENT = [HERE / "pilot_2.1", HERE / "set_aside"]
+SPENT = [HERE / "pilot_2.1", HERE / "search_2.1", HERE / "set_aside"]
 SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
@@ -245,7 +245,7 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
 
 def top_three_line(runs, pending: float) -> str:
     """Whether the top three's extra seeds are still to be added (and what they would cost) or in the file."""
-    seeds = " and ".join(map(str, EXTRA_SEEDS))
+    seeds = seed_list(EXTRA_SEEDS)
     to_choose = tasks_to_choose(runs)
     if not to_choose:
         return f"Each task's top three features' seeds {seeds} are in the file (top_three.py): the table holds them."
@@ -260,7 +260,7 @@ def tasks_to_choose(runs) -> dict[str, list]:
 
 
 def pending_seconds(runs, rates: dict) -> float:
-    """Projected core-seconds of the runs top_three.py will add (the top three's seeds 3 and 4), priced
+    """Projected core-seconds of the runs top_three.py will add (the top three's extra seeds), priced
     as one of the task's feature runs; none once the choice is in the zoo file."""
     return sum(EXTRA_RUNS * sum(run_cost(next(r for r in task_runs if r.agent.startswith("feature:")), rates).values())
                for task_runs in tasks_to_choose(runs).values())

@@ -17,7 +17,7 @@ first, and a finding whose runs have not landed says so instead of giving a numb
 - **H2, generalization**: ``midbench compare --control scratch --calibrate blind --q 0.2`` on the
   complete test split; the gap between the train buildings' return and the test split's.
 - **H3, no universal feature**: rank reversals between MidNav and MidExplore among each task's top
-  three single features (chosen on val, once: top_three.py's choice, which then gets seeds 3 and 4;
+  three single features (chosen on val, once: top_three.py's choice, which then gets seeds 5-9;
   tested on test; the paper chose and tested on test), and the rank-vs-rank scatter.
 - **Max-coverage**: k = 2, 3, 4 against the best single feature (chosen on val), random sets of
   the same size and scratch.
@@ -64,7 +64,7 @@ from budget import (  # noqa: E402
     spent_seconds,
     task_costs,
 )
-from reference import EXTRA_SEEDS, TOP, chosen_top, runs_to_add  # noqa: E402
+from reference import EXTRA_SEEDS, TOP, chosen_top, runs_to_add, seed_list  # noqa: E402
 
 HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
@@ -194,7 +194,7 @@ def _p(value: float) -> str:
 # --- status ---------------------------------------------------------------------------------------
 def status(study: Study) -> list[str]:
     lines = ["## Status", "", "| task | runs finished | of | still to run |", "|---|---:|---:|---|"]
-    extra = " and ".join(map(str, EXTRA_SEEDS))
+    extra = seed_list(EXTRA_SEEDS)
     for task in study.tasks():
         done, seeds = study.landed(task), {}
         for c in study.expected:
@@ -397,7 +397,7 @@ def h3_section(study: Study, out: Path) -> tuple[list[str], dict]:
         seeds = min(len(study.agents(task)[f]) for task, top in zip((NAV, EXPLORE), tops, strict=True) for f in top)
         more = seeds + len(EXTRA_SEEDS)
         lines += ["", f"So far: {finished[0]} of {finished[1]} single-feature runs, the top three's seeds "
-                  f"{' and '.join(map(str, EXTRA_SEEDS))} among those still to land. With {seeds} seeds a side a "
+                  f"{seed_list(EXTRA_SEEDS)} among those still to land. With {seeds} seeds a side a "
                   f"seed test's smallest p is {min_seed_test_p(seeds, seeds):.3g}; with {more}, "
                   f"{min_seed_test_p(more, more):.3g}."]
     return lines + [""], {"tests": len(tests), "at_alpha": sum(p <= ALPHA for p in tests), "pairs": len(reversals),
@@ -603,7 +603,7 @@ def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> lis
              f"\"several\", rho of 0.7 or more for universality, k4 not significantly below the best single "
              f"feature at {ALPHA:g}. A finding whose runs have not all landed is marked \"so far\", with the runs it "
              "rests on: a count, the task's; the others, the single features' (and for max-coverage the sets' and "
-             f"scratch's), the top three's seeds {' and '.join(map(str, EXTRA_SEEDS))} among them before top_three.py "
+             f"scratch's), the top three's seeds {seed_list(EXTRA_SEEDS)} among them before top_three.py "
              "adds them. Best feature, rank reversal, max-coverage and universality wait for every single feature's "
              "first seeds.", "",
              "| finding | paper | MidBench | |", "|---|---|---|---|"]

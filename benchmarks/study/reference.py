@@ -47,8 +47,16 @@ HERE = Path(__file__).parent
 REFERENCE = HERE.parents[1] / "baselines" / "reference"
 ALL_SEEDS_AGENTS = ("scratch", "blind")  # the challenge boards' control and calibration; the top three: seed 0
 TOP = 3  # a task's top single features, chosen on val once all have finished ...
-EXTRA_SEEDS = [3, 4]  # ... get these seeds too (top_three.py adds them to the zoo file: the choice is made once)
+TOP_THREE_TASKS = ("MidNav", "MidExplore")  # ... on these tasks (H3's contrasts, issue 37) ...
+EXTRA_SEEDS = [5, 6, 7, 8, 9]  # ... get these seeds too (top_three.py adds them to the zoo file: the choice is made once)
 EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
+
+
+def seed_list(seeds: list[int]) -> str:
+    """Seeds as people write them: ``5-9`` for a run of them, else ``3 and 4``."""
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return " and ".join(map(str, seeds))
 
 
 def complete_agents(expected: list[RunConfig], runs: Path) -> dict[tuple[str, str], list[RunConfig]]:
@@ -88,9 +96,9 @@ def chosen_top(expected: list[RunConfig], task: str) -> list[str]:
 
 def runs_to_add(expected: list[RunConfig], task: str) -> int:
     """The runs top_three.py will add to the task (its top three's extra seeds): none once it has
-    chosen, nor for a task without single features."""
+    chosen, nor for a task without single features or not in :data:`TOP_THREE_TASKS`."""
     features = any(c.task == task and c.agent.startswith("feature:") for c in expected)
-    return EXTRA_RUNS if features and not chosen_top(expected, task) else 0
+    return EXTRA_RUNS if task in TOP_THREE_TASKS and features and not chosen_top(expected, task) else 0
 
 
 def top_features(merged: dict[tuple, Results], task: str, expected: list[RunConfig]) -> list[str]:

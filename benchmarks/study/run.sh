@@ -3,8 +3,8 @@
 # runs the repository holds, sweep on both cores (one torch thread a run), and commit each finished
 # run's small files (benchmarks/study/runs/, that folder alone) within ten minutes of its landing,
 # and the finished agents' reference results and policies (baselines/reference/, reference.py). When
-# every run of study.yaml has finished, the top three single features of each task get seeds 3 and 4
-# (top_three.py edits and commits study.yaml) and it sweeps again; at the end, the shipped policies'
+# every run of study.yaml has finished, the top three single features of MidNav and MidExplore get
+# seeds 5-9 (top_three.py edits and commits study.yaml) and it sweeps again; at the end, the shipped policies'
 # runs trained on another machine (no checkpoint here) are trained again.
 #   nohup bash benchmarks/study/run.sh [OUT] > study.log 2>&1 &        (OUT: runs/study)
 #   WORKERS=1 nohup bash benchmarks/study/run.sh ...                   (one core, while the other is busy)
@@ -33,7 +33,7 @@ while true; do
   python3 benchmarks/study/reference.py --runs "$out" --commit
   tick
   if [ -e "$out/DRAIN" ]; then break; fi
-  # every run of the file finished: the top three single features (once a task) get seeds 3 and 4
+  # every run of the file finished: the top three single features (once a task) get seeds 5-9
   if ! python3 benchmarks/study/top_three.py --runs "$out" --write --commit; then break; fi
 done
 git add benchmarks/study/runs/sweeps.csv && git commit -q -m "Study: the sweep's clock (run.sh)" -- benchmarks/study/runs/sweeps.csv || true

@@ -1,4 +1,5 @@
-"""After the three-seed round, each task's top three single features get seeds 3 and 4 (PROTOCOL.md).
+"""After the five-seed round, the top three single features of MidNav and MidExplore get seeds 5-9
+(reference.py's TOP_THREE_TASKS and EXTRA_SEEDS; PROTOCOL.md).
 
     python3 benchmarks/study/top_three.py [--runs runs/study] [--zoo benchmarks/study/study.yaml] [--write] [--commit]
 
@@ -22,7 +23,7 @@ from pathlib import Path
 from midbench.baselines.sweep import load_zoo
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
-from reference import EXTRA_SEEDS, chosen_top, complete_agents, merged_results, top_features  # noqa: E402
+from reference import EXTRA_SEEDS, complete_agents, merged_results, runs_to_add, seed_list, top_features  # noqa: E402
 
 HERE = Path(__file__).parent
 TASK_KEY = re.compile(r"^  (\w+):")  # a task under the zoo file's ``tasks:``
@@ -36,7 +37,7 @@ def chosen(zoo: Path, runs: Path) -> dict[str, list[str]]:
     merged = merged_results(complete, runs)
     due = {}
     for task in dict.fromkeys(c.task for c in expected):
-        if chosen_top(expected, task):
+        if not runs_to_add(expected, task):
             continue
         top = top_features(merged, task, expected)
         if top:
@@ -89,13 +90,13 @@ def main() -> int:
         print("nothing to add: every task's top three are chosen already, or its single features have not all finished")
         return 1
     for task, features in due.items():
-        print(f"{task}: top three on val: {', '.join(features)} -> seeds {EXTRA_SEEDS}")
+        print(f"{task}: top three on val: {', '.join(features)} -> seeds {seed_list(EXTRA_SEEDS)}")
     if not args.write:
         return 1
     added = write(args.zoo, due)
     print(f"{args.zoo}: {added} runs added")
     if args.commit:
-        subprocess.run(["git", "commit", "-q", "-m", "Study: the top three single features get seeds 3 and 4: "
+        subprocess.run(["git", "commit", "-q", "-m", f"Study: the top three single features get seeds {seed_list(EXTRA_SEEDS)}: "
                         + "; ".join(f"{t} {', '.join(f)}" for t, f in due.items()) + " (top_three.py)",
                         "--", str(args.zoo)], check=True)
     return 0
