@@ -31,8 +31,9 @@ sweep stopped early leaves whole agents, and the zoo's first agents (its baselin
 every task before the next agent starts. With ``shuffle: N`` they go seed by seed instead (in
 increasing order), and within a seed in an order drawn from N and the seed: a study that lands on
 many machines, one after the other, gives every agent the same mix of them (a run's kind of machine
-cannot follow its agent), and a seed's order stays as it was when more seeds are added. Finished runs (their results files exist) are skipped, a
-run that was stopped resumes from its checkpoint, and a run that another process is training is
+cannot follow its agent), and a seed's order stays as it was when more seeds are added.
+
+Finished runs (their results files exist) are skipped, a run that was stopped resumes from its checkpoint, and a run that another process is training is
 left to it, so a sweep can be started again (or twice at once) until it is done. A file named
 ``DRAIN`` in the sweep's ``--out`` drains it: no run starts after the file appears, and those in
 flight finish (stop a sweep that way before its machine goes, and no run's work is lost with it);

@@ -48,7 +48,7 @@ REFERENCE = HERE.parents[1] / "baselines" / "reference"
 ALL_SEEDS_AGENTS = ("scratch", "blind")  # the challenge boards' control and calibration; the top three: seed 0
 TOP = 3  # a task's top single features, chosen on val once all have finished ...
 TOP_THREE_TASKS = ("MidNav", "MidExplore")  # ... on these tasks (H3's contrasts, issue 37) ...
-EXTRA_SEEDS = [5, 6, 7, 8, 9]  # ... get these seeds too (top_three.py adds them to the zoo file: the choice is made once)
+EXTRA_SEEDS = [5, 6, 7, 8, 9]  # ... get these seeds too (top_three.py adds them to the zoo file, once)
 EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
 
 

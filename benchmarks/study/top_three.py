@@ -96,9 +96,9 @@ def main() -> int:
     added = write(args.zoo, due)
     print(f"{args.zoo}: {added} runs added")
     if args.commit:
-        subprocess.run(["git", "commit", "-q", "-m", f"Study: the top three single features get seeds {seed_list(EXTRA_SEEDS)}: "
-                        + "; ".join(f"{t} {', '.join(f)}" for t, f in due.items()) + " (top_three.py)",
-                        "--", str(args.zoo)], check=True)
+        chosen_now = "; ".join(f"{t} {', '.join(f)}" for t, f in due.items())
+        message = f"Study: the top three single features get seeds {seed_list(EXTRA_SEEDS)}: {chosen_now} (top_three.py)"
+        subprocess.run(["git", "commit", "-q", "-m", message, "--", str(args.zoo)], check=True)
     return 0
 
 
