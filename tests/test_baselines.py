@@ -201,8 +201,8 @@ def test_each_seed_of_random_actions_is_its_own_sample_and_reproducible(tmp_path
     assert actions(1, "b") == first[1]  # a seed is the same episodes again
 
 
-@pytest.mark.parametrize("agent", ["random_actions", "scratch"])
-def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent):
+@pytest.mark.parametrize("agent, precision", [("random_actions", "fp32"), ("scratch", "fp32"), ("scratch", "bf16")])
+def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent, precision):
     """Each episode samples from a stream of its own (the run's seed and its first frame), so the
     harness's lockstep batch, its slots and its size decide nothing: what lets a final evaluation
     step more episodes at once without changing its results."""
@@ -210,8 +210,9 @@ def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent):
     from midbench.baselines.zoo_agent import ZooAgent
 
     spec = parse_agent(agent)
-    config = RunConfig(task="MidPlan", agent=agent, seed=3, precision="fp32", device="cpu", ppo=TINY_PPO)
-    model = None if agent == "random_actions" else _new_model(config, make_training_env("MidPlan", spec, None, 2, 3))
+    config = RunConfig(task="MidPlan", agent=agent, seed=3, precision=precision, device="cpu", ppo=TINY_PPO)
+    venv = make_training_env("MidPlan", spec, None, 2, 3, channels_last_images=precision == "bf16")
+    model = None if agent == "random_actions" else _new_model(config, venv)
     building = splits.buildings("MidPlan", "val")[:1]
     found = []
     for batch in (3, 1):
