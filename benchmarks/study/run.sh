@@ -9,7 +9,7 @@
 #   nohup bash benchmarks/study/run.sh [OUT] > study.log 2>&1 &        (OUT: runs/study)
 #   WORKERS=1 nohup bash benchmarks/study/run.sh ...                   (one core, while the other is busy)
 #   touch runs/study/DRAIN          (stop cleanly: no run starts, those in flight finish and are committed)
-# Feature runs read the shipped bank: start this only once the 6,000-step bank ships (PROTOCOL.md).
+# Feature runs read the shipped bank (the 2.0 bank, 6,000 steps a feature; their configs record its weights).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 python3 -c "from midbench.precision import hardware as h; print('run.sh: bf16 products in', h()['bf16_kernels'])"
