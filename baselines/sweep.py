@@ -29,21 +29,22 @@ A zoo file::
 Runs go in the order agent, task, seed (an agent's extra seeds right after its others), so a
 sweep stopped early leaves whole agents, and the zoo's first agents (its baselines) are done on
 every task before the next agent starts. With ``shuffle: N`` they go seed by seed instead (in
-increasing order), and within a seed in an order drawn from N and the seed: a study that lands on
-many machines, one after the other, gives every agent the same mix of them (a run's kind of machine
-cannot follow its agent), and a seed's order stays as it was when more seeds are added.
+increasing order), and within a seed in an order drawn from N: a study that lands on many machines,
+one after the other, gives every agent the same mix of them (a run's kind of machine cannot follow
+its agent), and the order of the others holds when runs are added or taken out.
 
-Finished runs (their results files exist) are skipped, a run that was stopped resumes from its checkpoint, and a run that another process is training is
-left to it, so a sweep can be started again (or twice at once) until it is done. A file named
-``DRAIN`` in the sweep's ``--out`` drains it: no run starts after the file appears, and those in
-flight finish (stop a sweep that way before its machine goes, and no run's work is lost with it);
-its workers end with it however it ends (a run killed so resumes from its last checkpoint).
+Finished runs (their results files exist) are skipped, a run that was stopped resumes from its
+checkpoint, and a run that another process is training is left to it, so a sweep can be started
+again (or twice at once) until it is done. A file named ``DRAIN`` in the sweep's ``--out`` drains
+it: no run starts after the file appears, and those in flight finish (stop a sweep that way before
+its machine goes, and no run's work is lost with it); its workers end with it however it ends (a run
+killed so resumes from its last checkpoint).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
-import random
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import fields
 from multiprocessing import get_context
@@ -67,8 +68,7 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
     """The runs of a zoo file, checked (tasks, agent names, fields) before anything runs.
     ``agents`` replaces the file's agents (its settings, seeds and extra seeds of those agents
     kept: another agent under a study's protocol), ``tasks`` keeps only those of its tasks,
-    ``points`` only those of its search's points and ``seeds`` only the runs of those seeds (a
-    block of seed indices, as the study spreads its seeds over machines)."""
+    ``points`` only those of its search's points and ``seeds`` only the runs of those seeds."""
     path = Path(path)
     try:
         zoo = yaml.safe_load(path.read_text())
@@ -124,15 +124,17 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
 
 
 def _shuffled(path: Path, runs: list[RunConfig], shuffle) -> list[RunConfig]:
-    """``runs`` seed by seed, each seed's runs in an order drawn from ``shuffle`` and the seed."""
+    """``runs`` seed by seed, each seed's runs in an order drawn from ``shuffle``: a run's place is a
+    hash of ``shuffle`` and its identity, so the order of the others holds when runs are added or
+    taken out (and on any Python)."""
     if not isinstance(shuffle, int) or isinstance(shuffle, bool):
         raise ValueError(f"{path}: shuffle is a whole number (the order's seed), not {shuffle!r}")
-    ordered = []
-    for seed in sorted({r.seed for r in runs}):
-        block = [r for r in runs if r.seed == seed]
-        random.Random(f"{shuffle}/{seed}").shuffle(block)
-        ordered += block
-    return ordered
+
+    def place(run: RunConfig) -> tuple[int, str]:
+        identity = f"{shuffle}/{run.variant}/{run.task}/{run.agent}/{run.seed}"
+        return run.seed, hashlib.sha256(identity.encode()).hexdigest()
+
+    return sorted(runs, key=place)
 
 
 def _of_seeds(path: Path, runs: list[RunConfig], seeds: list[int] | None) -> list[RunConfig]:

@@ -121,8 +121,7 @@ def _plan(task, agent, seed, frames, eval_every, eval_episodes, final_split, fin
 @click.option("--points", callback=optional_comma_list,
               help="Comma-separated points of the file's search to run (default: all of them).")
 @click.option("--seeds", callback=optional_comma_list,
-              help="Comma-separated seeds of the file to run (default: all of them), e.g. one block of seed "
-                   "indices of the study at a time.")
+              help="Comma-separated seeds of the file to run (default: all of them).")
 @click.option("--quick", is_flag=True,
               help=f"Every run with {QUICK_FLAGS} instead of the file's: a smoke test of the whole flow, whose "
                    "results are partial (use another --out than the real runs').")

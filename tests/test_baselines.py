@@ -490,6 +490,8 @@ def test_a_shuffled_zoo_goes_seed_by_seed_in_an_order_that_keeps_when_seeds_are_
     assert [(r.agent, r.task) for r in runs[:8]] != [(r.agent, r.task) for r in runs[8:]]  # each seed its own
     zoo.write_text(text.replace("seeds: [0, 1]", "seeds: [0, 1, 2]"))
     assert load_zoo(zoo)[:16] == runs  # a seed added: the first seeds' order is kept
+    zoo.write_text(text + "agent_seeds: {blind: [1]}\n")
+    assert load_zoo(zoo) == [r for r in runs if not (r.agent == "blind" and r.seed == 0)]  # runs taken out
     zoo.write_text(text.replace("shuffle: 7", "shuffle: yes"))
     with pytest.raises(ValueError, match="shuffle is a whole number"):
         load_zoo(zoo)

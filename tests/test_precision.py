@@ -83,14 +83,20 @@ def _assert_rounded_once(found: dict) -> None:
         assert measured["relative_error"] <= 1.8e-3, (name, measured)  # bf16's rounding: about 1.65e-3
 
 
-def test_bf16_products_take_float32_kernels_unless_onednn_has_bf16_instructions_to_run_on():
-    onednn = numerics.onednn_has_bf16() and numerics.cpu_has_bf16()
-    assert numerics.bf16_in_onednn() == onednn
-    assert numerics.hardware()["bf16_kernels"] == ("onednn" if onednn else "float32 on bf16 values")
+@pytest.mark.parametrize("onednn, instructions", [(True, True), (True, False), (False, False), (False, True)])
+def test_bf16_products_take_float32_kernels_unless_onednn_has_bf16_instructions_to_run_on(
+        onednn, instructions, monkeypatch):
+    """oneDNN's bf16 kernels only where the CPU has bf16 instructions (AMX, AVX-512 BF16): on AVX-512
+    without them oneDNN emulates bf16 at about half the speed of float32 kernels on the same values."""
+    monkeypatch.setattr(numerics, "onednn_has_bf16", lambda: onednn)
+    monkeypatch.setattr(numerics, "cpu_has_bf16", lambda: instructions)
+    in_onednn = onednn and instructions
+    assert numerics.bf16_in_onednn() == in_onednn
+    assert numerics.hardware()["bf16_kernels"] == ("onednn" if in_onednn else "float32 on bf16 values")
     for precision, device in (("fp32", "cpu"), ("bf16", "cuda")):
         assert isinstance(numerics.matrix_kernels(precision, device, force=True), contextlib.nullcontext)
     kernels = numerics.matrix_kernels("bf16", "cpu")
-    assert isinstance(kernels, contextlib.nullcontext) == onednn
+    assert isinstance(kernels, contextlib.nullcontext) == in_onednn
     with numerics.matrix_kernels("bf16", "cpu", force=True):  # a region inside one adds no second mode
         assert isinstance(numerics.matrix_kernels("bf16", "cpu", force=True), contextlib.nullcontext)
 

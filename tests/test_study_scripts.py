@@ -104,7 +104,9 @@ def test_the_budget_projection_counts_every_run_of_the_study(measured, tmp_path)
     runs = load_zoo(STUDY / "study.yaml")
     top_three_seeds = sum(r.agent.startswith("feature:") and r.seed >= 5 for r in runs)  # top_three.py adds them
     assert top_three_seeds in (0, 15, 30)  # MidNav's and MidExplore's, seeds 5-9
-    assert len(runs) == 3 * (25 * 5 + 6 * 3) + top_three_seeds  # 25 agents x 5 seeds, the 6 sets 3 (the cut)
+    sets = sum(r.agent.startswith(("max_coverage:", "random_set:")) for r in runs)
+    assert sets in (0, 3 * 6 * 3)  # the cut: none, or seeds 0-2 once the budget holds them
+    assert len(runs) == 3 * 25 * 5 + sets + top_three_seeds  # 25 agents x 5 seeds
     assert {(r.precision, r.device) for r in runs} == {("bf16", "cpu")}  # one learner, whatever the machine
     nav = next(r for r in runs if r.task == "MidNav" and r.agent == "scratch")
     cost = budget.run_cost(nav, costs)

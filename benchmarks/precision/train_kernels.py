@@ -32,7 +32,7 @@ def main() -> None:
     print(f"{torch.backends.cpu.get_cpu_capability()}, bf16 instructions: {numerics.cpu_has_bf16()}, oneDNN bf16 "
           f"kernels: {numerics.onednn_has_bf16()}; {args.agent} on {args.task}, {args.frames} frames, 1 thread")
     chosen = numerics.bf16_in_onednn
-    rows = [("fp32", "fp32", chosen), ("float32 kernels", "bf16", lambda: False)]
+    rows = [("float32 kernels", "bf16", lambda: False), ("fp32", "fp32", chosen)]
     if numerics.onednn_has_bf16():
         rows.insert(0, ("oneDNN bf16", "bf16", lambda: True))
     try:

@@ -248,7 +248,7 @@ def top_three_line(runs, pending: float) -> str:
     seeds = seed_list(EXTRA_SEEDS)
     to_choose = tasks_to_choose(runs)
     if not to_choose:
-        return f"Each task's top three features' seeds {seeds} are in the file (top_three.py): the table holds them."
+        return f"The top three features' seeds {seeds} are in the file (top_three.py): the table holds them."
     return (f"Not in the file yet: the top three features' seeds {seeds} of {', '.join(to_choose)}, "
             f"{EXTRA_RUNS} runs a task: {pending / 3600:.1f} core-hours more.")
 

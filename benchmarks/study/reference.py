@@ -53,10 +53,10 @@ EXTRA_RUNS = TOP * len(EXTRA_SEEDS)  # a task's runs the choice adds
 
 
 def seed_list(seeds: list[int]) -> str:
-    """Seeds as people write them: ``5-9`` for a run of them, else ``3 and 4``."""
+    """Seeds as people write them: ``5-9`` for a run of them, else ``3 and 4`` or ``1, 3 and 8``."""
     if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
         return f"{seeds[0]}-{seeds[-1]}"
-    return " and ".join(map(str, seeds))
+    return " and ".join(filter(None, [", ".join(map(str, seeds[:-1])), str(seeds[-1])]))
 
 
 def complete_agents(expected: list[RunConfig], runs: Path) -> dict[tuple[str, str], list[RunConfig]]:

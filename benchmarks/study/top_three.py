@@ -5,7 +5,7 @@
 
 For each task whose single features have all finished, the three with the highest mean val return
 (:func:`reference.top_features`: chosen on val, never on test) are added to the task's
-``extra_seeds`` line of the zoo file, beside scratch's and blind's. A task where a single feature
+``extra_seeds`` line of the zoo file (``{}`` until then). A task where a single feature
 already has more seeds is left alone: the choice is made once. It prints the choice; ``--write``
 edits the zoo file (only that line, so its comments stay, and only if the file then holds exactly
 the runs it held plus the new ones), ``--commit`` commits it. Exit status 0 when seeds were added,
@@ -97,7 +97,8 @@ def main() -> int:
     print(f"{args.zoo}: {added} runs added")
     if args.commit:
         chosen_now = "; ".join(f"{t} {', '.join(f)}" for t, f in due.items())
-        message = f"Study: the top three single features get seeds {seed_list(EXTRA_SEEDS)}: {chosen_now} (top_three.py)"
+        message = f"Study: the top three single features get seeds {seed_list(EXTRA_SEEDS)}: {chosen_now} " \
+                  "(top_three.py)"
         subprocess.run(["git", "commit", "-q", "-m", message, "--", str(args.zoo)], check=True)
     return 0
 
