@@ -536,7 +536,7 @@ def test_clone_s_ppo_fields_take_each_field_s_type_and_refuse_unknown_ones():
 def test_train_warns_where_its_learner_is_not_the_reference_studys():
     """The study's files name the learner `REFERENCE_COMPUTE` says (one fact, held in two places),
     and a run that resolves to another precision or device is told so."""
-    for name in ("study.yaml", "pilot_2.1.yaml", "search_2.1.yaml"):
+    for name in ("study.yaml", "pilot_2.1.yaml", "search_2.1.yaml", "search_2.1_at_F.yaml"):
         assert {(r.precision, r.device) for r in load_zoo(STUDY / name)} == {REFERENCE_COMPUTE}, name
     assert RunConfig(task="MidNav", agent="scratch", precision="bf16", device="cpu").learner_warning() is None
     warning = RunConfig(task="MidNav", agent="scratch", precision="fp32", device="cpu").learner_warning()
