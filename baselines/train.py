@@ -62,10 +62,9 @@ from .ppo import UPDATE_STATISTICS, MidBenchPPO
 from .zoo_agent import RunAgentSource, ZooAgent
 
 # Episodes a run's evaluations (test curves, final splits) step in lockstep, one policy call a step:
-# a curve point's 32 episodes at once. Against 8, a frame's policy call costs about 40 % less for scratch
-# and half for a feature agent (1.8 -> 1.1 and 2.6 -> 1.3 ms, one thread, AVX-512); 32 envs hold
-# about 1.2 GB. The episodes do not depend on it (each samples from a stream of its own; in bf16 a
-# feature agent's probabilities moved by 3e-8 between batches of 32 and 8, float32's rounding).
+# a curve point's 32 episodes at once (a MidExplore curve point of scratch took 136.7 s against 183.1 s
+# at 8: PROTOCOL.md, study-2.1, "Cheaper runs"). The episodes do not depend on it (each samples from a
+# stream of its own; tested in fp32 and bf16).
 EVAL_BATCH = 32
 
 
