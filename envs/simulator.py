@@ -78,7 +78,9 @@ class Simulator:
         self.renderer = check_renderer(renderer)
         self.raster = RasterScene(texture_filter)
         self.client = pybullet.connect(pybullet.DIRECT)
-        self._texture_dir = tempfile.TemporaryDirectory(prefix="midbench-textures-")
+        # Only TinyRenderer reads textures from files; a raster-only process (every worker of a sweep, which
+        # exits without running finalizers) must not leave a folder behind.
+        self._texture_dir = tempfile.TemporaryDirectory(prefix="midbench-textures-") if renderer == "tiny" else None
         self._textures: dict[str, int] = {}
         self.body_class: dict[int, int] = {}  # pybullet body id -> semantic class id
         self.crate = None
@@ -111,8 +113,9 @@ class Simulator:
         if name not in self._textures:
             if name in self.scene.texture_images:
                 image = self.scene.texture_images[name]
-                path = Path(self._texture_dir.name) / f"{len(self._textures)}.png"
-                Image.fromarray(image).save(path)
+                if self._texture_dir is not None:
+                    path = Path(self._texture_dir.name) / f"{len(self._textures)}.png"
+                    Image.fromarray(image).save(path)
             else:
                 path = data_path("textures", f"{name}.png")
                 if not path.is_file():
@@ -172,7 +175,8 @@ class Simulator:
         if self.client is not None and pybullet.isConnected(self.client):
             pybullet.disconnect(self.client)
         self.client = None
-        self._texture_dir.cleanup()
+        if self._texture_dir is not None:
+            self._texture_dir.cleanup()
 
     # --- motion --------------------------------------------------------------------------------
     def collides(self, x: float, y: float) -> bool:

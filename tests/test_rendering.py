@@ -147,3 +147,27 @@ def test_mipmaps_pick_the_full_texture_up_close_and_a_prefiltered_level_far_away
     far_mip, far_nearest = _wall_view(20.0, "mipmap"), _wall_view(20.0, "nearest")
     assert far_nearest.std() > 50  # nearest texels alias into black and white noise
     assert far_mip.std() < 5 and abs(far_mip.mean() - near_nearest.mean()) < 10  # the checkers' average grey
+
+
+def test_only_tinyrenderer_writes_scene_textures_to_a_folder_and_close_removes_it(tmp_path, monkeypatch):
+    """Sweep workers exit without finalizers: a raster-only simulator must not leave a temp folder."""
+    import tempfile
+
+    from PIL import Image
+
+    from midbench.envs.buildings import data_path
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    scene = scene_from_spec(splits.load_spec("large_val_01"))
+    name = next(part.texture for part in scene.parts if part.name == "walls")
+    scene.texture_images = {name: np.asarray(Image.open(data_path("textures", f"{name}.png")).convert("RGB"))}
+    bank_only = Simulator(scene_from_spec(splits.load_spec("large_val_01")), 32)
+    raster = Simulator(scene, 32)
+    assert list(tmp_path.iterdir()) == []
+    pose = _poses(raster, 1)[0]
+    assert np.array_equal(raster.render_rgb(pose), bank_only.render_rgb(pose))  # the scene's copy is the same image
+    tiny = Simulator(scene, 32, renderer="tiny")
+    assert [p.name.startswith("midbench-textures-") for p in tmp_path.iterdir()] == [True]
+    for sim in (bank_only, raster, tiny):
+        sim.close()
+    assert list(tmp_path.iterdir()) == []
