@@ -4,6 +4,7 @@ committed pilot, search and study runs were removed, issue 37, and study-2.1's h
 
 import importlib.util
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -353,17 +354,17 @@ def test_reproduce_trains_a_kept_run_again_and_compares_its_first_curve_points(t
     assert lines[2].startswith("0,test") and "differs" not in lines[2]  # frame 0 still agrees
 
 
-def _search_run(root: Path, point: str, seed: int, val_mean: float, entropy: float | None) -> None:
+def _search_run(root: Path, point: str, seed: int, val_mean: float, entropy: float | None, task="MidNav") -> None:
     from midbench.results import save
     from scoring_helpers import made_up_results
 
-    run_dir = root / point / "MidNav" / "scratch" / f"seed{seed}"
+    run_dir = root / point / task / "scratch" / f"seed{seed}"
     run_dir.mkdir(parents=True)
-    save(made_up_results("MidNav", "scratch", [seed], val_mean, seed_sd=0.0, episode_sd=0.01, rng_seed=seed),
+    save(made_up_results(task, "scratch", [seed], val_mean, seed_sd=0.0, episode_sd=0.01, rng_seed=seed),
          run_dir / "results_val.json")
     (run_dir / "curves.csv").write_text("frames,split,mean_return,episodes\n0,test,-8.0,32\n"
                                         "1024,train,-3.0,40\n1024,test,-4.0,32\n")
-    (run_dir / "config.json").write_text(json.dumps({"task": "MidNav", "agent": "scratch", "seed": seed,
+    (run_dir / "config.json").write_text(json.dumps({"task": task, "agent": "scratch", "seed": seed,
                                                      "variant": point, "frames": 1024}))
     (run_dir / "compute.json").write_text('{"wall_seconds": {"training": 10.0, "final_evaluation": 5.0}}')
     if entropy is not None:  # runs before study-2.1 have no learner.csv
@@ -388,6 +389,31 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
     assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run
     again = report.report(zoo, out / "search", out)  # from the kept copies, as on a fresh clone
     assert again.split("## MidNav")[1].split("Compute")[0] == text.split("## MidNav")[1].split("Compute")[0]
+
+
+def test_a_registered_rule_takes_the_candidate_unless_it_is_worse_by_more_than_one_se_on_some_task(tmp_path):
+    """MidNav: candidate c lower by 0.5, SE sqrt(2/2 + 0) = 1 (sample variance 2): passes; MidExplore: lower
+    by 1.0, SE sqrt(0.02/2 + 0.02/2) = 0.14: fails, so the control is chosen for both, though c has MidNav's best mean."""
+    report = _script("report")
+    zoo = tmp_path / "search.yaml"
+    zoo.write_text(json.dumps({"frames": 1024, "tasks": ["MidNav", "MidExplore"], "agents": ["scratch"],
+                               "seeds": [1, 2], "rule": {"control": "p", "candidate": "c"},
+                               "search": {"p": {}, "c": {"reward_scale": 0.1}}}))
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    for task, point, means in (("MidNav", "p", (1.0, 1.0)), ("MidNav", "c", (-0.5, 1.5)),
+                               ("MidExplore", "p", (3.0, 3.2)), ("MidExplore", "c", (2.0, 2.2))):
+        for seed, mean in zip((1, 2), means):
+            _search_run(runs, point, seed, mean, 0.5, task)
+    text = report.report(zoo, runs, out)
+    midnav, midexplore = (json.loads((out / "search_choice.json").read_text())[task] for task in ("MidNav", "MidExplore"))
+    assert midnav["point"] == midexplore["point"] == "p" and "Chosen by the rule, for every task: **p**" in text
+    assert midnav["rule"]["passes"] and not midexplore["rule"]["passes"]
+    assert midnav["rule"]["se"] == pytest.approx(1.0, abs=0.02)
+    assert midexplore["rule"]["difference"] == pytest.approx(-1.0, abs=0.02)
+    assert midexplore["rule"]["se"] == pytest.approx(np.sqrt(0.02), abs=0.02)
+    shutil.rmtree(runs / "c" / "MidExplore" / "scratch" / "seed2")
+    text = report.report(zoo, runs, out)
+    assert "waits for every seed of both points" in text and json.loads((out / "search_choice.json").read_text()) == {}
 
 
 @pytest.mark.slow

@@ -9,7 +9,9 @@ over every frozen val episode (with its episode-level standard error: one seed, 
 spread is not in it), success and SPL or coverage, the first and last train points of the learning
 curve, the last main-test-building point, and the training speed from ``compute.json``. In a
 search, the point chosen per task is the one where scratch has the highest val mean return (the
-paper's rule: the search is optimised for scratch). Writes ``<zoo>.md``, ``<zoo>_<task>_curves.png``,
+paper's rule: the search is optimised for scratch), unless the zoo file registers a non-inferiority
+``rule: {control: P, candidate: Q}``: then one point for every task, Q unless on some task its
+seeds' mean val is below P's by more than one standard error of the difference (``non_inferior``). Writes ``<zoo>.md``, ``<zoo>_<task>_curves.png``,
 ``<zoo>_choice.json`` (searches only) and a copy of each finished run's small outputs (config,
 curves, results, compute) under ``<zoo>/``, where ``<zoo>`` is the zoo file's stem.
 """
@@ -101,6 +103,27 @@ def _row(point: str, agent: str, seed: int, changes: str, r: dict | None) -> str
             f"{_fmt(r['entropy_last'])} | {_fmt(r['updates_uphill'], 2)} | {r['frames_per_second']:.0f} |")
 
 
+def non_inferior(candidate: list[float], control: list[float]) -> dict:
+    """The candidate's mean val minus the control's, its standard error from the seeds' spread
+    (sqrt(var_a / n_a + var_b / n_b), sample variances), and whether the candidate is no worse than
+    one standard error below."""
+    difference = float(np.mean(candidate) - np.mean(control))
+    se = float(np.sqrt(np.var(candidate, ddof=1) / len(candidate) + np.var(control, ddof=1) / len(control)))
+    return {"difference": difference, "se": se, "passes": difference >= -se}
+
+
+def _rule_lines(rule: dict, scratch_val: dict, seeds: int) -> tuple[list[str], dict | None]:
+    """The registered rule's verdict on one task, or None while a seed of either point is missing."""
+    values = [scratch_val.get(rule[side], []) for side in ("candidate", "control")]
+    if any(len(v) < seeds for v in values):
+        return [f"The rule ({rule['candidate']} unless below {rule['control']} by more than one SE): waits for "
+                "every seed of both points.", ""], None
+    verdict = non_inferior(*values)
+    return [f"The rule: {rule['candidate']} minus {rule['control']} = {verdict['difference']:+.3f} (SE of the "
+            f"difference {verdict['se']:.3f}, from the seeds' spread): "
+            f"**{'passes' if verdict['passes'] else 'fails'}** on this task.", ""], verdict
+
+
 def report(zoo_path: Path, runs: Path, out: Path) -> str:
     zoo = yaml.safe_load(zoo_path.read_text())
     stem = zoo_path.stem
@@ -116,7 +139,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
              f"{(zoo.get('run') or {}).get('eval_episodes', 8)} episodes; the last entropy is the policy's mean "
              "entropy in the last update (learner.csv; ln 3 = 1.099 is uniform); the next column is the share of updates whose clipped surrogate loss (averaged over the minibatches) is above 0: near 0.5, the policy's steps are not following its advantages (learner.csv). frames/s is training frames over training seconds (compute.json) with whatever else "
              "shared the machine: a cost record, not a speed benchmark.", ""]
-    chosen, spent = {}, 0.0
+    chosen, spent, rule, verdicts = {}, 0.0, zoo.get("rule"), {}
     for task in zoo["tasks"]:
         lines += [f"## {task}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
         scratch_val, run_dirs, missing = {}, [], 0  # scratch_val: point -> its seeds' val returns
@@ -144,7 +167,10 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
                         if (run_dir / name).is_file():
                             shutil.copy2(run_dir / name, copy / name)
         lines.append("")
-        if kind == "search" and scratch_val:
+        if rule and scratch_val:
+            rule_lines, verdicts[task] = _rule_lines(rule, scratch_val, len(zoo["seeds"]))
+            lines += rule_lines
+        elif kind == "search" and scratch_val:
             means = {point: float(np.mean(values)) for point, values in scratch_val.items()}
             best = max(means, key=means.get)
             complete = len(means) == len(search) and all(len(v) == len(zoo["seeds"]) for v in scratch_val.values())
@@ -162,12 +188,17 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
             picture = learning_curves(run_dirs, out / f"{stem}_{task}_curves.png",
                                       label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
             lines += [f"![{task} curves]({picture.name})", ""]
+    if rule and verdicts and all(verdicts.get(task) for task in zoo["tasks"]):
+        point = rule["candidate"] if all(v["passes"] for v in verdicts.values()) else rule["control"]
+        chosen = {task: point for task in zoo["tasks"]}
+        lines += [f"Chosen by the rule, for every task: **{point}** ({_changes(search[point])}).", ""]
     lines += [f"Compute: {spent / 3600:.2f} core-hours of wall time (one torch thread a run), training and "
               "evaluations together.", ""]
     (out / f"{stem}.md").write_text("\n".join(lines))
     if kind == "search":
         (out / f"{stem}_choice.json").write_text(json.dumps(
-            {task: {"point": p, "ppo": search[p]} for task, p in chosen.items()}, indent=1) + "\n")
+            {task: {"point": p, "ppo": search[p], **({"rule": verdicts[task]} if rule else {})}
+             for task, p in chosen.items()}, indent=1) + "\n")
     return "\n".join(lines)
 
 

@@ -14,6 +14,8 @@ seeds: [2001, 2002]
 shuffle: 21
 run: {eval_every: 10240, eval_episodes: 32, checkpoint_every: 10240, final_split: val, protocol: search-2.1,
       precision: bf16, device: cpu}
+# The rule registered in PROTOCOL.md before any val result at 61,440 (report.py's non_inferior):
+rule: {control: lr3e-4, candidate: lr3e-4_rs0.1}
 search:
   lr3e-4: {learning_rate: 3.0e-4}                            # the control
   lr3e-4_rs0.1: {learning_rate: 3.0e-4, reward_scale: 0.1}   # the candidate
