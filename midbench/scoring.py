@@ -182,6 +182,39 @@ def stratified_bootstrap_iqm(scores_per_task: list[np.ndarray], reps: int = 2000
     return Interval(iqm(np.concatenate([np.ravel(s) for s in scores_per_task])), float(low), float(high))
 
 
+# --- effect sizes and equivalence ----------------------------------------------------------------
+def seed_bootstrap_difference(x_seed_means, y_seed_means, reps: int = 2000, seed: int | list[int] = 0,
+                              level: float = 0.95) -> Interval:
+    """mean(x) - mean(y) over seeds, with a percentile bootstrap interval that resamples each agent's
+    seeds independently (the seeds are the independent units). With 5 seeds a side the percentile
+    interval is somewhat too narrow: read it as an effect size's scale, the tests as the evidence."""
+    rng = np.random.default_rng(seed)
+    x, y = np.asarray(x_seed_means, float), np.asarray(y_seed_means, float)
+    boot = (x[rng.integers(len(x), size=(reps, len(x)))].mean(1)
+            - y[rng.integers(len(y), size=(reps, len(y)))].mean(1))
+    low, high = np.quantile(boot, [(1 - level) / 2, (1 + level) / 2])
+    return Interval(float(x.mean() - y.mean()), float(low), float(high))
+
+
+def non_inferiority_p(x_seed_means, y_seed_means, margin: float) -> float:
+    """One-sided Welch t-test p-value that mean(x) > mean(y) - margin (x is no worse than y by the
+    margin or more); ``margin`` > 0, in the seed means' units."""
+    if margin <= 0:
+        raise ValueError(f"the margin must be positive, got {margin}")
+    x, y = np.asarray(x_seed_means, float), np.asarray(y_seed_means, float)
+    if np.ptp(x) == 0 and np.ptp(y) == 0:  # no spread: the t statistic is not defined, the answer is exact
+        return 0.0 if x[0] > y[0] - margin else 1.0
+    return float(stats.ttest_ind(x + margin, y, equal_var=False, alternative="greater").pvalue)
+
+
+def tost_p(x_seed_means, y_seed_means, margin: float) -> float:
+    """Two one-sided tests (Schuirmann 1987) that |mean(x) - mean(y)| < margin, Welch's t on seed
+    means: the larger of the two one-sided p-values. Equivalence at ``alpha`` when it is below
+    ``alpha``; a p above it says nothing (not "different")."""
+    return max(non_inferiority_p(x_seed_means, y_seed_means, margin),
+               non_inferiority_p(y_seed_means, x_seed_means, margin))
+
+
 # --- null simulation ------------------------------------------------------------------------------
 def null_rejection_rates(reps: int = 300, seeds: int = 5, episodes: int = 20, correlation: float = 0.5,
                          alpha: float = 0.05, seed: int = 11) -> dict[str, float]:

@@ -101,3 +101,33 @@ def test_relative_reward_calibration_and_interval():
 def test_unknown_test_is_refused():
     with pytest.raises(ValueError, match="allowed: seeds, datta-satten, pooled"):
         scoring.compare_agents({0: np.ones(2)}, {0: np.ones(2)}, "t-test")
+
+
+def test_non_inferiority_is_welch_s_t_on_a_hand_case_and_tost_takes_the_larger_side():
+    x, y = np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.0])
+    se, df = math.sqrt(1 / 3 + 1 / 3), 4.0  # var 1 each; Welch's df is 2 + 2 with equal variances and sizes
+    assert scoring.non_inferiority_p(x, y, 1.0) == pytest.approx(stats.t.sf(1.0 / se, df))
+    assert scoring.tost_p(x + 0.5, y, 1.0) == pytest.approx(stats.t.sf(0.5 / se, df))  # the upper side binds
+    assert scoring.non_inferiority_p([2.0, 2.0], [1.0, 1.0], 0.5) == 0.0  # no spread: exact
+    assert scoring.non_inferiority_p([2.0, 2.0], [3.0, 3.0], 0.5) == 1.0
+    with pytest.raises(ValueError, match="margin must be positive"):
+        scoring.tost_p(x, y, 0.0)
+
+
+def test_tost_holds_its_level_at_the_margin_and_has_power_inside_it():
+    rng = np.random.default_rng(3)
+    at_margin = [scoring.tost_p(rng.normal(1.0, 1, 5), rng.normal(0, 1, 5), 1.0) <= 0.05 for _ in range(2000)]
+    assert np.mean(at_margin) <= 0.06  # a true difference at the margin is called equivalent at most 5 % of the time
+    inside = [scoring.tost_p(rng.normal(0, 1, 10), rng.normal(0, 1, 10), 1.5) <= 0.05 for _ in range(500)]
+    assert np.mean(inside) > 0.8
+
+
+def test_the_seed_bootstrap_difference_is_the_mean_difference_with_an_interval_from_the_seeds():
+    x, y = [3.0, 4.0, 5.0, 6.0, 7.0], [1.0, 1.5, 2.0, 2.5, 3.0]
+    got = scoring.seed_bootstrap_difference(x, y, seed=1)
+    assert got.estimate == pytest.approx(3.0) and got.low < 3.0 < got.high
+    assert got == scoring.seed_bootstrap_difference(x, y, seed=1)
+    narrow = scoring.seed_bootstrap_difference([5.0] * 5, [2.0] * 5, seed=1)
+    assert (narrow.low, narrow.high) == (3.0, 3.0)  # no seed spread, no interval
+    wider = scoring.seed_bootstrap_difference([1.0, 3.0, 5.0, 7.0, 9.0], y, seed=1)
+    assert wider.high - wider.low > got.high - got.low
