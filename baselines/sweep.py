@@ -15,6 +15,7 @@ A zoo file::
     search:                   # optional: named points of a hyperparameter search, PPOConfig fields
       paper: {}               # over the ppo block; each point's runs go to <out>/<point>/
       lr3e-4: {learning_rate: 3.0e-4}
+    rule: {control: paper, candidate: lr3e-4}   # optional: how benchmarks/study/report.py chooses
 
 ``tasks`` may instead map each task to what is its own (a study's per-task settings)::
 
@@ -59,7 +60,7 @@ from .config import PPOConfig, RunConfig, run_directory
 from .train import RunBusy, train_run
 
 DRAIN = "DRAIN"  # in a sweep's out directory: start no more runs
-ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "agent_seeds", "run", "ppo", "search", "shuffle"}
+ZOO_KEYS = {"frames", "tasks", "agents", "seeds", "agent_seeds", "run", "ppo", "search", "shuffle", "rule"}
 TASK_KEYS = {"ppo", "frames", "run", "extra_seeds"}
 
 
@@ -87,6 +88,7 @@ def load_zoo(path: str | Path, agents: list[str] | None = None, tasks: list[str]
     if not isinstance(search, dict) or not all(isinstance(v, dict) for v in search.values()):
         raise ValueError(f"{path}: search maps point names to PPOConfig fields, e.g. {{lr3e-4: {{learning_rate: "
                          "3.0e-4}}}")
+    _check_rule(path, zoo.get("rule"), search)
     search = _only(path, "search point", {str(name): point for name, point in search.items()}, points)
     settings = _only(path, "task", _task_settings(path, zoo["tasks"], [str(a) for a in zoo["agents"]]), tasks)
     agents = [str(a) for a in zoo["agents"]] if agents is None else list(dict.fromkeys(agents))
@@ -182,6 +184,16 @@ def _task_settings(path: Path, tasks, agents: list[str]) -> dict[str, dict]:
         if strangers:
             raise ValueError(f"{path}: task {task}'s extra_seeds names agents that are not in agents: {strangers}")
     return settings
+
+
+def _check_rule(path: Path, rule, search: dict) -> None:
+    """A search's registered choice: ``{control: P, candidate: Q}``, two of its points."""
+    if rule is None:
+        return
+    if not isinstance(rule, dict) or set(rule) != {"control", "candidate"} or not {*map(str, rule.values())} <= {
+            *map(str, search)}:
+        raise ValueError(f"{path}: rule is {{control: P, candidate: Q}} with P and Q among the search's points "
+                         f"{sorted(map(str, search))}; got {rule!r}")
 
 
 def _only(path: Path, what: str, named: dict[str, dict], chosen: list[str] | None) -> dict[str, dict]:

@@ -540,6 +540,9 @@ def test_sweep_on_a_local_ray_instance(tmp_path):
     ("tasks: {MidPlan: {extra_seeds: {scratch: [0]}}}\nagents: [scratch]\nseeds: [0]\n", "a seed twice"),
     ("tasks: {MidPlan: {extra_seeds: [3]}}\nagents: [scratch]\nseeds: [0]\n", "extra_seeds maps agents"),
     ("tasks: MidPlan\nagents: [scratch]\nseeds: [0]\n", "tasks is a list of tasks or a mapping"),
+    ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: {a: {}, b: {}}\nrule: {control: a, candidate: c}\n",
+     "rule is \\{control: P, candidate: Q\\} with P and Q among the search's points \\['a', 'b'\\]"),
+    ("tasks: [MidPlan]\nagents: [scratch]\nseeds: [0]\nsearch: {a: {}, b: {}}\nrule: {control: a}\n", "rule is"),
 ])
 def test_bad_zoo_files_are_refused(tmp_path, text, message):
     zoo = tmp_path / "zoo.yaml"

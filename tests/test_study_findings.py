@@ -175,7 +175,8 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     findings, study, text, _, zoo = made_up_study
     # the paper's tables' agents alone: blind and the six features, not max-coverage, random sets or actions
     counted = "agents of the paper's tables better than scratch (test, Q = 0.2)"
-    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | reproduced so far" in text
+    # shares that Fisher's test cannot tell apart are not shown equal: inconclusive, not reproduced
+    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | inconclusive so far" in text
     # 6 of 7 against the paper's 4 of 22: most agents helping contradicts exploration's finding
     assert f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026) | not reproduced so far" in text
     assert "reproduced so far (32 of 48 runs)" in text  # random_set:k2's last seed, the top three's seeds 5-9
@@ -191,9 +192,12 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert explore_best in partial
 
 
-def test_max_coverage_reproduces_only_where_k4_is_not_below_the_best_single_feature(made_up_study, tmp_path):
-    """k4 above the best single feature on MidNav; below it on every seed on MidExplore, which with three
-    seeds a side is the seed test's smallest p (1/20): significantly below at 0.05, so not reproduced."""
+def test_max_coverage_is_reproduced_by_non_inferiority_and_contradicted_by_a_significant_shortfall(
+        made_up_study, tmp_path):
+    """k4 above the best single feature on MidNav: not worse by the margin (a tenth of best minus random
+    actions), reproduced. Below it on every seed on MidExplore, which with three seeds a side is the seed
+    test's smallest p (1/20): significantly below at 0.05, not reproduced. Level with it but noisy on a
+    third copy: neither test decides, inconclusive."""
     findings, study, _, _, zoo = made_up_study
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)
@@ -207,8 +211,48 @@ def test_max_coverage_reproduces_only_where_k4_is_not_below_the_best_single_feat
     row = "max-coverage k4 nearly matches or beats the best single feature | yes |"
     nav = next(line for line in text.splitlines() if line.startswith(f"| MidNav: {row}"))
     explore = next(line for line in text.splitlines() if line.startswith(f"| MidExplore: {row}"))
-    assert "vs feature:class_object" in nav and "(p best > k4: 1.000) | reproduced so far (" in nav
-    assert "vs feature:depth_euclidean" in explore and "(p best > k4: 0.050) | not reproduced so far (" in explore
+    assert "k4 - feature:class_object: +1.0" in nav and "(p k4 not worse by the margin 1.20" in nav
+    assert nav.split("|")[-2].strip().startswith("reproduced so far (")
+    assert "k4 - feature:depth_euclidean: -2.7" in explore and "p best > k4: 0.050)" in explore
+    assert explore.split("|")[-2].strip().startswith("not reproduced so far (")
+    for seed, mean in zip(SEEDS, (0.0, 2.0, 4.0), strict=True):  # MidNav's best is 2.0
+        shutil.rmtree(runs / "MidNav" / "max_coverage-k4" / f"seed{seed}")
+        _write_run(runs, "MidNav", "max_coverage:k4", seed, mean, 8_000)
+    text = findings.report(findings.read_study(tmp_path / "zoo.yaml", runs), tmp_path / "out")
+    nav = next(line for line in text.splitlines() if line.startswith(f"| MidNav: {row}"))
+    assert nav.split("|")[-2].strip().startswith("inconclusive so far (")
+
+
+def test_the_prior_controls_are_beaten_by_most_single_features_and_every_agent_has_its_effect_sizes(
+        made_up_study, tmp_path):
+    findings, study, _, _, zoo = made_up_study
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    for seed in SEEDS:  # random projection below every single feature on MidNav; pixels above all but one
+        _write_run(runs, "MidNav", "random_projection", seed, -5.0, 20_000)
+        _write_run(runs, "MidNav", "pixels", seed, 1.5, 20_000)
+    config = json.loads(zoo.read_text())
+    config["agents"] += ["random_projection", "pixels"]
+    config["tasks"] = ["MidNav"]
+    (tmp_path / "zoo.yaml").write_text(json.dumps(config))
+    text = findings.report(findings.read_study(tmp_path / "zoo.yaml", runs), tmp_path / "out")
+    assert "| MidNav: single features better than random_projection (test, Q = 0.2) | most | 6 of 6 | reproduced" in text
+    assert "| MidNav: single features better than pixels (test, Q = 0.2) | most | 1 of 6 | inconclusive" in text
+    effects = text.split("Effect sizes:")[1].split("\n\n![")[0]
+    assert "| agent | seeds | - scratch | - random_projection | - pixels |" in effects
+    row = next(line for line in effects.splitlines() if line.startswith("| feature:class_object |"))
+    estimate, interval = row.split("|")[3].split(" [")
+    assert float(estimate) == pytest.approx(8.0, abs=0.3)
+    low, high = map(float, interval.rstrip("] ").split(", "))
+    assert low < float(estimate) < high
+
+
+def test_a_verdict_needs_a_test_for_it():
+    findings = _findings()
+    assert findings.said(True) == "reproduced" and findings.said(True, True) == "reproduced"
+    assert findings.said(False, True) == "not reproduced" and findings.said(False) == "inconclusive"
+    low, high = findings.spearman_interval(0.9, 20)
+    assert 0.7 < low < 0.8 and 0.95 < high < 0.97  # Fisher's z, variance 1.06 / 17
 
 
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):
@@ -218,6 +262,7 @@ def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp
     assert len(returns) == 6
     _, rho = findings.universality_section(study, tmp_path)
     assert rho["MidNav"]["rho"] > 0.9 and rho["MidExplore"]["rho"] > 0.9
+    assert rho["MidNav"]["low"] > findings.RHO_FLOOR
     assert (tmp_path / "figures" / "universality.png").is_file()
 
 
@@ -306,7 +351,9 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     assert reference.top_features(merged, "MidNav", expected) == [f"feature:{f}" for f in SEMANTIC]
     text = findings.report(landed, tmp_path / "out")
     # class_object's five seeds: (3 x 2 + 2 x -20) / 5 = -6.8, below depth_euclidean's -1
-    assert "| MidNav: best single feature (test) | class_object | feature:depth_euclidean | not reproduced |" in text
+    # worse on average, but with class_object's two kinds of seeds the seed test cannot tell: inconclusive
+    assert ("| MidNav: best single feature (test) | class_object | feature:depth_euclidean (the paper's best minus "
+            "ours: -4.53 [-8.97, -0.04]) | inconclusive |") in text
     assert "Top three single features on val: MidNav feature:class_object, feature:segment_semantic, " \
            "feature:class_scene;" in text
     assert "So far:" not in text and "seeds 5-9 (15 runs" not in text

@@ -48,7 +48,14 @@ from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
 from midbench.results import load
-from midbench.scoring import benjamini_hochberg, min_seed_test_p, seed_rank_test
+from midbench.scoring import (
+    benjamini_hochberg,
+    min_seed_test_p,
+    non_inferiority_p,
+    seed_bootstrap_difference,
+    seed_rank_test,
+    tost_p,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from budget import (  # noqa: E402
@@ -70,6 +77,12 @@ HERE = Path(__file__).parent
 Q = 0.2  # the paper's FDR level
 ALPHA = 0.05  # the level of the paper's single tests (rank reversal): p <= ALPHA is significant
 H1_FRACTION = 0.9
+# study-2.1's verdicts (PROTOCOL.md, "What the findings may say"): "reproduced" needs a positive test, or an
+# equivalence or non-inferiority test against this margin: a tenth of the distance between random actions'
+# mean test return and the best agent's on that task, in return units.
+MARGIN_FRACTION = 0.1
+RHO_FLOOR = 0.5  # universality is reproduced when Spearman's rho's 95 % interval lies above this
+PRIOR_CONTROLS = ("random_projection", "pixels")  # controls for claims about mid-level priors
 NAV, EXPLORE = "MidNav", "MidExplore"
 # What the paper reports (its main text and supplement), for the side-by-side table.
 PAPER = {
@@ -154,6 +167,24 @@ def read_study(zoo: Path, runs: Path) -> Study:
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
     """The mean over seeds of each seed's mean return."""
     return float(cmp.seed_means(study.agents(task, split)[agent]).mean())
+
+
+def margin(study: Study, task: str) -> float | None:
+    """The task's equivalence margin (:data:`MARGIN_FRACTION`), or None before random actions and
+    another agent have finished."""
+    agents = study.agents(task)
+    if "random_actions" not in agents or len(agents) < 2:
+        return None
+    best = max(mean_return(study, task, "test", agent) for agent in agents)
+    return MARGIN_FRACTION * (best - mean_return(study, task, "test", "random_actions")) or None
+
+
+def difference(study: Study, task: str, agent: str, other: str) -> str:
+    """``agent``'s mean test return minus ``other``'s, with its 95 % seed-bootstrap interval."""
+    agents = study.agents(task)
+    found = seed_bootstrap_difference(cmp.seed_means(agents[agent]), cmp.seed_means(agents[other]),
+                                      seed=cmp.bootstrap_seed(0, f"{task}/{agent}/{other}"))
+    return f"{found.estimate:+.2f} [{found.low:+.2f}, {found.high:+.2f}]"
 
 
 def is_single_feature(agent: str) -> bool:
@@ -337,8 +368,10 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         best = cmp.ranked({a: agents[a] for a in single_features(agents)}) if study.features_complete(task) else []
         facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1,
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
-                       "feature_runs": study.finished(task, is_single_feature)}
+                       "feature_runs": study.finished(task, is_single_feature),
+                       "beat_controls": _controls_beaten(agents), **_paper_best(study, task, best)}
         lines.append(cmp.to_markdown([comparison]))
+        lines += _effect_table(study, task)
         if unstable:
             lines += [f"Blind is at or below r_min ({TASKS[task].r_min:g}) on {task}, so RR_blind is not a usable "
                       "scale here (PROTOCOL.md): read the return, success and SPL columns; the rows are ordered by "
@@ -348,6 +381,39 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
             lines += [f"![{task} RR_blind]({picture.relative_to(out)})", ""]
         lines += _gap_table(study, task)
     return lines, facts
+
+
+def _controls_beaten(agents: dict) -> dict[str, tuple[int, int]]:
+    """control -> (single features better at BH Q = 0.2, features compared): one family over both controls."""
+    pairs = [(f, c) for c in PRIOR_CONTROLS if c in agents for f in single_features(agents)]
+    ps = [seed_rank_test(cmp.seed_means(agents[f]), cmp.seed_means(agents[c])) for f, c in pairs]
+    rejected = benjamini_hochberg(ps, Q)[1]
+    return {c: (sum(r for (_, other), r in zip(pairs, rejected, strict=True) if other == c),
+                sum(other == c for _, other in pairs)) for c in PRIOR_CONTROLS if c in agents}
+
+
+def _paper_best(study: Study, task: str, ranked_features: list[str]) -> dict:
+    """The paper's best feature against ours on test: TOST at the margin, our best's one-sided seed test."""
+    paper, agents, limit = f"feature:{PAPER['best'].get(task)}", study.agents(task), margin(study, task)
+    if not ranked_features or paper not in agents or ranked_features[0] == paper:
+        return {}
+    ours, theirs = cmp.seed_means(agents[ranked_features[0]]), cmp.seed_means(agents[paper])
+    return {"paper_best_difference": difference(study, task, paper, ranked_features[0]),
+            "paper_best_tost_p": tost_p(theirs, ours, limit) if limit else None,
+            "best_beats_paper_p": seed_rank_test(ours, theirs)}
+
+
+def _effect_table(study: Study, task: str) -> list[str]:
+    """Every agent's mean test return minus scratch's and the two prior controls', with 95 % seed-bootstrap
+    intervals (seed means; seeds resampled within each agent)."""
+    agents = study.agents(task)
+    others = [a for a in ("scratch", *PRIOR_CONTROLS) if a in agents]
+    lines = ["Effect sizes: mean test return minus the control's, 95 % seed-bootstrap interval.", "",
+             "| agent | seeds | " + " | ".join(f"- {o}" for o in others) + " |", "|---|---:|" + "---|" * len(others)]
+    for agent in cmp.ranked(agents):
+        cells = ["" if agent == o else difference(study, task, agent, o) for o in others]
+        lines.append(f"| {agent} | {len(agents[agent])} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def _gap_table(study: Study, task: str) -> list[str]:
@@ -443,11 +509,16 @@ def _coverage_row(study: Study, task: str, agent: str, best: str, tests: dict) -
 def _coverage_facts(study: Study, task: str, best: str) -> dict:
     agents, k4 = study.agents(task), "max_coverage:k4"
     ran = k4 in agents
-    return {"best": best, "best_return": mean_return(study, task, "test", best),
-            "finished": study.finished(task, _in_coverage),
-            "k4": mean_return(study, task, "test", k4) if ran else None,
-            "k4_below_best_p": (seed_rank_test(cmp.seed_means(agents[best]), cmp.seed_means(agents[k4]))
-                                if ran else None)}
+    limit = margin(study, task)
+    facts = {"best": best, "best_return": mean_return(study, task, "test", best),
+             "finished": study.finished(task, _in_coverage), "margin": limit,
+             "k4": mean_return(study, task, "test", k4) if ran else None}
+    if ran:
+        k4_means, best_means = cmp.seed_means(agents[k4]), cmp.seed_means(agents[best])
+        facts |= {"difference": difference(study, task, k4, best),
+                  "k4_below_best_p": seed_rank_test(best_means, k4_means),
+                  "k4_non_inferior_p": non_inferiority_p(k4_means, best_means, limit) if limit else None}
+    return facts
 
 
 def coverage_section(study: Study) -> tuple[list[str], dict]:
@@ -487,6 +558,14 @@ def building_returns(agents: dict[str, dict[int, list[dict]]], task: str) -> dic
     return out
 
 
+def spearman_interval(rho: float, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Spearman's rho's interval by Fisher's z with Fieller, Hartley & Pearson's (1957) variance
+    1.06 / (n - 3) (n items ranked)."""
+    half = stats.norm.ppf((1 + level) / 2) * math.sqrt(1.06 / (n - 3))
+    z = math.atanh(min(max(rho, -0.999999), 0.999999))
+    return math.tanh(z - half), math.tanh(z + half)
+
+
 def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
     lines = ["## Universality across test buildings", "",
              "Spearman's rho between the single features' mean returns on the main test building and on the other "
@@ -502,7 +581,8 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
         rho, p = stats.spearmanr([m for m, _ in found[task].values()], [o for _, o in found[task].values()])
         finished = study.finished(task, is_single_feature)
         if study.features_complete(task):
-            facts[task] = {"rho": float(rho), "finished": finished}
+            facts[task] = {"rho": float(rho), "finished": finished,
+                           **dict(zip(("low", "high"), spearman_interval(float(rho), len(agents)), strict=True))}
         so_far = "" if finished[0] == finished[1] else " (so far)"
         lines.append(f"| {task} | {len(agents)}{so_far} | {rho:.2f} | {p:.3g} |")
     if found:
@@ -520,21 +600,29 @@ def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
     return float(stats.fisher_exact(table)[1])
 
 
-# A row of the side-by-side table: (finding, the paper's, MidBench's or None while it waits, reproduced: True,
-# False or None where the data cannot say, (done, expected) runs behind a count or None where it waits for all).
-Row = tuple[str, str, str | None, bool | None, tuple[int, int] | None]
+# A row of the side-by-side table: (finding, the paper's, MidBench's or None while it waits, what the data say
+# (one of SAID), (done, expected) runs behind a count or None where it waits for all).
+Row = tuple[str, str, str | None, str, tuple[int, int] | None]
+SAID = ("reproduced", "not reproduced", "inconclusive", "cannot be measured")
 
 
-def verdict(got: str | None, yes: bool | None, finished: tuple[int, int] | None) -> str:
+def said(reproduced: bool, contradicted: bool = False) -> str:
+    """A verdict from two tests: one that supports the paper (a positive test, equivalence or
+    non-inferiority) and one that contradicts it; neither is "inconclusive", never "reproduced"."""
+    return "reproduced" if reproduced else "not reproduced" if contradicted else "inconclusive"
+
+
+def verdict(got: str | None, said_: str, finished: tuple[int, int] | None) -> str:
     if got is None:
         return "not yet"
-    said = "cannot be measured" if yes is None else "reproduced" if yes else "not reproduced"
     if finished is None or finished[0] == finished[1]:
-        return said
-    return f"{said} so far ({finished[0]} of {finished[1]} runs)"
+        return said_
+    return f"{said_} so far ({finished[0]} of {finished[1]} runs)"
 
 
 def _count_rows(h2: dict) -> list[Row]:
+    """The share of agents better than scratch: two shares of 22 cannot be shown equal, so the row is
+    "not reproduced" when Fisher's test tells them apart, else inconclusive."""
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
@@ -542,7 +630,16 @@ def _count_rows(h2: dict) -> list[Row]:
         rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)",
                      f"{paper[0]} of {paper[1]}",
                      f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
-                     p is not None and p > ALPHA, got["finished"] if got else None))
+                     said(False, p is not None and p <= ALPHA), got["finished"] if got else None))
+    return rows
+
+
+def _control_rows(h2: dict) -> list[Row]:
+    rows = []
+    for task, got in h2.items():
+        for control, (better, compared) in got.get("beat_controls", {}).items():
+            rows.append((f"{task}: single features better than {control} (test, Q = 0.2)", "most",
+                         f"{better} of {compared}", said(better > compared / 2), got["feature_runs"]))
     return rows
 
 
@@ -551,19 +648,24 @@ def _speed_rows(h1: dict) -> list[Row]:
     for task in (NAV, EXPLORE):
         got, name = h1.get(task), f"{task}: agents faster than scratch (H1)"
         if got and not got["informative"]:
-            rows.append((name, "several", "scratch's test curve is flat", None, got["finished"]))
+            rows.append((name, "several", "scratch's test curve is flat", "cannot be measured", got["finished"]))
         else:
             rows.append((name, "several", f"{got['faster']} of {got['tested']}" if got else None,
-                         bool(got) and got["faster"] > 0, got["finished"] if got else None))
+                         said(bool(got) and got["faster"] > 0), got["finished"] if got else None))
     return rows
 
 
 def _best_rows(h2: dict) -> list[Row]:
     rows = []
     for task, paper in PAPER["best"].items():
-        got = (h2.get(task) or {}).get("best")
-        rows.append((f"{task}: best single feature (test)", paper, got, got == f"feature:{paper}",
-                     h2[task]["feature_runs"] if got else None))
+        found = h2.get(task) or {}
+        got = found.get("best")
+        equivalent = found.get("paper_best_tost_p") is not None and found["paper_best_tost_p"] <= ALPHA
+        beaten = found.get("best_beats_paper_p") is not None and found["best_beats_paper_p"] <= ALPHA
+        shown = got and (got if got == f"feature:{paper}" else
+                         f"{got} (the paper's best minus ours: {found.get('paper_best_difference') or 'not run'})")
+        rows.append((f"{task}: best single feature (test)", paper, shown or None,
+                     said(got == f"feature:{paper}" or equivalent, beaten), h2[task]["feature_runs"] if got else None))
     return rows
 
 
@@ -571,14 +673,15 @@ def _reversal_rows(h3: dict) -> list[Row]:
     got = (f"{h3['reversed']} of {h3['pairs']} pairs reversed; top three on both: "
            f"{', '.join(h3['universal']) or 'none'}") if h3 else None
     return [("No universal feature (rank reversal MidNav / MidExplore)", "reversals; none top on both", got,
-             bool(h3) and h3["reversed"] > 0 and not h3["universal"], h3.get("finished"))]
+             said(bool(h3) and h3["reversed"] > 0 and not h3["universal"]), h3.get("finished"))]
 
 
 def _coverage_rows(coverage: dict) -> list[Row]:
     return [(f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
-             f"k4 {found['k4']:.2f} vs {found['best']} {found['best_return']:.2f} "
-             f"(p best > k4: {found['k4_below_best_p']:.3f})", found["k4_below_best_p"] > ALPHA, found["finished"])
-            for task, found in coverage.items() if found["k4"] is not None]
+             f"k4 - {found['best']}: {found['difference']} (p k4 not worse by the margin {found['margin']:.2f}: "
+             f"{_p(found['k4_non_inferior_p'])}; p best > k4: {_p(found['k4_below_best_p'])})",
+             said(found["k4_non_inferior_p"] <= ALPHA, found["k4_below_best_p"] <= ALPHA), found["finished"])
+            for task, found in coverage.items() if found["k4"] is not None and found["margin"] is not None]
 
 
 def _rho_rows(rho: dict) -> list[Row]:
@@ -586,29 +689,34 @@ def _rho_rows(rho: dict) -> list[Row]:
     for task, paper in PAPER["rho"].items():
         got = rho.get(task)
         rows.append((f"{task}: rho main vs other test buildings", f"{paper:.2f}",
-                     None if got is None else f"{got['rho']:.2f}", got is not None and got["rho"] >= 0.7,
+                     None if got is None else f"{got['rho']:.2f} [{got['low']:.2f}, {got['high']:.2f}]",
+                     said(got is not None and got["low"] > RHO_FLOOR, got is not None and got["high"] < RHO_FLOOR),
                      got and got["finished"]))
     return rows
 
 
 def side_by_side(h1: dict, h2: dict, h3: dict, coverage: dict, rho: dict) -> list[str]:
-    rows = (_count_rows(h2) + _speed_rows(h1) + _best_rows(h2) + _reversal_rows(h3) + _coverage_rows(coverage)
-            + _rho_rows(rho))
+    rows = (_count_rows(h2) + _control_rows(h2) + _speed_rows(h1) + _best_rows(h2) + _reversal_rows(h3)
+            + _coverage_rows(coverage) + _rho_rows(rho))
     lines = ["## The paper side by side", "",
              "What the paper reports (main text; the supplement's tables of features vs scratch) and what this study "
              "measured. The paper's tables of features vs scratch hold its single features, pixels, random "
              "projection and blind; the counts here are over the same agents, Benjamini-Hochberg over them alone (the "
-             "H2 tables below hold every agent). \"Reproduced\" is read literally: a share of agents better "
-             f"than scratch that Fisher's exact test cannot tell from the paper's at {ALPHA:g}, at least one agent for "
-             f"\"several\", rho of 0.7 or more for universality, k4 not significantly below the best single "
-             f"feature at {ALPHA:g}. A finding whose runs have not all landed is marked \"so far\", with the runs it "
-             "rests on: a count, the task's; the others, the single features' (and for max-coverage the sets' and "
-             f"scratch's), the top three's seeds {seed_list(EXTRA_SEEDS)} among them before top_three.py "
-             "adds them. Best feature, rank reversal, max-coverage and universality wait for every single feature's "
-             "first seeds.", "",
+             "H2 tables below hold every agent). **\"Reproduced\" needs a positive test**: agents significantly "
+             "better (BH at Q = 0.2; for the controls, a majority of the single features), a TOST equivalence or a "
+             f"non-inferiority test at {ALPHA:g} against the task's margin (a tenth of the distance between random "
+             "actions' and the best agent's mean test return), or Spearman's rho's 95 % interval above "
+             f"{RHO_FLOOR:g}. \"Not reproduced\" needs a test against the paper's finding (Fisher's exact test of "
+             f"the shares, our best feature or the best single feature significantly above the paper's best or k4, "
+             f"rho's interval below {RHO_FLOOR:g}). Neither is \"inconclusive\": a test that fails to reject is "
+             "not evidence either way. Differences are seed means with 95 % seed-bootstrap intervals. A finding whose "
+             "runs have not all landed is marked \"so far\", with the runs it rests on: a count, the task's; the "
+             "others, the single features' (and for max-coverage the sets' and scratch's), the top three's seeds "
+             f"{seed_list(EXTRA_SEEDS)} among them before top_three.py adds them. Best feature, rank reversal, "
+             "max-coverage and universality wait for every single feature's first seeds.", "",
              "| finding | paper | MidBench | |", "|---|---|---|---|"]
-    lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, yes, finished)} |"
-              for name, paper, got, yes, finished in rows]
+    lines += [f"| {name} | {paper} | {_fmt(got)} | {verdict(got, said_, finished)} |"
+              for name, paper, got, said_, finished in rows]
     return lines + [""]
 
 
