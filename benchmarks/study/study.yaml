@@ -35,6 +35,6 @@ agent_seeds: {"max_coverage:k2": [], "max_coverage:k3": [], "max_coverage:k4": [
               "random_set:k2": [], "random_set:k3": [], "random_set:k4": []}
 run: {eval_every: 10240, eval_episodes: 32, checkpoint_every: 10240, final_split: both, protocol: study-2.1,
       precision: bf16, device: cpu}    # one learner for every run: bf16 products (PROTOCOL.md)
-# PPO: not chosen yet; do not start the study before it is (PROTOCOL.md, "MidExplore scratch's seed 2002,
-# and the point at the study's F": search_2.1_at_F.yaml decides between this control and reward_scale 0.1).
+# PPO: the control, chosen by search_2.1_at_F.yaml's registered rule (PROTOCOL.md, "The PPO point, chosen"):
+# rewards x 0.1 was below it on MidExplore's val at 61,440 frames by more than one SE of the difference.
 ppo: {learning_rate: 3.0e-4}
