@@ -361,3 +361,20 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     assert "rho main vs other test buildings | 0.93 | -" not in text
     rho_row = next(line for line in text.splitlines() if line.startswith("| MidNav: rho main vs other"))
     assert rho_row.endswith("| reproduced |")  # final: no "so far" once the extra seeds are in
+
+
+def test_a_kind_of_machine_that_shifts_every_agent_s_return_is_found(made_up_study, tmp_path):
+    """The made-up seeds differ by noise alone: no kind effect. Seed 2 (the AVX2 kind) one higher for
+    every agent: found on that task."""
+    findings, study, text, _, zoo = made_up_study
+    assert "No kind effect at 0.05 on any task with runs on two kinds." in text
+    residuals = findings.kind_residuals(study, "MidNav")
+    assert len(residuals) == 3 and all(abs(np.mean(r)) < 0.2 for r in residuals.values())
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    for agent, (nav, _, scale) in AGENTS.items():
+        if agent not in ("random_actions", "random_set:k2"):
+            shutil.rmtree(runs / "MidNav" / agent.replace(":", "-") / "seed2")
+            _write_run(runs, "MidNav", agent, 2, nav + 1.0, scale)
+    _, facts = findings.kinds_section(findings.read_study(zoo, runs))
+    assert facts["MidNav"] < 0.01 and facts["MidExplore"] > 0.05

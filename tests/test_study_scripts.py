@@ -383,7 +383,8 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
     text = report.report(zoo, runs, out)
     assert "Chosen for MidNav (scratch's val return, mean over seeds): **b**" in text
     assert json.loads((out / "search_choice.json").read_text()) == {"MidNav": {"point": "b", "ppo": {}}}
-    assert "first 32 episodes" in text and "| a | scratch | 2 |" in text and "| 0.700 | 0.50 |" in text
+    assert "| a | scratch | 2 |" in text and "| 0.700 | 0.50 |" in text
+    assert "shows no test result" in text and "test return" not in text and "-4.000" not in text  # chosen on val
     kept = sorted(str(p.relative_to(out)) for p in out.glob("search/*/MidNav/scratch/seed*/*"))
     assert "search/a/MidNav/scratch/seed1/learner.csv" in kept and "search/b/MidNav/scratch/seed2/results_val.json" in kept
     assert "search/b/MidNav/scratch/seed2/learner.csv" not in kept and len(kept) == 4 * 5 - 1  # 5 small files a run

@@ -94,13 +94,15 @@ def _fmt(value, digits=3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def _row(point: str, agent: str, seed: int, changes: str, r: dict | None) -> str:
+def _row(point: str, agent: str, seed: int, changes: str, r: dict | None, columns: tuple[str, ...]) -> str:
     if r is None:
-        return f"| {point} | {agent} | {seed} | {changes} | (not finished) |" + " |" * (len(COLUMNS) - 5)
-    return (f"| {point} | {agent} | {seed} | {changes} | {r['val_return']:.3f} ({r['val_return_se']:.3f}) | "
-            f"{_fmt(r['success'])} | {_fmt(r['spl'])} | {_fmt(r['coverage_m2'], 1)} | "
-            f"{_fmt(r['train_return_first'])} | {_fmt(r['train_return_last'])} | {r['test_return_last']:.3f} | "
-            f"{_fmt(r['entropy_last'])} | {_fmt(r['updates_uphill'], 2)} | {r['frames_per_second']:.0f} |")
+        return f"| {point} | {agent} | {seed} | {changes} | (not finished) |" + " |" * (len(columns) - 5)
+    cells = dict(zip(COLUMNS, (point, agent, seed, changes, f"{r['val_return']:.3f} ({r['val_return_se']:.3f})",
+                               _fmt(r["success"]), _fmt(r["spl"]), _fmt(r["coverage_m2"], 1),
+                               _fmt(r["train_return_first"]), _fmt(r["train_return_last"]),
+                               f"{r['test_return_last']:.3f}", _fmt(r["entropy_last"]), _fmt(r["updates_uphill"], 2),
+                               f"{r['frames_per_second']:.0f}"), strict=True))
+    return "| " + " | ".join(str(cells[c]) for c in columns) + " |"
 
 
 def non_inferior(candidate: list[float], control: list[float]) -> dict:
@@ -130,18 +132,23 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
     search = zoo.get("search") or {"": {}}
     base_ppo = zoo.get("ppo") or {}
     kind = "search" if zoo.get("search") else "pilot"
+    # a search chooses on val: its report shows no test result (a pilot's test curves show generalization)
+    columns = tuple(c for c in COLUMNS if kind == "pilot" or c != "last test return")
     lines = [f"# {stem}: {', '.join(zoo['agents'])} on {', '.join(zoo['tasks'])} ({zoo['frames']:,} frames, seeds "
              f"{', '.join(map(str, zoo['seeds']))}, scored on val)", "",
              f"Made by `python3 benchmarks/study/report.py {zoo_path} {runs}` from the runs of `midbench sweep "
              f"{zoo_path}`. One row a run: its standard error is over val episodes only, so differences within "
              "about two of them are not evidence. The train return is the mean of the episodes that ended in the "
-             "last rollouts before each curve point; the test return is the main test building's first "
-             f"{(zoo.get('run') or {}).get('eval_episodes', 8)} episodes; the last entropy is the policy's mean "
+             "last rollouts before each curve point; "
+             + ("a search chooses on val, so its report shows no test result and its curves are train curves; "
+                if kind == "search" else "the test return is the main test building's first "
+                f"{(zoo.get('run') or {}).get('eval_episodes', 8)} episodes; ")
+             + "the last entropy is the policy's mean "
              "entropy in the last update (learner.csv; ln 3 = 1.099 is uniform); the next column is the share of updates whose clipped surrogate loss (averaged over the minibatches) is above 0: near 0.5, the policy's steps are not following its advantages (learner.csv). frames/s is training frames over training seconds (compute.json) with whatever else "
              "shared the machine: a cost record, not a speed benchmark.", ""]
     chosen, spent, rule, verdicts = {}, 0.0, zoo.get("rule"), {}
     for task in zoo["tasks"]:
-        lines += [f"## {task}", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+        lines += [f"## {task}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
         scratch_val, run_dirs, missing = {}, [], 0  # scratch_val: point -> its seeds' val returns
         for point, changes in search.items():
             for agent in zoo["agents"]:
@@ -152,7 +159,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
                     finished = (run_dir / "results_val.json").is_file()
                     r = run_summary(run_dir) if finished else None
                     missing += not finished
-                    lines.append(_row(point or "-", agent, seed, _changes({**base_ppo, **changes}), r))
+                    lines.append(_row(point or "-", agent, seed, _changes({**base_ppo, **changes}), r, columns))
                     if not finished:
                         continue
                     spent += r["wall_seconds"]
@@ -186,7 +193,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
             lines += [f"{missing} run(s) of {task} not finished.", ""]
         if run_dirs:
             picture = learning_curves(run_dirs, out / f"{stem}_{task}_curves.png",
-                                      label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
+                                      splits=("train",) if kind == "search" else ("train", "test"), label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
             lines += [f"![{task} curves]({picture.name})", ""]
     if rule and verdicts and all(verdicts.get(task) for task in zoo["tasks"]):
         point = rule["candidate"] if all(v["passes"] for v in verdicts.values()) else rule["control"]
@@ -194,6 +201,7 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
         lines += [f"Chosen by the rule, for every task: **{point}** ({_changes(search[point])}).", ""]
     lines += [f"Compute: {spent / 3600:.2f} core-hours of wall time (one torch thread a run), training and "
               "evaluations together.", ""]
+    out.mkdir(parents=True, exist_ok=True)
     (out / f"{stem}.md").write_text("\n".join(lines))
     if kind == "search":
         (out / f"{stem}_choice.json").write_text(json.dumps(
