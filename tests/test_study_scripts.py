@@ -100,7 +100,10 @@ def test_collect_keeps_finished_runs_small_files_and_restores_them(tmp_path):
 def test_the_budget_projection_counts_every_run_of_the_study(measured, tmp_path):
     budget = _script("budget")
     costs = budget.unit_costs(measured)
-    assert costs["MidNav"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 2}
+    rates = {"frame": 0.01, "curve_point": 2.0, "episode": 1.0}
+    assert costs["MidNav"] == {**rates, "measured_runs": 2,
+                               "families": {"scratch": {**rates, "measured_runs": 1},
+                                            "feature": {**rates, "measured_runs": 1}}}
     assert set(costs) == {"MidNav", "MidExplore", "MidPlan"}
     runs = load_zoo(STUDY / "study.yaml")
     top_three_seeds = sum(r.agent.startswith("feature:") and r.seed >= 5 for r in runs)  # top_three.py adds them
@@ -191,11 +194,33 @@ def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has
     for split, episodes in (("test", 30), ("val", 10)):  # the final evaluation scored both splits
         (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * episodes}))
     costs = budget.task_costs(measured, tmp_path)
-    assert costs["MidPlan"] == {"frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1,
-                                "source": "study"}
+    assert {k: v for k, v in costs["MidPlan"].items() if k != "families"} == {
+        "frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1, "source": "study"}
+    assert set(costs["MidPlan"]["families"]) == {"scratch", "feature"}  # the measured feature's rates stay
     assert costs["MidNav"]["source"] == "measured"  # no study run of MidNav under tmp_path
     planned = sum(run.task == "MidPlan" for run in load_zoo(STUDY / "study.yaml"))  # grows with top_three.py
     assert f"| MidPlan | {planned} | 1 study runs |" in budget.table(STUDY / "study.yaml", measured, [], tmp_path)
+
+
+def test_a_run_is_priced_at_its_family_s_rates_where_the_study_has_runs_of_it(measured, tmp_path):
+    """The study's MidPlan scratch trains at 0.05 s a frame, the measured feature at 0.01: a feature run
+    costs the measured feature's rates, scratch the study's, a set (no run of its family) the task's."""
+    budget = _script("budget")
+    run_dir = tmp_path / "MidPlan" / "scratch" / "seed0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps({"task": "MidPlan", "agent": "scratch", "frames": 1000,
+                                                     "eval_every": 100}))
+    (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
+        "training": 72.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
+    (run_dir / "results_val.json").write_text(json.dumps({"episodes": [{}] * 40}))
+    costs = budget.task_costs(measured, tmp_path)
+    runs = {r.agent: r for r in load_zoo(STUDY / "study.yaml") if r.task == "MidPlan" and r.seed == 0}
+    frames = runs["scratch"].frames
+    assert budget.run_cost(runs["scratch"], costs)["training"] == pytest.approx(0.05 * frames)
+    assert budget.run_cost(runs["feature:normal"], costs)["training"] == pytest.approx(0.01 * frames)
+    assert budget.cost_family("feature:normal") == "feature" and budget.cost_family("max_coverage:k4") == "max_coverage:k4"
+    priced_as_task = replace(runs["scratch"], agent="max_coverage:k4")
+    assert budget.run_cost(priced_as_task, costs)["training"] == pytest.approx(0.05 * frames)  # the study's task rate
 
 
 def test_the_projection_reports_each_kind_of_machine_s_rates_apart(measured, tmp_path):

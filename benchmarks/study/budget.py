@@ -5,9 +5,11 @@
 
 For each task of the zoo file (default ``study.yaml``), the cost of one run is built from the
 study's own finished runs of that task (``--done``, default the committed copies under ``runs/``)
-once it has any, and before that from the ``--measured`` runs (default: the study-2.1 pilot's, as
-``report.py`` keeps them in ``pilot_2.1/``; study-2.0's pilot and search runs, the earlier default,
-were removed with it: PROTOCOL.md, "Withdrawn: study-2.0"), each figure a median over them:
+once it has any, and before that from the ``--measured`` runs (default: study-2.1's searches, as
+``report.py`` keeps them in ``search_2.1/`` and ``search_2.1_at_F/``; the pilot's kept files have no
+results to price an episode from), each figure a median over them (over the runs of the same
+``cost_family`` once there are any: a single feature, scratch and a set of four features train at
+different speeds):
 
 - training: frames x (training seconds - test-curve seconds) / frames of the measured runs;
 - test curves: the measured seconds per curve point x the run's points (frames / eval_every + 1);
@@ -50,12 +52,12 @@ sys.path.insert(0, str(Path(__file__).parent))  # the study's sibling scripts
 from reference import EXTRA_RUNS, EXTRA_SEEDS, runs_to_add, seed_list  # noqa: E402
 
 HERE = Path(__file__).parent
-# The runs a task's costs are measured on until the study has its own: study-2.1's pilot (report.py keeps its
-# runs' small files in pilot_2.1/); and what the budget paid outside the study's runs: that pilot and the runs
-# set aside (study runs left out of the study, PROTOCOL.md). study-2.0's pilot, search and set-aside runs (the
-# earlier defaults) were removed with it.
-MEASURED = [HERE / "pilot_2.1"]
-SPENT = [HERE / "pilot_2.1", HERE / "search_2.1", HERE / "set_aside"]
+# The runs a task's costs are measured on until the study has its own: study-2.1's searches (report.py keeps
+# their runs' small files); and what the budget paid outside the study's runs: the pilot, the searches and the
+# runs set aside (study runs left out of the study, PROTOCOL.md). study-2.0's pilot, search and set-aside runs
+# (the earlier defaults) were removed with it.
+MEASURED = [HERE / "search_2.1", HERE / "search_2.1_at_F"]
+SPENT = [HERE / "pilot_2.1", HERE / "search_2.1", HERE / "search_2.1_at_F", HERE / "set_aside"]
 SWEEPS = HERE / "runs" / "sweeps.csv"
 SWEEP_FIELDS = ("started", "until", "workers", "kept_seconds_at_start", "kept_seconds_until")
 TIME = "%Y-%m-%dT%H:%M:%SZ"  # the clock's times, UTC
@@ -102,9 +104,26 @@ def machine_kind(document: dict) -> str:
     return f"{KERNEL_NAMES.get(kernels, kernels)} on {unit}"
 
 
-def unit_costs(measured, machine: str | None = None) -> dict[str, dict[str, float]]:
+def cost_family(agent: str) -> str:
+    """The agents that cost alike: every single feature one family, each other agent its own (a set
+    of k features costs with k)."""
+    return "feature" if agent.startswith("feature:") else agent
+
+
+def _rates(runs: list[tuple[dict, dict, int]]) -> dict[str, float]:
+    curve = [s.get("test_curve_evaluation", 0.0) for _, s, _ in runs]
+    return {"frame": statistics.median((s["training"] - t) / c["frames"]
+                                       for (c, s, _), t in zip(runs, curve, strict=True)),
+            "curve_point": statistics.median(t / (c["frames"] // c["eval_every"] + 1)
+                                             for (c, _, _), t in zip(runs, curve, strict=True)),
+            "episode": statistics.median(s["final_evaluation"] / e for _, s, e in runs),
+            "measured_runs": len(runs)}
+
+
+def unit_costs(measured, machine: str | None = None) -> dict[str, dict]:
     """Per task: seconds per training frame, per test-curve point and per episode scored (of the runs
-    on one kind of machine, ``machine_kind``, when ``machine`` is given)."""
+    on one kind of machine, ``machine_kind``, when ``machine`` is given), over all its measured runs and,
+    under ``families``, over each ``cost_family``'s (a run is priced at its family's rates once it has any)."""
     by_task = defaultdict(list)
     for config, seconds, episodes in _runs(measured):
         if machine is not None and machine_kind(config) != machine:
@@ -113,14 +132,10 @@ def unit_costs(measured, machine: str | None = None) -> dict[str, dict[str, floa
             by_task[config["task"]].append((config, seconds, episodes))
     costs = {}
     for task, runs in by_task.items():
-        curve = [s.get("test_curve_evaluation", 0.0) for _, s, _ in runs]
-        costs[task] = {
-            "frame": statistics.median((s["training"] - t) / c["frames"]
-                                       for (c, s, _), t in zip(runs, curve, strict=True)),
-            "curve_point": statistics.median(t / (c["frames"] // c["eval_every"] + 1)
-                                             for (c, _, _), t in zip(runs, curve, strict=True)),
-            "episode": statistics.median(s["final_evaluation"] / e for _, s, e in runs),
-            "measured_runs": len(runs)}
+        families = defaultdict(list)
+        for run in runs:
+            families[cost_family(run[0]["agent"])].append(run)
+        costs[task] = {**_rates(runs), "families": {family: _rates(rs) for family, rs in families.items()}}
     return costs
 
 
@@ -132,7 +147,7 @@ def _episodes_scored(task: str, split: str, episodes_per_building: int | None) -
 
 def run_cost(config, costs: dict) -> dict[str, float]:
     """Projected core-seconds of one run of the zoo, by phase."""
-    unit = costs[config.task]
+    unit = costs[config.task].get("families", {}).get(cost_family(config.agent)) or costs[config.task]
     episodes = sum(_episodes_scored(config.task, split, config.final_episodes) for split in config.final_splits)
     trains = config.agent != "random_actions"
     return {"training": trains * config.frames * unit["frame"],
@@ -197,9 +212,13 @@ def clock_summary(rows: list[dict]) -> str:
 
 
 def task_costs(measured, done: Path) -> dict[str, dict]:
-    """unit_costs per task from the study's own runs where it has some, else from ``measured``."""
+    """unit_costs per task from the study's own runs where it has some, else from ``measured``; per
+    family, the study's where it has runs of the family, else the measured runs' (the pilot's scratch
+    prices the study's scratch until the study has one)."""
     costs = {task: {**unit, "source": "measured"} for task, unit in unit_costs(measured).items()}
-    costs.update({task: {**unit, "source": "study"} for task, unit in unit_costs([done]).items()})
+    for task, unit in unit_costs([done]).items():
+        families = {**costs.get(task, {}).get("families", {}), **unit["families"]}
+        costs[task] = {**unit, "families": families, "source": "study"}
     return costs
 
 
@@ -210,8 +229,8 @@ def table(zoo: Path, measured, spent, done: Path) -> str:
     if missing:
         raise SystemExit(f"no measured runs of {', '.join(missing)} under {', '.join(map(str, measured)) or '(none)'}, "
                          f"nor study runs under {done}, to price them from: give --measured DIR ... with finished "
-                         "runs of those tasks (e.g. the study-2.1 pilot's: report.py keeps them in "
-                         "benchmarks/study/pilot_2.1/); study-2.0's pilot and search runs were removed (PROTOCOL.md)")
+                         "runs of those tasks (e.g. study-2.1's search: report.py keeps them in "
+                         "benchmarks/study/search_2.1/); study-2.0's pilot and search runs were removed (PROTOCOL.md)")
     lines = [f"# What {zoo.name} costs (core-hours, projected per task from the runs in 'from')", "",
              "| task | runs | from | s / frame | s / curve point | s / episode | training | test curves | "
              "final evaluations | total |", "|---|---|---|---|---|---|---|---|---|---|"]
