@@ -253,6 +253,7 @@ def test_a_verdict_needs_a_test_for_it():
     assert findings.said(False, True) == "not reproduced" and findings.said(False) == "inconclusive"
     low, high = findings.spearman_interval(0.9, 20)
     assert 0.7 < low < 0.8 and 0.95 < high < 0.97  # Fisher's z, variance 1.06 / 17
+    assert findings.spearman_interval(1.0, 3) == (-1.0, 1.0)
 
 
 def test_universality_is_high_when_every_building_ranks_alike(made_up_study, tmp_path):

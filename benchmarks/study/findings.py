@@ -560,7 +560,9 @@ def building_returns(agents: dict[str, dict[int, list[dict]]], task: str) -> dic
 
 def spearman_interval(rho: float, n: int, level: float = 0.95) -> tuple[float, float]:
     """Spearman's rho's interval by Fisher's z with Fieller, Hartley & Pearson's (1957) variance
-    1.06 / (n - 3) (n items ranked)."""
+    1.06 / (n - 3) (n items ranked); no information, (-1, 1), with three items or fewer."""
+    if n <= 3:
+        return -1.0, 1.0
     half = stats.norm.ppf((1 + level) / 2) * math.sqrt(1.06 / (n - 3))
     z = math.atanh(min(max(rho, -0.999999), 0.999999))
     return math.tanh(z - half), math.tanh(z + half)
