@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,21 +199,26 @@ def seed_bootstrap_difference(x_seed_means, y_seed_means, reps: int = 2000, seed
 
 def non_inferiority_p(x_seed_means, y_seed_means, margin: float) -> float:
     """One-sided Welch t-test p-value that mean(x) > mean(y) - margin (x is no worse than y by the
-    margin or more); ``margin`` > 0, in the seed means' units."""
+    margin or more); ``margin`` > 0, in the seed means' units; NaN with fewer than two seeds a side."""
     if margin <= 0:
         raise ValueError(f"the margin must be positive, got {margin}")
     x, y = np.asarray(x_seed_means, float), np.asarray(y_seed_means, float)
+    if min(len(x), len(y)) < 2:
+        return math.nan  # one seed has no spread to test against: no evidence either way
     if np.ptp(x) == 0 and np.ptp(y) == 0:  # no spread: the t statistic is not defined, the answer is exact
         return 0.0 if x[0] > y[0] - margin else 1.0
-    return float(stats.ttest_ind(x + margin, y, equal_var=False, alternative="greater").pvalue)
+    with warnings.catch_warnings():  # scipy warns of precision loss when one side has no spread; the p holds
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(stats.ttest_ind(x + margin, y, equal_var=False, alternative="greater").pvalue)
 
 
 def tost_p(x_seed_means, y_seed_means, margin: float) -> float:
     """Two one-sided tests (Schuirmann 1987) that |mean(x) - mean(y)| < margin, Welch's t on seed
     means: the larger of the two one-sided p-values. Equivalence at ``alpha`` when it is below
-    ``alpha``; a p above it says nothing (not "different")."""
-    return max(non_inferiority_p(x_seed_means, y_seed_means, margin),
-               non_inferiority_p(y_seed_means, x_seed_means, margin))
+    ``alpha``; a p above it says nothing (not "different"); NaN with fewer than two seeds a side."""
+    sides = (non_inferiority_p(x_seed_means, y_seed_means, margin),
+             non_inferiority_p(y_seed_means, x_seed_means, margin))
+    return math.nan if any(map(math.isnan, sides)) else max(sides)
 
 
 # --- null simulation ------------------------------------------------------------------------------

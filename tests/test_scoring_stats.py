@@ -110,6 +110,7 @@ def test_non_inferiority_is_welch_s_t_on_a_hand_case_and_tost_takes_the_larger_s
     assert scoring.tost_p(x + 0.5, y, 1.0) == pytest.approx(stats.t.sf(0.5 / se, df))  # the upper side binds
     assert scoring.non_inferiority_p([2.0, 2.0], [1.0, 1.0], 0.5) == 0.0  # no spread: exact
     assert scoring.non_inferiority_p([2.0, 2.0], [3.0, 3.0], 0.5) == 1.0
+    assert math.isnan(scoring.tost_p([1.0], [1.2], 0.5))  # one seed a side is no evidence
     with pytest.raises(ValueError, match="margin must be positive"):
         scoring.tost_p(x, y, 0.0)
 

@@ -27,6 +27,7 @@ AGENTS = {"scratch": (-6.0, 2.0, 40_000), "blind": (-7.0, 1.8, 40_000),
           "max_coverage:k2": (0.5, 3.5, 10_000), "random_set:k2": (-3.0, 2.5, 20_000),
           "random_actions": (-9.0, 1.0, 1)}
 SEEDS = (0, 1, 2)
+BEST = "best single feature (chosen on val, tested on test)"  # a row of the side-by-side table
 
 
 @functools.cache
@@ -160,10 +161,11 @@ def test_h1_finds_the_fast_learners(made_up_study):
 def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):
     _, _, text, out, _ = made_up_study
     # the top three's seeds 5-9 are still to come: 18 of the single features' 33 runs
-    assert ("| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far "
-            "(18 of 33 runs) |") in text
-    assert ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | reproduced "
-            "so far (18 of 33 runs) |") in text
+    # chosen on val, ahead of the second on val on test (3 seeds a side: the seed test's smallest p)
+    assert (f"| MidNav: {BEST} | class_object | feature:class_object (p better than the second on val: 0.050) | "
+            "reproduced so far (18 of 33 runs) |") in text
+    assert (f"| MidExplore: {BEST} | depth_euclidean | feature:depth_euclidean (p better than the second on val: "
+            "0.050) | reproduced so far (18 of 33 runs) |") in text
     assert "9 of 9 pairs reversed in both directions" in text
     assert "With 3 seeds a side a seed test's smallest p is 0.05; with 8, 7.77e-05." in text
     assert "Single features in the top three of both tasks on test: none." in text
@@ -184,11 +186,11 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     shutil.copytree(study.runs[0].directory.parents[2], runs)
     shutil.rmtree(runs / "MidNav" / "feature-class_object" / "seed2")
     partial = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
-    assert "| MidNav: best single feature (test) | class_object | - | not yet |" in partial
+    assert f"| MidNav: {BEST} | class_object | - | not yet |" in partial
     assert "| MidNav: rho main vs other test buildings | 0.93 | - | not yet |" in partial
     assert "Not yet: needs every single feature's runs on both MidNav and MidExplore" in partial
-    explore_best = ("| MidExplore: best single feature (test) | depth_euclidean | feature:depth_euclidean | "
-                    "reproduced so far (18 of 33 runs) |")
+    explore_best = (f"| MidExplore: {BEST} | depth_euclidean | feature:depth_euclidean (p better than the second on "
+                    "val: 0.050) | reproduced so far (18 of 33 runs) |")
     assert explore_best in partial
 
 
@@ -236,7 +238,8 @@ def test_the_prior_controls_are_beaten_by_most_single_features_and_every_agent_h
     config["tasks"] = ["MidNav"]
     (tmp_path / "zoo.yaml").write_text(json.dumps(config))
     text = findings.report(findings.read_study(tmp_path / "zoo.yaml", runs), tmp_path / "out")
-    assert "| MidNav: single features better than random_projection (test, Q = 0.2) | most | 6 of 6 | reproduced" in text
+    assert ("| MidNav: single features better than random_projection (test, Q = 0.2) | most | 6 of 6 | "
+            "reproduced") in text
     assert "| MidNav: single features better than pixels (test, Q = 0.2) | most | 1 of 6 | inconclusive" in text
     effects = text.split("Effect sizes:")[1].split("\n\n![")[0]
     assert "| agent | seeds | - scratch | - random_projection | - pixels |" in effects
@@ -339,8 +342,8 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     assert due == {"MidNav": [f"feature:{f}" for f in SEMANTIC], "MidExplore": [f"feature:{f}" for f in GEOMETRIC]}
     top_three.write(zoo, due)
     waiting = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
-    assert "| MidNav: best single feature (test) | class_object | feature:class_object | reproduced so far (18 of " \
-           "33 runs) |" in waiting  # the chosen three's seeds 5-9 are in the zoo file now, not yet landed
+    assert (f"| MidNav: {BEST} | class_object | feature:class_object (p better than the second on val: 0.050) | "
+            "reproduced so far (18 of 33 runs) |") in waiting  # the chosen three's seeds 5-9: in the file, not landed
     for task, chosen, mean in (("MidNav", SEMANTIC, -20.0), ("MidExplore", GEOMETRIC, 0.0)):
         for feature in chosen:
             for seed in reference.EXTRA_SEEDS:
@@ -353,7 +356,7 @@ def test_the_top_three_are_chosen_once_and_their_extra_seeds_make_the_findings_f
     text = findings.report(landed, tmp_path / "out")
     # class_object's five seeds: (3 x 2 + 2 x -20) / 5 = -6.8, below depth_euclidean's -1
     # worse on average, but with class_object's two kinds of seeds the seed test cannot tell: inconclusive
-    assert ("| MidNav: best single feature (test) | class_object | feature:depth_euclidean (the paper's best minus "
+    assert (f"| MidNav: {BEST} | class_object | feature:depth_euclidean (the paper's best minus "
             "ours: -4.53 [-8.97, -0.04]) | inconclusive |") in text
     assert "Top three single features on val: MidNav feature:class_object, feature:segment_semantic, " \
            "feature:class_scene;" in text
@@ -379,3 +382,20 @@ def test_a_kind_of_machine_that_shifts_every_agent_s_return_is_found(made_up_stu
             _write_run(runs, "MidNav", agent, 2, nav + 1.0, scale)
     _, facts = findings.kinds_section(findings.read_study(zoo, runs))
     assert facts["MidNav"] < 0.01 and facts["MidExplore"] > 0.05
+
+
+def test_the_kind_test_holds_its_level_where_agents_have_two_seeds():
+    """Residuals of an agent with two seeds are +-d/2: a pooled rank test rejects about three times too
+    often there (a reviewer's simulation); shuffling the kinds within each agent holds 0.05."""
+    findings = _findings()
+    rng = np.random.default_rng(5)
+    rejected = []
+    for _ in range(150):
+        by_agent = []
+        for _ in range(30):
+            a, b = rng.normal(0, 1, 2)
+            by_agent.append([("AMX", (a - b) / 2), ("AVX2", (b - a) / 2)])
+        rejected.append(findings.kind_effect_p(by_agent, permutations=199, seed=1) <= 0.05)
+    assert np.mean(rejected) < 0.1
+    shifted = [[("AMX", r + 0.5), ("AVX2", -r - 0.5)] for r in rng.normal(0, 0.3, 30)]
+    assert findings.kind_effect_p(shifted, permutations=199) <= 0.01

@@ -218,7 +218,8 @@ def test_a_run_is_priced_at_its_family_s_rates_where_the_study_has_runs_of_it(me
     frames = runs["scratch"].frames
     assert budget.run_cost(runs["scratch"], costs)["training"] == pytest.approx(0.05 * frames)
     assert budget.run_cost(runs["feature:normal"], costs)["training"] == pytest.approx(0.01 * frames)
-    assert budget.cost_family("feature:normal") == "feature" and budget.cost_family("max_coverage:k4") == "max_coverage:k4"
+    assert budget.cost_family("feature:normal") == "feature"
+    assert budget.cost_family("max_coverage:k4") == "max_coverage:k4"
     priced_as_task = replace(runs["scratch"], agent="max_coverage:k4")
     assert budget.run_cost(priced_as_task, costs)["training"] == pytest.approx(0.05 * frames)  # the study's task rate
 
@@ -419,7 +420,8 @@ def test_a_search_report_chooses_on_the_mean_of_a_point_s_seeds_and_keeps_every_
 
 def test_a_registered_rule_takes_the_candidate_unless_it_is_worse_by_more_than_one_se_on_some_task(tmp_path):
     """MidNav: candidate c lower by 0.5, SE sqrt(2/2 + 0) = 1 (sample variance 2): passes; MidExplore: lower
-    by 1.0, SE sqrt(0.02/2 + 0.02/2) = 0.14: fails, so the control is chosen for both, though c has MidNav's best mean."""
+    by 1.0, SE sqrt(0.02/2 + 0.02/2) = 0.14: fails, so the control is chosen for both, though c has MidNav's
+    best mean."""
     report = _script("report")
     zoo = tmp_path / "search.yaml"
     zoo.write_text(json.dumps({"frames": 1024, "tasks": ["MidNav", "MidExplore"], "agents": ["scratch"],
@@ -431,7 +433,8 @@ def test_a_registered_rule_takes_the_candidate_unless_it_is_worse_by_more_than_o
         for seed, mean in zip((1, 2), means):
             _search_run(runs, point, seed, mean, 0.5, task)
     text = report.report(zoo, runs, out)
-    midnav, midexplore = (json.loads((out / "search_choice.json").read_text())[task] for task in ("MidNav", "MidExplore"))
+    choice = json.loads((out / "search_choice.json").read_text())
+    midnav, midexplore = choice["MidNav"], choice["MidExplore"]
     assert midnav["point"] == midexplore["point"] == "p" and "Chosen by the rule, for every task: **p**" in text
     assert midnav["rule"]["passes"] and not midexplore["rule"]["passes"]
     assert midnav["rule"]["se"] == pytest.approx(1.0, abs=0.02)

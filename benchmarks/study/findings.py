@@ -182,8 +182,10 @@ def margin(study: Study, task: str) -> float | None:
 def difference(study: Study, task: str, agent: str, other: str) -> str:
     """``agent``'s mean test return minus ``other``'s, with its 95 % seed-bootstrap interval."""
     agents = study.agents(task)
-    found = seed_bootstrap_difference(cmp.seed_means(agents[agent]), cmp.seed_means(agents[other]),
-                                      seed=cmp.bootstrap_seed(0, f"{task}/{agent}/{other}"))
+    x, y = cmp.seed_means(agents[agent]), cmp.seed_means(agents[other])
+    found = seed_bootstrap_difference(x, y, seed=cmp.bootstrap_seed(0, f"{task}/{agent}/{other}"))
+    if min(len(x), len(y)) < 2:
+        return f"{found.estimate:+.2f} (one seed: no interval)"
     return f"{found.estimate:+.2f} [{found.low:+.2f}, {found.high:+.2f}]"
 
 
@@ -365,7 +367,8 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         tables = cmp.compare_task({a: e for a, e in agents.items() if a == "scratch" or in_papers_tables(a)}, task,
                                   "test", control="scratch", calibrate="blind", q=Q)
         significant = [r.agent for r in tables.rows if r.significant]
-        best = cmp.ranked({a: agents[a] for a in single_features(agents)}) if study.features_complete(task) else []
+        val = study.agents(task, "val")  # the best single feature is chosen on val, tested on test
+        best = cmp.ranked({a: val[a] for a in single_features(val)}) if study.features_complete(task) else []
         facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1,
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
                        "feature_runs": study.finished(task, is_single_feature),
@@ -393,10 +396,15 @@ def _controls_beaten(agents: dict) -> dict[str, tuple[int, int]]:
 
 
 def _paper_best(study: Study, task: str, ranked_features: list[str]) -> dict:
-    """The paper's best feature against ours on test: TOST at the margin, our best's one-sided seed test."""
+    """The paper's best feature against ours (the best on val), on test: where they differ, TOST at the
+    margin and our best's one-sided seed test; where the paper's is ours, its one-sided seed test
+    against our second best on val."""
     paper, agents, limit = f"feature:{PAPER['best'].get(task)}", study.agents(task), margin(study, task)
-    if not ranked_features or paper not in agents or ranked_features[0] == paper:
+    if len(ranked_features) < 2 or paper not in agents:
         return {}
+    if ranked_features[0] == paper:
+        return {"paper_beats_runner_up_p": seed_rank_test(cmp.seed_means(agents[paper]),
+                                                          cmp.seed_means(agents[ranked_features[1]]))}
     ours, theirs = cmp.seed_means(agents[ranked_features[0]]), cmp.seed_means(agents[paper])
     return {"paper_best_difference": difference(study, task, paper, ranked_features[0]),
             "paper_best_tost_p": tost_p(theirs, ours, limit) if limit else None,
@@ -662,12 +670,13 @@ def _best_rows(h2: dict) -> list[Row]:
     for task, paper in PAPER["best"].items():
         found = h2.get(task) or {}
         got = found.get("best")
-        equivalent = found.get("paper_best_tost_p") is not None and found["paper_best_tost_p"] <= ALPHA
-        beaten = found.get("best_beats_paper_p") is not None and found["best_beats_paper_p"] <= ALPHA
-        shown = got and (got if got == f"feature:{paper}" else
+        equivalent, beaten, ahead = (found.get(key) is not None and found[key] <= ALPHA for key in (
+            "paper_best_tost_p", "best_beats_paper_p", "paper_beats_runner_up_p"))
+        shown = got and (f"{got} (p better than the second on val: {_p(found['paper_beats_runner_up_p'])})"
+                         if "paper_beats_runner_up_p" in found else
                          f"{got} (the paper's best minus ours: {found.get('paper_best_difference') or 'not run'})")
-        rows.append((f"{task}: best single feature (test)", paper, shown or None,
-                     said(got == f"feature:{paper}" or equivalent, beaten), h2[task]["feature_runs"] if got else None))
+        rows.append((f"{task}: best single feature (chosen on val, tested on test)", paper, shown or None,
+                     said(equivalent or ahead, beaten), h2[task]["feature_runs"] if got else None))
     return rows
 
 
@@ -679,11 +688,19 @@ def _reversal_rows(h3: dict) -> list[Row]:
 
 
 def _coverage_rows(coverage: dict) -> list[Row]:
-    return [(f"{task}: max-coverage k4 nearly matches or beats the best single feature", "yes",
-             f"k4 - {found['best']}: {found['difference']} (p k4 not worse by the margin {found['margin']:.2f}: "
-             f"{_p(found['k4_non_inferior_p'])}; p best > k4: {_p(found['k4_below_best_p'])})",
-             said(found["k4_non_inferior_p"] <= ALPHA, found["k4_below_best_p"] <= ALPHA), found["finished"])
-            for task, found in coverage.items() if found["k4"] is not None and found["margin"] is not None]
+    rows = []
+    for task, found in coverage.items():
+        if found["k4"] is None:
+            continue
+        name = f"{task}: max-coverage k4 nearly matches or beats the best single feature"
+        if found["margin"] is None:  # no margin before random actions has finished
+            rows.append((name, "yes", None, "inconclusive", None))
+            continue
+        rows.append((name, "yes", f"k4 - {found['best']}: {found['difference']} (p k4 not worse by the margin "
+                     f"{found['margin']:.2f}: {_p(found['k4_non_inferior_p'])}; p best > k4: "
+                     f"{_p(found['k4_below_best_p'])})",
+                     said(found["k4_non_inferior_p"] <= ALPHA, found["k4_below_best_p"] <= ALPHA), found["finished"]))
+    return rows
 
 
 def _rho_rows(rho: dict) -> list[Row]:
@@ -748,22 +765,49 @@ def compute_section(study: Study) -> list[str]:
     return lines + ["", machines_summary(study), "", clock_summary(read_sweeps(study.directory / SWEEPS.name)), ""]
 
 
-def kind_residuals(study: Study, task: str) -> dict[str, list[float]]:
-    """Kind of machine -> each run's mean test return minus its agent's mean over its seeds, for the
-    agents whose seeds trained on two kinds or more (random actions, which computes nothing, apart)."""
+def _kinds_by_agent(study: Study, task: str) -> list[list[tuple[str, float]]]:
+    """Per agent whose seeds trained on two kinds of machine or more: (kind, the run's mean test return
+    minus the agent's mean over its seeds) for each run (random actions, which computes nothing, apart)."""
     board, by_agent = study.agents(task), {}
     for run in study.runs:
         agent, seed = run.config.agent, run.config.seed
         if run.config.task == task and agent != "random_actions" and seed in board.get(agent, {}):
             seed_mean = float(np.mean([e["return"] for e in board[agent][seed]]))
             by_agent.setdefault(agent, []).append((run.machine, seed_mean))
-    residuals: dict[str, list[float]] = {}
+    centred = []
     for rows in by_agent.values():
         if len({kind for kind, _ in rows}) > 1:
             mean = np.mean([value for _, value in rows])
-            for kind, value in rows:
-                residuals.setdefault(kind, []).append(float(value - mean))
+            centred.append([(kind, float(value - mean)) for kind, value in rows])
+    return centred
+
+
+def kind_residuals(study: Study, task: str) -> dict[str, list[float]]:
+    """Kind of machine -> the residuals of :func:`_kinds_by_agent`'s runs that trained on it."""
+    residuals: dict[str, list[float]] = {}
+    for rows in _kinds_by_agent(study, task):
+        for kind, value in rows:
+            residuals.setdefault(kind, []).append(value)
     return residuals
+
+
+def kind_effect_p(by_agent: list[list[tuple[str, float]]], permutations: int = 2000, seed: int = 0) -> float:
+    """p that the kinds of machine differ: the between-kind spread of the residuals (sum over kinds of
+    n_k x their mean squared) against its distribution with the kind labels shuffled within each agent.
+    A stratified permutation test, because one agent's residuals sum to zero: a pooled rank test (such as
+    Kruskal-Wallis) on them rejects too often when agents have few seeds."""
+    labels = [np.array([kind for kind, _ in rows]) for rows in by_agent]
+    values = np.concatenate([[value for _, value in rows] for rows in by_agent])
+    kinds = sorted(set(np.concatenate(labels)))
+
+    def spread(label_sets) -> float:
+        flat = np.concatenate(label_sets)
+        return sum(values[flat == k].sum() ** 2 / (flat == k).sum() for k in kinds if (flat == k).any())
+
+    rng = np.random.default_rng(seed)
+    observed = spread(labels)
+    at_least = sum(spread([rng.permutation(lab) for lab in labels]) >= observed - 1e-12 for _ in range(permutations))
+    return (1 + at_least) / (1 + permutations)
 
 
 def kinds_section(study: Study) -> tuple[list[str], dict]:
@@ -771,23 +815,23 @@ def kinds_section(study: Study) -> tuple[list[str], dict]:
              "Each run's mean test return minus its agent's mean over seeds, by the kind of machine it trained on "
              "(agents whose seeds trained on two kinds or more). The seeds of every agent are spread over the "
              "kinds alike (`shuffle:` in study.yaml runs the study seed by seed), so the kinds should not differ; "
-             "Kruskal-Wallis across the kinds with two runs or more tests it.", "",
-             "| task | kind | runs | mean residual (SE) | p (Kruskal-Wallis) |", "|---|---|---:|---:|---:|"]
+             "a permutation test that shuffles the kinds among each agent's runs tests it.", "",
+             "| task | kind | runs | mean residual (SE) | p (kinds differ) |", "|---|---|---:|---:|---:|"]
     facts = {}
     for task in study.tasks():
-        groups = {kind: r for kind, r in sorted(kind_residuals(study, task).items()) if len(r) > 1}
-        p = float(stats.kruskal(*groups.values()).pvalue) if len(groups) > 1 else None
-        if p is not None and not math.isnan(p):
-            facts[task] = p
+        by_agent = _kinds_by_agent(study, task)
+        groups = dict(sorted(kind_residuals(study, task).items()))
+        if by_agent:
+            facts[task] = kind_effect_p(by_agent)
         for i, (kind, r) in enumerate(groups.items()):
-            se = np.std(r, ddof=1) / math.sqrt(len(r))
-            shown = "" if i else ("one kind so far" if p is None else _p(p))
-            lines.append(f"| {task} | {kind} | {len(r)} | {np.mean(r):+.3f} ({se:.3f}) | {shown} |")
+            se = np.std(r, ddof=1) / math.sqrt(len(r)) if len(r) > 1 else math.nan
+            lines.append(f"| {task} | {kind} | {len(r)} | {np.mean(r):+.3f} ({se:.3f}) | "
+                         f"{'' if i else _p(facts[task])} |")
         if not groups:
             lines.append(f"| {task} | - | 0 | - | no agent on two kinds yet |")
     flagged = [task for task, p in facts.items() if p <= ALPHA]
-    lines += ["", (f"**A kind effect on {', '.join(flagged)}** (p <= {ALPHA:g}): read those tasks' differences "
-                   "between agents with care, and look at the runs by kind." if flagged else
+    lines += ["", (f"**A kind effect on {', '.join(flagged)}** (p <= {ALPHA:g}, each task on its own): read those "
+                   "tasks' differences between agents with care, and look at the runs by kind." if flagged else
                    f"No kind effect at {ALPHA:g} on any task with runs on two kinds."), ""]
     return lines, facts
 

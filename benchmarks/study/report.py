@@ -7,11 +7,12 @@
 For every search point (if the zoo file has a ``search:`` block), task and agent: the mean return
 over every frozen val episode (with its episode-level standard error: one seed, so the seed-to-seed
 spread is not in it), success and SPL or coverage, the first and last train points of the learning
-curve, the last main-test-building point, and the training speed from ``compute.json``. In a
+curve, the last main-test-building point (pilots only), and the training speed from ``compute.json``. In a
 search, the point chosen per task is the one where scratch has the highest val mean return (the
 paper's rule: the search is optimised for scratch), unless the zoo file registers a non-inferiority
 ``rule: {control: P, candidate: Q}``: then one point for every task, Q unless on some task its
-seeds' mean val is below P's by more than one standard error of the difference (``non_inferior``). Writes ``<zoo>.md``, ``<zoo>_<task>_curves.png``,
+seeds' mean val is below P's by more than one standard error of the difference (``non_inferior``).
+Writes ``<zoo>.md``, ``<zoo>_<task>_curves.png``,
 ``<zoo>_choice.json`` (searches only) and a copy of each finished run's small outputs (config,
 curves, results, compute) under ``<zoo>/``, where ``<zoo>`` is the zoo file's stem.
 """
@@ -193,7 +194,8 @@ def report(zoo_path: Path, runs: Path, out: Path) -> str:
             lines += [f"{missing} run(s) of {task} not finished.", ""]
         if run_dirs:
             picture = learning_curves(run_dirs, out / f"{stem}_{task}_curves.png",
-                                      splits=("train",) if kind == "search" else ("train", "test"), label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
+                                      splits=("train",) if kind == "search" else ("train", "test"),
+                                      label=lambda config: " ".join(filter(None, (config["variant"], config["agent"]))))
             lines += [f"![{task} curves]({picture.name})", ""]
     if rule and verdicts and all(verdicts.get(task) for task in zoo["tasks"]):
         point = rule["candidate"] if all(v["passes"] for v in verdicts.values()) else rule["control"]
