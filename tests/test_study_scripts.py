@@ -183,16 +183,22 @@ def test_another_agent_runs_under_the_studys_protocol():
     assert nothing.exit_code == 2 and "'--agents': names nothing" in nothing.output
 
 
-def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(measured, tmp_path):
-    budget = _script("budget")
-    run_dir = tmp_path / "MidPlan" / "scratch" / "seed0"
+def _study_scratch_run(root: Path, training: float) -> Path:
+    """A study run of MidPlan scratch: 1,000 frames, 11 curve points in 22 s, 40 episodes scored in 40 s."""
+    run_dir = root / "MidPlan" / "scratch" / "seed0"
     run_dir.mkdir(parents=True)
     (run_dir / "config.json").write_text(json.dumps({"task": "MidPlan", "agent": "scratch", "frames": 1000,
                                                      "eval_every": 100}))
     (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
-        "training": 32.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
+        "training": training, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
     for split, episodes in (("test", 30), ("val", 10)):  # the final evaluation scored both splits
         (run_dir / f"results_{split}.json").write_text(json.dumps({"episodes": [{}] * episodes}))
+    return run_dir
+
+
+def test_the_projection_takes_a_tasks_costs_from_the_studys_own_runs_once_it_has_them(measured, tmp_path):
+    budget = _script("budget")
+    _study_scratch_run(tmp_path, training=32.0)
     costs = budget.task_costs(measured, tmp_path)
     assert {k: v for k, v in costs["MidPlan"].items() if k != "families"} == {
         "frame": 0.01, "curve_point": 2.0, "episode": 1.0, "measured_runs": 1, "source": "study"}
@@ -206,13 +212,7 @@ def test_a_run_is_priced_at_its_family_s_rates_where_the_study_has_runs_of_it(me
     """The study's MidPlan scratch trains at 0.05 s a frame, the measured feature at 0.01: a feature run
     costs the measured feature's rates, scratch the study's, a set (no run of its family) the task's."""
     budget = _script("budget")
-    run_dir = tmp_path / "MidPlan" / "scratch" / "seed0"
-    run_dir.mkdir(parents=True)
-    (run_dir / "config.json").write_text(json.dumps({"task": "MidPlan", "agent": "scratch", "frames": 1000,
-                                                     "eval_every": 100}))
-    (run_dir / "compute.json").write_text(json.dumps({"wall_seconds": {
-        "training": 72.0, "test_curve_evaluation": 22.0, "final_evaluation": 40.0}}))
-    (run_dir / "results_val.json").write_text(json.dumps({"episodes": [{}] * 40}))
+    _study_scratch_run(tmp_path, training=72.0)
     costs = budget.task_costs(measured, tmp_path)
     runs = {r.agent: r for r in load_zoo(STUDY / "study.yaml") if r.task == "MidPlan" and r.seed == 0}
     frames = runs["scratch"].frames
