@@ -190,10 +190,11 @@ def _check_rule(path: Path, rule, search: dict) -> None:
     """A search's registered choice: ``{control: P, candidate: Q}``, two of its points."""
     if rule is None:
         return
-    if not isinstance(rule, dict) or set(rule) != {"control", "candidate"} or not {*map(str, rule.values())} <= {
-            *map(str, search)}:
+    points = sorted(map(str, search))
+    if not isinstance(rule, dict) or set(rule) != {"control", "candidate"} or not set(map(str, rule.values())) <= set(
+            points):
         raise ValueError(f"{path}: rule is {{control: P, candidate: Q}} with P and Q among the search's points "
-                         f"{sorted(map(str, search))}; got {rule!r}")
+                         f"{points}; got {rule!r}")
 
 
 def _only(path: Path, what: str, named: dict[str, dict], chosen: list[str] | None) -> dict[str, dict]:

@@ -113,6 +113,7 @@ class Simulator:
         if name not in self._textures:
             if name in self.scene.texture_images:
                 image = self.scene.texture_images[name]
+                path = None  # the raster takes the image itself; only TinyRenderer loads a file
                 if self._texture_dir is not None:
                     path = Path(self._texture_dir.name) / f"{len(self._textures)}.png"
                     Image.fromarray(image).save(path)

@@ -693,7 +693,7 @@ def _coverage_rows(coverage: dict) -> list[Row]:
         if found["k4"] is None:
             continue
         name = f"{task}: max-coverage k4 nearly matches or beats the best single feature"
-        if found["margin"] is None:  # no margin before random actions has finished
+        if found["margin"] is None:  # no margin before random actions has finished: "not yet"
             rows.append((name, "yes", None, "inconclusive", None))
             continue
         rows.append((name, "yes", f"k4 - {found['best']}: {found['difference']} (p k4 not worse by the margin "
