@@ -1,6 +1,8 @@
 """stable-baselines3's PPO with two changes for bf16 (in fp32 nothing changes: the learner is SB3's
-PPO bit for bit), and one for both: minibatches become tensors without a second copy
-(:class:`RolloutBuffer`; the values are the same, so fp32 learning is unchanged).
+PPO bit for bit), and two for both: minibatches become tensors without a second copy
+(:class:`RolloutBuffer`; the values are the same, so fp32 learning is unchanged), and the update's
+statistics stay in memory (``last_update``; a logger that writes nowhere, so ``verbose`` and
+``tensorboard_log`` are ignored).
 
 1. A rollout runs inside one autocast region, so the towers' bf16 copies of their weights are made
    once per rollout rather than at every step (the policy does not change during a rollout; the
@@ -22,6 +24,7 @@ from __future__ import annotations
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer
+from stable_baselines3.common.logger import Logger
 
 from midbench import precision as numerics
 
@@ -46,6 +49,8 @@ class MidBenchPPO(PPO):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, rollout_buffer_class=RolloutBuffer, **kwargs)
         self.last_update: tuple[int, dict[str, float]] | None = None  # (frames, statistics) of the latest update
+        # SB3's default logger makes an empty folder in /tmp at each learn()
+        self.set_logger(Logger(folder=None, output_formats=[]))
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "last_update"]

@@ -13,6 +13,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -139,8 +140,8 @@ def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id):
     assert env.action_space.contains(int(action))
 
 
-def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, final_split="val", **kwargs):
-    return RunConfig(task=task, agent=agent, seed=1, frames=frames, eval_every=128, eval_episodes=1,
+def _tiny_run(tmp_path, agent="scratch", task="MidPlan", frames=256, final_split="val", eval_every=128, **kwargs):
+    return RunConfig(task=task, agent=agent, seed=1, frames=frames, eval_every=eval_every, eval_episodes=1,
                      checkpoint_every=128, final_split=final_split, final_episodes=1, ppo=TINY_PPO, **kwargs)
 
 
@@ -249,7 +250,7 @@ SMALL_CNN = Path(__file__).resolve().parents[1] / "examples" / "encoders" / "sma
 def test_a_run_is_fixed_by_its_seed(tmp_path, precision):
     """Two runs of one configuration train the same policy and score the same episodes (so a run
     whose checkpoint is lost can be trained again)."""
-    config = _tiny_run(tmp_path, agent="pixels", task="MidNav", frames=512, precision=precision)
+    config = _tiny_run(tmp_path, agent="pixels", task="MidNav", frames=512, precision=precision, eval_every=512)
     first, second = (train_run(config, tmp_path / name, progress=False) for name in ("first", "second"))
     assert load(first, allow_partial=True).episodes == load(second, allow_partial=True).episodes
     weights = [PPO.load(path.parent / "model.zip", device="cpu").policy.state_dict() for path in (first, second)]
@@ -264,14 +265,15 @@ def test_a_run_is_fixed_by_its_seed(tmp_path, precision):
     ("pixels", "pixels", "pixels"),
     (f"encoder:{SMALL_CNN}", "encoder-small_cnn", "encoder:small_cnn"),  # an encoder file's run (issue 15)
 ])
-def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, agent, directory, results_agent):
-    out = tmp_path / "runs"
+def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, monkeypatch, agent, directory, results_agent):
+    out, temp = tmp_path / "runs", tmp_path / "temp"
+    temp.mkdir()
     command = [sys.executable, "-m", "midbench.cli", "train", "--task", "MidNav", "--agent", agent, "--seed",
                "2", "--frames", "1024", "--eval-every", "256", "--eval-episodes", "1", "--final-split", "val",
                "--final-episodes", "1", "--n-envs", "2", "--epochs", "1", "--out", str(out)]
     run_dir = out / "MidNav" / directory / "seed2"
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)
+                               start_new_session=True, env={**os.environ, "TMPDIR": str(temp)})
     deadline = time.time() + 240
     while not (run_dir / "model.zip").exists() and time.time() < deadline and process.poll() is None:
         time.sleep(0.2)
@@ -280,8 +282,10 @@ def test_a_killed_run_resumes_from_its_checkpoint(tmp_path, agent, directory, re
     assert (run_dir / "model.zip").exists() and not (run_dir / "results_val.json").exists()
     frames_at_kill = PPO.load(run_dir / "model.zip", device="cpu").num_timesteps
     assert 0 < frames_at_kill < 1024
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
     result = CliRunner().invoke(main, command[3:])
     assert result.exit_code == 0, result.output
+    assert not list(temp.glob("SB3-*"))  # a new run and a resumed one: stable-baselines3 leaves no log folder
     assert PPO.load(run_dir / "model.zip", device="cpu").num_timesteps >= 1024
     assert json.loads((run_dir / "compute.json").read_text())["resumed_at_frames"] == [frames_at_kill]
     assert load(run_dir / "results_val.json", allow_partial=True).agent == results_agent
@@ -553,7 +557,8 @@ def test_bad_zoo_files_are_refused(tmp_path, text, message):
 
 @pytest.mark.slow
 def test_the_zoo_checkpoint_example_agent_evaluates_a_run(tmp_path, monkeypatch):
-    results_path = train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav"), tmp_path, progress=False)
+    results_path = train_run(_tiny_run(tmp_path, agent="pixels", task="MidNav", eval_every=256), tmp_path,
+                             progress=False)
     monkeypatch.setenv("MIDBENCH_RUNS", str(tmp_path))
     monkeypatch.setenv("MIDBENCH_TASK", "MidNav")
     monkeypatch.setenv("MIDBENCH_AGENT", "pixels")
@@ -599,11 +604,13 @@ def test_an_exported_run_is_small_and_acts_exactly_as_the_run(tmp_path, bank_dir
     from midbench.baselines.train import evaluate_policy, policy_runner
     from midbench.baselines.zoo_agent import export_run, load_run
 
-    config = _tiny_run(tmp_path, agent=agent, task=task, bank=str(bank_dir) if agent != "scratch" else None)
+    config = _tiny_run(tmp_path, agent=agent, task=task, bank=str(bank_dir) if agent != "scratch" else None,
+                       eval_every=256)
     run_dir = train_run(config, tmp_path / "runs", progress=False).parent
     shipped = export_run(run_dir, tmp_path / "shipped")
     assert (shipped / "model.zip").stat().st_size < 0.5 * (run_dir / "model.zip").stat().st_size
-    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "learner.csv", "compute.json", "model.zip"}
+    assert {p.name for p in shipped.iterdir()} == {"config.json", "curves.csv", "learner.csv", "compute.json",
+                                                   "model.zip"}
     records = []
     for directory in (run_dir, shipped):
         runner = policy_runner(load_run(directory, bank_dir=bank_dir), agent, task, "val")
