@@ -1,8 +1,10 @@
 """The gymnasium contract: check_env, registration without import, vector envs, wrappers."""
 
+import shutil
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +14,8 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import FrameStackObservation
 
 from midbench.envs.topdown import HEIGHT, LEGEND_HEIGHT
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -38,6 +42,22 @@ def test_make_with_module_prefix_needs_no_import():
     assert "MidNav-v0 400 ['rgb']" in out
     assert "MidExplore-v0 1000 ['map', 'rgb']" in out
     assert "MidPlan-v0 400 ['rgb', 'target']" in out
+
+
+def test_a_clone_named_midbench_in_the_working_directory_gives_way_to_the_installed_package(tmp_path):
+    """Python from the folder above a clone named ``midbench`` takes the clone for the package; the
+    clone's root ``__init__.py`` imports the installed MidBench instead (or says it is not installed)."""
+    import midbench
+
+    clone = tmp_path / "midbench"
+    clone.mkdir()
+    shutil.copy(ROOT / "__init__.py", clone)  # all of a clone's root that Python reads here
+    code = "import midbench, gymnasium as gym; gym.make('MidNav-v0'); print(midbench.__file__)"
+    found = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert found.returncode == 0, found.stderr
+    assert Path(found.stdout.strip()) == Path(midbench.__file__)
+    bare = subprocess.run([sys.executable, "-S", "-c", "import midbench"], cwd=tmp_path, capture_output=True, text=True)
+    assert f"{clone} is a clone of MidBench, which is not installed: install it" in bare.stderr
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
