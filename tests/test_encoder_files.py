@@ -161,12 +161,12 @@ def test_off_64_resolution_is_in_the_results_name(tmp_path):
     assert json.loads((run_dir / "compute.json").read_text())["torch_threads"] == 2
 
 
-# Each map example on every task; the ResNet-18 (a 512-D vector, and most of this test's time at
-# batch 1) on MidPlan, and GOOD, a vector encoder too, on the other two: a vector's wiring into each
-# task's policy is the same whatever the encoder computes.
-EXAMPLE_RUNS = [(example, task) for example in ("small_cnn", "bank_normal")
-                for task in ("MidNav", "MidExplore", "MidPlan")]
-EXAMPLE_RUNS += [("resnet18", "MidPlan"), ("vector", "MidNav"), ("vector", "MidExplore")]
+# A map example on every task and a vector one on every task (a map's or a vector's wiring into each
+# task's policy is the same whatever the encoder computes): small_cnn's maps, GOOD's vectors on MidNav
+# and MidExplore and the ResNet-18's on MidPlan; bank_normal's map (the bank imported from an encoder
+# file) on MidPlan.
+EXAMPLE_RUNS = [("small_cnn", task) for task in ("MidNav", "MidExplore", "MidPlan")]
+EXAMPLE_RUNS += [("bank_normal", "MidPlan"), ("resnet18", "MidPlan"), ("vector", "MidNav"), ("vector", "MidExplore")]
 
 
 @pytest.mark.slow

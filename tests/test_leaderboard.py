@@ -2,12 +2,14 @@
 concurrency, caps, duplicates and a killed server run on both), the server on loopback (uvicorn in
 its own process), Debian's chromium through selenium, concurrent and hostile submissions."""
 
+import contextlib
 import json
 import os
 import signal
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -280,7 +282,11 @@ def test_a_server_killed_mid_submission_leaves_the_store_intact(board_db, store_
         parse(document)  # every stored entry is whole
 
 
+@contextlib.contextmanager
 def _browser():
+    """Headless Chromium, 1,400 px wide, quit after. Its temporary files (a socket folder it leaves)
+    go to a short-named folder of its own, removed after: not /tmp, and not a test's tmp_path, whose
+    path under xdist is too long for a socket's (at most 107 bytes: Chromium would not start)."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -289,7 +295,13 @@ def _browser():
     for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
                      "--window-size=1400,1200"):
         options.add_argument(argument)
-    return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+    with tempfile.TemporaryDirectory(prefix="chromium-") as temporary:
+        service = Service("/usr/bin/chromedriver", env={**os.environ, "TMPDIR": temporary})
+        driver = webdriver.Chrome(service=service, options=options)
+        try:
+            yield driver
+        finally:
+            driver.quit()
 
 
 @pytest.mark.slow
@@ -299,8 +311,7 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
     _, token = store_and_token
     for agent, mean in (("scratch", -6), ("blind", -7), (HOSTILE_NAME[:80], -1), ("feature:normal", -5.5)):
         assert server.submit(_body("MidNav", agent, mean=mean), token).status_code == 201
-    driver = _browser()
-    try:
+    with _browser() as driver:
         driver.get(server.url + "/boards/MidNav-val.html")
         assert driver.title == "MidNav (val)"
         driver.save_screenshot(str(tmp_path / "board.png"))
@@ -343,8 +354,6 @@ def test_the_page_in_a_real_headless_browser(server, store_and_token, tmp_path):
         assert all(task in index for task in ("MidNav", "MidExplore", "MidPlan")) and "test" in index
         assert f"MidNav {len(rows)} entries" in index  # its val board, as above
         assert "no entries yet" in index  # MidExplore's boards: no reference results, no submission
-    finally:
-        driver.quit()
 
 
 def test_a_board_with_blind_but_no_scratch_is_calibrated_and_says_what_waits(tmp_path):
@@ -718,8 +727,7 @@ def _long_named_board(tmp_path, task: str, blind_mean: float) -> Path:
 
 def test_the_board_fits_1400_pixels_and_breaks_names_only_between_their_parts(tmp_path):
     page = _long_named_board(tmp_path, "MidNav", -6.0)
-    driver = _browser()  # 1,400 px wide
-    try:
+    with _browser() as driver:  # 1,400 px wide
         driver.get(page.as_uri())
         width = driver.execute_script("return window.innerWidth")
         assert driver.execute_script("return document.documentElement.scrollWidth") <= width
@@ -728,8 +736,6 @@ def test_the_board_fits_1400_pixels_and_breaks_names_only_between_their_parts(tm
         headers = driver.execute_script("return Array.from(document.querySelectorAll('#board th'), h => h.textContent)")
         assert len(headers) == 15 and "seeds" in headers and "note" in headers
         assert not driver.find_elements("id", "unstable")
-    finally:
-        driver.quit()
 
 
 def test_a_board_whose_blind_is_near_r_min_says_so_and_charts_mean_returns(tmp_path, monkeypatch):

@@ -219,8 +219,9 @@ def _work_in_a_process(db, root, pinned):
 
 @needs_bwrap
 @pytest.mark.slow
-def test_a_worker_killed_mid_job_loses_nothing(queue, challenge, tmp_path):
+def test_a_worker_killed_mid_job_loses_nothing(queue, challenge, tmp_path, monkeypatch):
     jobs, token = queue
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # the killed worker's scratch directory stays behind: not in /tmp
     job_id = jobs.submit_agent(token, "MidNav", SLOW_AGENT, "slow.py")
     db = str(jobs.store.engine.url.database)
     process = multiprocessing.get_context("spawn").Process(target=_work_in_a_process,

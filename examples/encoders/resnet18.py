@@ -63,7 +63,9 @@ class ResNet18Trunk(nn.Module):
 
 def preprocess(frames: np.ndarray) -> torch.Tensor:
     x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255)
-    return (x - MEAN) / STD
+    # N x 3 x H x W in memory, as the weights are: on the permuted view (channels last in memory) the
+    # trunk's convolutions ran half as fast (one frame, one thread)
+    return ((x - MEAN) / STD).contiguous()
 
 
 def make_encoder() -> nn.Module:
