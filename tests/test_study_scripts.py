@@ -509,7 +509,7 @@ def test_a_behaviour_clone_of_the_seeker_acts_like_it_and_ppo_trains_on_from_it(
     diagnose = _script("diagnose")
     rows, small = [], {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
     clone_file = tmp_path / "clone.pt"
-    first = diagnose.clone_probe(demo_frames=2048, epochs=25, dagger=1, dagger_epochs=2, frames=0, episodes=1,
+    first = diagnose.clone_probe(demo_frames=1024, epochs=25, dagger=1, dagger_epochs=2, frames=0, episodes=1,
                                  ppo=small, clone_file=clone_file, report=rows.append)
     clone, dagger = first["clone"]
     assert clone["held-out accuracy"] > clone["majority action share"] + 0.2 and clone["success"] > 0.3
