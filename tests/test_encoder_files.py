@@ -91,6 +91,18 @@ def test_the_resnet18_example_says_loudly_that_it_is_random():
     assert "(512,)" in done.stdout and "RANDOMLY INITIALISED" in done.stderr
 
 
+def test_the_resnet18_example_hands_its_trunk_a_contiguous_batch_and_the_layout_changes_no_feature():
+    """docs/encoders.md: ``preprocess`` returns N x 3 x H x W contiguous (the faster layout for this
+    trunk in float32); the channels-last layout bf16 gives it computes the same features within 1e-5."""
+    file = load_encoder_file(EXAMPLES / "resnet18.py")
+    x = file.preprocess(FRAMES)
+    assert x.is_contiguous() and not x.is_contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        plain, channels_last = file.module(x), file.module(x.contiguous(memory_format=torch.channels_last))
+    assert plain.shape == (len(FRAMES), 512) and torch.allclose(plain, channels_last, rtol=0, atol=1e-5)
+    assert plain.abs().max() > 0.01  # features, not zeros that would agree in any layout
+
+
 def test_the_taskonomy_example_refuses_without_weights_and_loads_with_them(tmp_path, monkeypatch):
     import hashlib
 
