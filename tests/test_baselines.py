@@ -23,6 +23,7 @@ import pytest
 import torch
 from click.testing import CliRunner
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 
 from midbench.baselines.agents import parse_agent
@@ -38,6 +39,13 @@ from midbench.envs import splits
 from midbench.results import load
 
 TINY_PPO = PPOConfig(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+
+
+def _quiet(model: PPO) -> PPO:
+    """stable-baselines3's own PPO with no log folder (its default logger makes one in the temp dir
+    at each ``learn()``; MidBench's PPO does this itself)."""
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 @pytest.fixture(scope="module")
@@ -79,8 +87,8 @@ def test_policy_towers_take_each_task_s_stacked_observations(task, agent, bank_d
     spec = parse_agent(agent)
     encoder = FrameEncoder(spec, 0, bank_dir) if spec.encodes else None
     venv = make_training_env(task, spec, encoder, 2, 0)
-    model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, device="cpu",
-                policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": []})
+    model = _quiet(PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, device="cpu",
+                       policy_kwargs={"features_extractor_class": MidBenchExtractor, "net_arch": []}))
     extractor = model.policy.features_extractor
     assert extractor.visual == ("features" if spec.encodes else "rgb")
     assert extractor.has_map == (task == "MidExplore") and extractor.has_target == (task == "MidPlan")
@@ -132,10 +140,12 @@ def test_ppo_learns_from_scaled_rewards_while_the_episode_returns_stay_the_env_s
 
 
 @pytest.mark.parametrize("env_id", ["MidNav-v0", "MidExplore-v0", "MidPlan-v0"])
-def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id):
+def test_stable_baselines3_multi_input_policy_runs_on_every_env(env_id, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     env = gym.make(env_id)
-    model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, device="cpu", seed=0)
+    model = _quiet(PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, device="cpu", seed=0))
     model.learn(256)
+    assert not list(tmp_path.glob("SB3-*"))
     action, _ = model.predict(env.observation_space.sample())
     assert env.action_space.contains(int(action))
 
