@@ -70,7 +70,11 @@ class MidBenchEnv(gym.Env):
         self._pool_key = (self.task, self.building, self.resolution, renderer, *source) if pooled else None
         self.sim = sim_pool.take(self._pool_key) if self._pool_key else None
         if self.sim is None:
-            self.sim = Simulator(make_scene(), self.resolution, renderer)
+            floor_key = (self.building, *source)
+            self.sim = Simulator(make_scene(), self.resolution, renderer,
+                                 navgrid=sim_pool.navgrid(floor_key) if pooled else None)
+            if pooled:
+                sim_pool.keep_navgrid(floor_key, self.sim.navgrid)
         try:
             self._setup_simulator()
             if self.episodes is None:

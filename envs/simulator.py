@@ -72,8 +72,11 @@ def check_renderer(renderer) -> str:
 
 class Simulator:
     def __init__(self, scene: Scene, resolution: int = DEFAULT_RESOLUTION, renderer: str = "raster",
-                 texture_filter: str = TEXTURE_FILTER):
+                 texture_filter: str = TEXTURE_FILTER, navgrid: NavGrid | None = None):
+        """``navgrid``: the scene's navigable floor when it is already known (derived from the same
+        parts it is the same grid: :mod:`.sim_pool` keeps one a building), else derived here."""
         self.scene = scene
+        self.navgrid = navgrid
         self.resolution = check_resolution(resolution)
         self.renderer = check_renderer(renderer)
         self.raster = RasterScene(texture_filter)
@@ -94,8 +97,9 @@ class Simulator:
 
     def _build_world(self) -> None:
         self.bodies = [self._load_part(part) for part in self.scene.parts]
-        self.navgrid: NavGrid = build_navgrid(self.scene.parts, self.scene.floor_z, self.ray_hits, AGENT_RADIUS,
-                                              AGENT_HEIGHT)
+        if self.navgrid is None:
+            self.navgrid = build_navgrid(self.scene.parts, self.scene.floor_z, self.ray_hits, AGENT_RADIUS,
+                                         AGENT_HEIGHT)
         self.agent = self._call(pybullet.createMultiBody, 0, self._call(
             pybullet.createCollisionShape, pybullet.GEOM_CYLINDER, radius=AGENT_RADIUS,
             height=AGENT_HEIGHT - AGENT_LIFT), -1)

@@ -124,3 +124,23 @@ def test_the_lifecycle_benchmark_measures_both_ways_and_restores_the_pool():
     assert [r["pool"] for r in rows] == [False, True]
     assert all(r["seconds_per_env"] > 0 and "mib_per_env" in r for r in rows)
     assert sim_pool.IDLE_LIMIT == 16 and sim_pool.idle_count() == 0
+
+
+def test_envs_open_at_once_on_a_building_derive_its_navigable_floor_once(monkeypatch):
+    """The second env takes the floor the first derived (the lockstep slots of an evaluation are
+    open at once, so no simulator goes round): the same grid it would have derived itself."""
+    derived = []
+    derive = simulator.build_navgrid
+    monkeypatch.setattr(simulator, "build_navgrid", lambda *args, **kwargs: derived.append(1) or derive(*args, **kwargs))
+    first, second = gym.make("MidPlan-v0", split="val"), gym.make("MidPlan-v0", split="val")
+    sim = second.unwrapped.sim
+    assert len(derived) == 1 and sim is not first.unwrapped.sim and sim.navgrid is first.unwrapped.sim.navgrid
+    own = simulator.Simulator(sim.scene, sim.resolution)  # one that derives its own
+    for grid in ("floor", "free", "clearance", "fits"):
+        assert np.array_equal(getattr(own.navgrid, grid), getattr(sim.navgrid, grid))
+        assert not getattr(sim.navgrid, grid).flags.writeable
+    own.close()
+    first.close(), second.close()
+    sim_pool.clear()
+    gym.make("MidPlan-v0", split="val").close()
+    assert len(derived) == 3  # clear() forgets the floors
