@@ -59,24 +59,34 @@ class ZooAgent:
             self.streams[i] = np.random.default_rng([self.seed, frame])
         return np.array([stream.random() for stream in self.streams])
 
-    def act_batch(self, observations: dict, episode_starts: np.ndarray):
+    def act_batch(self, observations: dict, episode_starts: np.ndarray, running: np.ndarray | None = None):
+        """The harness's call; ``running`` (False: a parked slot, its action ignored) lets the policy
+        skip those slots (their action is 0)."""
         uniforms = self._uniforms(observations, episode_starts)
         if self.spec.kind == "random_actions":
             return np.minimum((uniforms * ACTIONS).astype(int), ACTIONS - 1)
-        probabilities = self.probabilities(observations, episode_starts)
+        probabilities = self.probabilities(observations, episode_starts, running)
         if self.deterministic:
-            return probabilities.argmax(1)
+            return np.nan_to_num(probabilities).argmax(1)
         cumulative = probabilities.astype(np.float64).cumsum(1)  # inverse CDF at each slot's uniform
         return np.minimum((cumulative < uniforms[:, None]).sum(1), ACTIONS - 1)
 
-    def probabilities(self, observations: dict, episode_starts: np.ndarray) -> np.ndarray:
+    def probabilities(self, observations: dict, episode_starts: np.ndarray,
+                      running: np.ndarray | None = None) -> np.ndarray:
         """The policy's action probabilities for each slot (n x ACTIONS), the frame stack advanced:
-        what :meth:`act_batch` samples from (not for random_actions, which has no policy)."""
+        what :meth:`act_batch` samples from (not for random_actions, which has no policy). Slots not
+        ``running`` are not computed (NaN), except one kept beside a last running slot (below)."""
+        rows = _computed_rows(running, len(episode_starts))
         if self.spec.kind == "blind":
             observations = {**observations, "rgb": np.zeros_like(observations["rgb"])}
         elif self.encoder is not None:
-            observations = encode_observations(observations, self.encoder)
+            observations = _encode_rows(observations, self.encoder, rows)
         stacked = self.stacker(observations, episode_starts)
+        probabilities = np.full((len(episode_starts), ACTIONS), np.nan, np.float32)
+        probabilities[rows] = self._policy_probabilities({k: v[rows] for k, v in stacked.items()})
+        return probabilities
+
+    def _policy_probabilities(self, stacked: dict) -> np.ndarray:
         policy = self.acting_policy()
         with torch.no_grad():
             tensors, _ = policy.obs_to_tensor(stacked)
@@ -99,6 +109,27 @@ class ZooAgent:
             numerics.frozen(acting.features_extractor, "bf16")
             self._frozen = (weights, acting)
         return self._frozen[1]
+
+
+def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray:
+    """The slots to compute: the running ones, but never one alone out of a larger batch. A batch of
+    one takes other kernels: on the AVX2 machine (2026-12-24) a study policy's probabilities for a
+    slot differed in the last bits alone and agreed bit for bit in batches of 2 to 25, so one parked
+    slot is kept beside the last running one and its episode gets the numbers of a full batch."""
+    if running is None:
+        return np.arange(slots)
+    rows = np.flatnonzero(running)
+    if len(rows) == 1 and slots > 1:
+        rows = np.sort(np.append(rows, 0 if rows[0] else 1))
+    return rows
+
+
+def _encode_rows(observations: dict, encode, rows: np.ndarray) -> dict:
+    """``encode_observations`` of the slots in ``rows``; the other slots' features are zeros."""
+    computed = encode_observations({"rgb": observations["rgb"][rows]}, encode)["features"]
+    features = np.zeros((len(observations["rgb"]), *computed.shape[1:]), computed.dtype)
+    features[rows] = computed
+    return {"features": features, **{k: v for k, v in observations.items() if k != "rgb"}}
 
 
 class RunAgentSource:

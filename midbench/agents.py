@@ -24,7 +24,9 @@ An agent object has:
   slot's memory). The harness then runs several episodes in lockstep, so a neural agent encodes
   them in one batch. Slot i is the same episode stream for a whole batch of episodes: a slot with
   no episode left keeps its last observation and its action is ignored. The batch size changes
-  only on a call where every ``episode_starts`` is True.
+  only on a call where every ``episode_starts`` is True. An ``act_batch`` with a third parameter
+  named ``running`` is also given a bool array, False where the slot has no episode left, so it
+  may skip computing those slots (the zoo's agents do).
 
 Examples: ``examples/random_agent.py``, ``examples/scripted_agent.py``, ``examples/sb3_agent.py``.
 """

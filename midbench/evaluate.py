@@ -14,6 +14,7 @@ an exception, or an action outside the action space stops the evaluation with an
 from __future__ import annotations
 
 import ctypes
+import inspect
 import os
 import signal
 import sys
@@ -205,8 +206,9 @@ class ChunkRunner:
         observations = self._seen({key: np.stack([s.observation[key] for s in slots]) for key in slots[0].observation})
         starts = np.array([s.starts for s in slots])
         named = next(s for s in slots if s.running)  # the episode an error message names
-        actions = self._timed(lambda: agent.act_batch(observations, starts), "act_batch(observations, episode_starts)",
-                              named, len(slots))
+        extra = {"running": np.array([s.running for s in slots])} if _takes_running(agent) else {}
+        actions = self._timed(lambda: agent.act_batch(observations, starts, **extra),
+                              "act_batch(observations, episode_starts)", named, len(slots))
         actions = list(np.asarray(actions).reshape(-1)) if not isinstance(actions, (list, tuple)) else list(actions)
         if len(actions) != len(slots):
             raise AgentError(f"{self.file.path}: act_batch returned {len(actions)} actions for {len(slots)} "
@@ -238,6 +240,14 @@ class ChunkRunner:
                 "spl": float(info["spl"]) if goal_task else None,
                 "coverage_m2": None if goal_task else float(info["coverage_m2"]),
                 "length": slot.length, "collisions": int(info["collisions"])}
+
+
+def _takes_running(agent) -> bool:
+    """Whether the agent's ``act_batch`` has a ``running`` parameter (the protocol's optional third)."""
+    try:
+        return "running" in inspect.signature(agent.act_batch).parameters
+    except (TypeError, ValueError):  # no signature to read (a builtin, a C extension)
+        return False
 
 
 @dataclass

@@ -212,11 +212,22 @@ def test_each_seed_of_random_actions_is_its_own_sample_and_reproducible(tmp_path
     assert actions(1, "b") == first[1]  # a seed is the same episodes again
 
 
+class _ComputesEverySlot:
+    """A zoo agent as the harness sees it without the protocol's optional ``running``."""
+
+    def __init__(self, agent):
+        self.agent, self.resolution = agent, agent.resolution
+
+    def act_batch(self, observations, episode_starts):
+        return self.agent.act_batch(observations, episode_starts)
+
+
 @pytest.mark.parametrize("agent, precision", [("random_actions", "fp32"), ("scratch", "fp32"), ("scratch", "bf16")])
 def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent, precision):
     """Each episode samples from a stream of its own (the run's seed and its first frame), so the
     harness's lockstep batch, its slots and its size decide nothing: what lets a final evaluation
-    step more episodes at once without changing its results."""
+    step more episodes at once without changing its results. Nor does skipping the parked slots
+    (``running``): computed or not, the running slots' episodes are the same."""
     from midbench.baselines.train import _new_model, evaluate_policy, policy_runner
     from midbench.baselines.zoo_agent import ZooAgent
 
@@ -226,11 +237,33 @@ def test_an_evaluation_s_episodes_do_not_depend_on_the_batch_they_run_in(agent, 
     model = None if agent == "random_actions" else _new_model(config, venv)
     building = splits.buildings("MidPlan", "val")[:1]
     found = []
-    for batch in (3, 1):
-        runner = policy_runner(ZooAgent(model, spec, seed=3), agent, "MidPlan", "val", batch=batch)
+    # 3 episodes in 2 slots: the third runs while the other slot is parked
+    for batch, computes_every_slot in ((2, False), (1, False), (2, True)):
+        zoo = ZooAgent(model, spec, seed=3)
+        runner = policy_runner(_ComputesEverySlot(zoo) if computes_every_slot else zoo, agent, "MidPlan", "val",
+                               batch=batch)
         found.append(evaluate_policy(runner, 3, 3, buildings=building))
         runner.close()
-    assert found[0] == found[1] and len(found[0]) == 3
+    assert found[0] == found[1] == found[2] and len(found[0]) == 3
+
+
+def test_a_zoo_agent_computes_only_the_running_slots_and_never_one_alone(bank_dir):
+    from midbench.baselines.train import _new_model
+    from midbench.baselines.zoo_agent import ZooAgent
+
+    spec = parse_agent("feature:normal")
+    config = RunConfig(task="MidNav", agent="feature:normal", seed=0, precision="bf16", device="cpu", ppo=TINY_PPO)
+    encoder = FrameEncoder(spec, 0, bank_dir, "bf16")
+    model = _new_model(config, make_training_env("MidNav", spec, encoder, 2, 0))
+    frames = np.random.default_rng(0).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
+    every, some = ZooAgent(model, spec, encoder), ZooAgent(model, spec, encoder)
+    for running in ([True] * 4, [True, False, True, False], [False, False, True, False]):
+        full = every.probabilities({"rgb": frames}, np.full(4, running == [True] * 4))
+        part = some.probabilities({"rgb": frames}, np.full(4, running == [True] * 4), np.array(running))
+        computed = ~np.isnan(part).any(1)
+        assert np.allclose(part[computed], full[computed], atol=1e-4)  # bf16 towers: a batch of one may round apart
+        assert (computed[np.array(running)]).all()
+        assert computed.sum() == max(2, sum(running))  # a last running slot is computed beside a parked one
 
 
 @pytest.mark.slow

@@ -78,6 +78,29 @@ def test_lockstep_batches_give_the_same_episodes_as_one_at_a_time(tmp_path):
     assert [e["episode_id"] for e in a.episodes] == [e.episode_id for e in frozen]
 
 
+def test_an_act_batch_that_takes_running_is_told_which_slots_have_an_episode(tmp_path):
+    """``running`` is False exactly where a slot has no episode left: every running slot steps once a
+    call, so the running slots of all calls add up to the episodes' steps; a parked slot's action is
+    never used (this agent answers an action outside the space there)."""
+    from midbench.evaluate import Chunk, ChunkRunner
+
+    told = _write(tmp_path, "told.py", DETERMINISTIC.format(batch="""def act_batch(self, observations, episode_starts, running):
+        RUNNING.append(running.copy())
+        return [decide(rgb) if on else 99 for rgb, on in zip(observations["rgb"], running)]""") + "RUNNING = []\n")
+    batched = _write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD))
+    chunk = Chunk(1, "large_val_00", tuple(range(5)))
+    sources = [load_agent_file(told), load_agent_file(batched)]
+    episodes = []
+    for source in sources:
+        runner = ChunkRunner(source, "MidPlan", "val", 3, step_limit=60.0)
+        episodes.append(runner.run(chunk))
+        runner.close()
+    assert episodes[0] == episodes[1]
+    calls = sources[0].module.RUNNING
+    assert sum(int(r.sum()) for r in calls) == sum(e["length"] for e in episodes[0])
+    assert any(not r.all() for r in calls)  # some calls had parked slots
+
+
 @pytest.mark.slow
 def test_worker_processes_give_the_same_results(tmp_path):
     batched = _write(tmp_path, "batched.py", DETERMINISTIC.format(batch=BATCH_METHOD))
