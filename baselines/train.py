@@ -198,7 +198,7 @@ def evaluate_policy(runner: ChunkRunner, seed: int, episodes_per_building: int |
                     buildings: list[str] | None = None) -> list[dict]:
     """Episode records of the runner's agent on frozen episodes of its split."""
     records = []  # the agent samples with its own generator: training's random stream does not move
-    for chunk in plan_chunks(runner.task, runner.split, [seed], buildings, episodes_per_building):
+    for chunk in plan_chunks(runner.task, runner.split, [seed], buildings, episodes_per_building, batch=runner.batch):
         records += runner.run(chunk)
     return records
 

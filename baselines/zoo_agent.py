@@ -2,12 +2,14 @@
 evaluate``, the periodic test evaluations of training, and ``examples/zoo_agent.py``.
 
 The agent does what the training env did, in the same order: blind zeros the frame, encoding
-agents encode the frames of all slots in one batch, then the last 4 observations are stacked
+agents encode the frames of all running slots in one batch, then the last 4 observations are stacked
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
 Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
 otherwise, each episode with a random stream of its own, seeded at its start from the run's seed
 and the episode's first frame: an evaluation gives the same episodes in one process or many and
-whatever the batch (the slot an episode runs in does not decide its random numbers), and two seeds
+whatever the batch (the slot an episode runs in does not decide its random numbers; a batch of one
+can round apart from larger ones in the last bits, so the last running slot of a larger batch is
+computed beside a parked one: :func:`_computed_rows`), and two seeds
 of an agent are two samples (for ``random_actions``, whose policy is the same for every seed, the
 seed is all that tells them apart; study-2.0's three seeds of it were one sample, issue 37).
 """

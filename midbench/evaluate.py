@@ -40,7 +40,7 @@ from .results import EVALUATED_SPLITS, Results, episode_record
 if TYPE_CHECKING:
     from midbench.envs.challenge import ChallengeData
 
-CHUNK = 25  # episodes of one seed and building per job
+CHUNK = 25  # episodes of one seed and building per job, or the batch where it is larger
 DEFAULT_STEP_LIMIT = 2.0  # seconds per observation
 
 
@@ -57,9 +57,12 @@ class StepTimeout(BaseException):
 
 
 def plan_chunks(task: str, split: str, seeds: list[int], buildings: list[str] | None = None,
-                episodes_per_building: int | None = None, challenge: ChallengeData | None = None) -> list[Chunk]:
-    """The jobs of an evaluation, in a fixed order (results come out in this order). ``challenge``:
-    the challenge split's data, for ``split="challenge"``."""
+                episodes_per_building: int | None = None, challenge: ChallengeData | None = None,
+                batch: int = 1) -> list[Chunk]:
+    """The jobs of an evaluation, in a fixed order (results come out in this order): :data:`CHUNK`
+    episodes each, or ``batch`` where it is larger (a lockstep batch is never cut short by its
+    chunk). ``challenge``: the challenge split's data, for ``split="challenge"``."""
+    size = max(CHUNK, batch)
     names = challenge.buildings(task) if challenge else splits.buildings(task, split)
     chosen = names if buildings is None else buildings
     unknown = [b for b in chosen if b not in names]
@@ -77,8 +80,8 @@ def plan_chunks(task: str, split: str, seeds: list[int], buildings: list[str] | 
             count = counts[building]
             if episodes_per_building is not None:
                 count = min(count, episodes_per_building)
-            chunks += [Chunk(seed, building, tuple(range(start, min(start + CHUNK, count))))
-                       for start in range(0, count, CHUNK)]
+            chunks += [Chunk(seed, building, tuple(range(start, min(start + size, count))))
+                       for start in range(0, count, size)]
     return chunks
 
 
@@ -333,7 +336,7 @@ def evaluate(agent_path, task: str, split: str = "test", seeds: list[int] | None
         raise ValueError(f"seeds {unknown} are not in the SEEDS of {agent_file.path.name}; allowed: {agent_file.seeds}")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds {seeds} name a seed twice; give each seed once")
-    chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building)
+    chunks = plan_chunks(task, split, seeds, buildings, episodes_per_building, batch=batch)
     bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{agent_file.name} on {task} {split}",
                unit="episode", disable=not progress)
     try:  # the bar ends its line before an error is printed, and is not redrawn after it
@@ -351,7 +354,8 @@ def evaluate_challenge(source: AgentSource, task: str, challenge: ChallengeData,
     episode of the challenge split (or the first ``episodes_per_building`` of each: a partial
     evaluation), in this process; the Results of split ``challenge``."""
     seeds = source.seeds if seeds is None else list(seeds)
-    chunks = plan_chunks(task, CHALLENGE, seeds, episodes_per_building=episodes_per_building, challenge=challenge)
+    chunks = plan_chunks(task, CHALLENGE, seeds, episodes_per_building=episodes_per_building, challenge=challenge,
+                         batch=batch)
     bar = tqdm(total=sum(len(c.indices) for c in chunks), desc=f"{source.name} on {task} challenge", unit="episode",
                disable=not progress)
     try:

@@ -195,6 +195,15 @@ def test_agent_file_attributes():
 
 
 @pytest.mark.slow
+def test_a_lockstep_batch_larger_than_a_chunk_is_not_cut_short():
+    from midbench.evaluate import CHUNK, plan_chunks
+
+    main = splits.buildings("MidNav", "test")[0]  # 105 episodes
+    sizes = {batch: [len(c.indices) for c in plan_chunks("MidNav", "test", [0], [main], batch=batch)]
+             for batch in (8, 32)}
+    assert sizes == {8: [CHUNK] * 4 + [5], 32: [32, 32, 32, 9]}
+
+
 def test_a_whole_building_is_every_frozen_episode_of_it_in_order():
     results = evaluate(EXAMPLES / "scripted_agent.py", "MidNav", "val", buildings=["nav_val_01"], progress=False)
     frozen = splits.load_episodes("MidNav", "nav_val_01")
