@@ -116,7 +116,7 @@ class ZooAgent:
 def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray:
     """The slots to compute: the running ones, but never one alone out of a larger batch. A batch of
     one takes other kernels: on the AVX2 machine (2026-12-24) a study policy's probabilities for a
-    slot differed in the last bits alone and agreed bit for bit in batches of 2 to 25, so one parked
+    slot differed in the last bits alone and agreed bit for bit in batches of 2 to 32, so one parked
     slot is kept beside the last running one and its episode gets the numbers of a full batch."""
     if running is None:
         return np.arange(slots)
