@@ -113,21 +113,24 @@ class ZooAgent:
         return self._frozen[1]
 
 
-def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray:
-    """The slots to compute: the running ones, but never one alone out of a larger batch. A batch of
-    one takes other kernels: on the AVX2 machine (2026-12-24) a study policy's probabilities for a
-    slot differed in the last bits alone and agreed bit for bit in batches of 2 to 32, so one parked
-    slot is kept beside the last running one and its episode gets the numbers of a full batch."""
+def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray | slice:
+    """The slots to compute (``slice(None)``: all, no copy): the running ones, but never one alone
+    out of a larger batch. A batch of one takes other kernels: on the AVX2 machine (2026-12-24) a
+    study policy's probabilities for a slot differed in the last bits alone and agreed bit for bit
+    in batches of 2 to 32, so one parked slot is kept beside the last running one and its episode
+    gets the numbers of a full batch."""
     if running is None:
-        return np.arange(slots)
+        return slice(None)
     rows = np.flatnonzero(running)
     if len(rows) == 1 and slots > 1:
         rows = np.sort(np.append(rows, 0 if rows[0] else 1))
-    return rows
+    return slice(None) if len(rows) == slots else rows
 
 
-def _encode_rows(observations: dict, encode, rows: np.ndarray) -> dict:
+def _encode_rows(observations: dict, encode, rows: np.ndarray | slice) -> dict:
     """``encode_observations`` of the slots in ``rows``; the other slots' features are zeros."""
+    if isinstance(rows, slice):
+        return encode_observations(observations, encode)
     computed = encode_observations({"rgb": observations["rgb"][rows]}, encode)["features"]
     features = np.zeros((len(observations["rgb"]), *computed.shape[1:]), computed.dtype)
     features[rows] = computed

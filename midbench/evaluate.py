@@ -128,6 +128,7 @@ class ChunkRunner:
             except ValueError as error:
                 raise AgentError(f"{agent_file.path}: FEATURES {agent_file.features}: {error}") from None
         self.agents = {}
+        self._told_running: dict[int, bool] = {}  # seed -> its act_batch takes ``running``
         self._building, self._envs = None, []
 
     def _env(self, building: str):
@@ -145,6 +146,7 @@ class ChunkRunner:
     def _agent(self, seed: int):
         if seed not in self.agents:
             self.agents[seed] = self.file.make(seed)
+            self._told_running[seed] = _takes_running(self.agents[seed])
         return self.agents[seed]
 
     def _slot_envs(self, building: str, count: int) -> list:
@@ -209,7 +211,7 @@ class ChunkRunner:
         observations = self._seen({key: np.stack([s.observation[key] for s in slots]) for key in slots[0].observation})
         starts = np.array([s.starts for s in slots])
         named = next(s for s in slots if s.running)  # the episode an error message names
-        extra = {"running": np.array([s.running for s in slots])} if _takes_running(agent) else {}
+        extra = {"running": np.array([s.running for s in slots])} if self._told_running[named.seed] else {}
         actions = self._timed(lambda: agent.act_batch(observations, starts, **extra),
                               "act_batch(observations, episode_starts)", named, len(slots))
         actions = list(np.asarray(actions).reshape(-1)) if not isinstance(actions, (list, tuple)) else list(actions)
@@ -247,6 +249,8 @@ class ChunkRunner:
 
 def _takes_running(agent) -> bool:
     """Whether the agent's ``act_batch`` has a ``running`` parameter (the protocol's optional third)."""
+    if not callable(getattr(agent, "act_batch", None)):
+        return False
     try:
         return "running" in inspect.signature(agent.act_batch).parameters
     except (TypeError, ValueError):  # no signature to read (a builtin, a C extension)

@@ -194,7 +194,6 @@ def test_agent_file_attributes():
         evaluate(EXAMPLES / "random_agent.py", "MidNav", "val", buildings=["nowhere"], progress=False)
 
 
-@pytest.mark.slow
 def test_a_lockstep_batch_larger_than_a_chunk_is_not_cut_short():
     from midbench.evaluate import CHUNK, plan_chunks
 
@@ -204,6 +203,7 @@ def test_a_lockstep_batch_larger_than_a_chunk_is_not_cut_short():
     assert sizes == {8: [CHUNK] * 4 + [5], 32: [32, 32, 32, 9]}
 
 
+@pytest.mark.slow
 def test_a_whole_building_is_every_frozen_episode_of_it_in_order():
     results = evaluate(EXAMPLES / "scripted_agent.py", "MidNav", "val", buildings=["nav_val_01"], progress=False)
     frozen = splits.load_episodes("MidNav", "nav_val_01")
