@@ -2,7 +2,8 @@
 evaluate``, the periodic test evaluations of training, and ``examples/zoo_agent.py``.
 
 The agent does what the training env did, in the same order: blind zeros the frame, encoding
-agents encode the frames of all running slots in one batch, then the last 4 observations are stacked
+agents encode the frames of all running slots in one batch (a slot whose frame did not change since
+it was last encoded keeps its features: :class:`SlotFeatures`), then the last 4 observations are stacked
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
 Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
 otherwise, each episode with a random stream of its own, seeded at its start from the run's seed
@@ -49,6 +50,7 @@ class ZooAgent:
         self.resolution = getattr(encoder, "resolution", DEFAULT_RESOLUTION)  # the frames it trained on
         self.deterministic = deterministic
         self.stacker = FrameStacker()
+        self.encoded = SlotFeatures(encoder) if encoder is not None else None
         self.streams: list[np.random.Generator] = []  # one an episode slot, restarted with its episode
         self._frozen = None  # (the model's weights it was copied from, the acting policy)
 
@@ -81,8 +83,8 @@ class ZooAgent:
         rows = _computed_rows(running, len(episode_starts))
         if self.spec.kind == "blind":
             observations = {**observations, "rgb": np.zeros_like(observations["rgb"])}
-        elif self.encoder is not None:
-            observations = _encode_rows(observations, self.encoder, rows)
+        elif self.encoded is not None:
+            observations = encode_observations(observations, lambda rgb: self.encoded(rgb, rows))
         stacked = self.stacker(observations, episode_starts)
         probabilities = np.full((len(episode_starts), ACTIONS), np.nan, np.float32)
         probabilities[rows] = self._policy_probabilities({k: v[rows] for k, v in stacked.items()})
@@ -127,14 +129,37 @@ def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray | slice
     return slice(None) if len(rows) == slots else rows
 
 
-def _encode_rows(observations: dict, encode, rows: np.ndarray | slice) -> dict:
-    """``encode_observations`` of the slots in ``rows``; the other slots' features are zeros."""
-    if isinstance(rows, slice):
-        return encode_observations(observations, encode)
-    computed = encode_observations({"rgb": observations["rgb"][rows]}, encode)["features"]
-    features = np.zeros((len(observations["rgb"]), *computed.shape[1:]), computed.dtype)
-    features[rows] = computed
-    return {"features": features, **{k: v for k, v in observations.items() if k != "rgb"}}
+class SlotFeatures:
+    """Each slot's encoded frame, encoded again only when the slot's frame changed: a forward move
+    into geometry leaves the pose, so the frame, as it was (in the study's first 31 runs' test
+    episodes, 16 % of MidNav's steps, 26 % of MidPlan's, 38 % of MidExplore's), and a frozen
+    encoder's features are a function of the frame alone. Each row's features are the same bits in
+    any batch of 2 or more (:func:`_computed_rows`; tested), so a row is never encoded alone either."""
+
+    def __init__(self, encode):
+        self.encode = encode
+        self.frames: np.ndarray | None = None  # (slots, H, W, 3): the frame each slot's features are of
+        self.features: np.ndarray | None = None
+
+    def __call__(self, rgb: np.ndarray, rows: np.ndarray | slice) -> np.ndarray:
+        """The features of every slot (n, *shape), the slots in ``rows`` up to date; the others hold
+        whatever they last held (parked slots: nothing reads them). The array is this object's."""
+        wanted = np.zeros(len(rgb), bool)
+        wanted[rows] = True
+        if self.frames is None or self.frames.shape != rgb.shape:
+            self.frames, self.features = rgb.copy(), None
+            todo = np.flatnonzero(wanted)
+        else:
+            todo = np.flatnonzero(wanted & (rgb != self.frames).reshape(len(rgb), -1).any(1))
+        if len(todo) == 1 and len(rgb) > 1:  # never one alone (a batch of one rounds apart)
+            todo = np.sort(np.append(todo, 0 if todo[0] else 1))
+        if len(todo):
+            computed = self.encode(rgb[todo])
+            if self.features is None:
+                self.features = np.zeros((len(rgb), *computed.shape[1:]), computed.dtype)
+            self.features[todo] = computed
+            self.frames[todo] = rgb[todo]
+        return self.features
 
 
 class RunAgentSource:

@@ -201,7 +201,10 @@ class MidBenchEnv(gym.Env):
         if int(action) == 0 and not collided:
             self.path_length += FORWARD_STEP
             self.path.append((self.pose.x, self.pose.y))
-        self._render_frame()
+        if collided:  # the pose, so the view, is as it was: the same frame (rendering is deterministic)
+            self.frame = self.frame.copy()
+        else:
+            self._render_frame()
         reward, terminated = self._task_step(collided)
         truncated = not terminated and self.steps >= self.max_episode_steps
         return self._observation(), float(reward), terminated, truncated, self._info()

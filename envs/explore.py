@@ -27,10 +27,12 @@ import math
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 from scipy import ndimage
 
 from .base import MidBenchEnv
 from .navgrid import CELL
+from .simulator import SCAN_RANGE
 from .tasks import TASKS
 
 CELL_REWARD = 0.1
@@ -58,27 +60,29 @@ class MidExploreEnv(MidBenchEnv):
 
     def _begin_episode(self) -> None:
         self.revealed = np.zeros(self.cell_floor_m2.shape, bool)
+        self._map = None  # ((the pose and revealed cells it shows), the egocentric map)
 
     def _first_frame_rendered(self) -> None:
         self._reveal()  # what the start pose shows is revealed, without reward
 
     def _reveal(self) -> int:
-        """Reveal the cells the scanner hits; returns how many are new."""
-        points = self.sim.scan(self.pose, self.depth)
-        ij = np.floor((points - self.sim.navgrid.origin) / MAP_CELL).astype(int)
-        rows, cols = self.revealed.shape
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
-        r, c = ij[ok, 1], ij[ok, 0]
-        floor = self.cell_floor_m2[r, c] > 0
-        r, c = r[floor], c[floor]
-        new = np.unique(r[~self.revealed[r, c]] * cols + c[~self.revealed[r, c]])
-        self.revealed.flat[new] = True
-        return len(new)
+        """Reveal the floor cells holding a point of the scanner (``Simulator.scan``); returns how
+        many are new."""
+        rows, cols, tangents = self.sim.scan_samples(self.depth.shape[0])
+        origin_x, origin_y = self.sim.navgrid.origin
+        return _reveal_scanned(self.depth, rows, cols, tangents, self.pose.x, self.pose.y, math.cos(self.pose.yaw),
+                               math.sin(self.pose.yaw), origin_x, origin_y, self.cell_floor_m2, self.revealed)
 
     def _task_step(self, collided: bool) -> tuple[float, bool]:
         return CELL_REWARD * self._reveal(), False
 
     def _side_observation(self) -> dict:
+        key = (self.pose.x, self.pose.y, self.pose.yaw, int(self.revealed.sum()))  # cells are only ever added
+        if self._map is None or self._map[0] != key:  # (a bump leaves both as they were)
+            self._map = (key, self._window_map())
+        return {"map": self._map[1].copy()}
+
+    def _window_map(self) -> np.ndarray:
         # Map pixel (row, col) -> revealed-grid index (row, col): rotate the window by the yaw,
         # centre it on the agent (scipy's affine_transform, nearest cell, outside = unrevealed).
         c, s = math.cos(self.pose.yaw), math.sin(self.pose.yaw)
@@ -90,7 +94,7 @@ class MidExploreEnv(MidBenchEnv):
         offset = agent - matrix @ [centre, centre]
         image = ndimage.affine_transform(self.revealed.astype(np.uint8) * np.uint8(255), matrix, offset,
                                          output_shape=(MAP_PIXELS, MAP_PIXELS), order=0, mode="constant", cval=0)
-        return {"map": image[..., None]}
+        return image[..., None]
 
     def _task_info(self) -> dict:
         return {"coverage_cells": int(self.revealed.sum()),
@@ -98,3 +102,26 @@ class MidExploreEnv(MidBenchEnv):
 
     def _render_marks(self) -> dict:
         return {"revealed": (self.revealed, MAP_CELL)}
+
+
+@njit(cache=True)
+def _reveal_scanned(depth, rows, cols, tangents, x, y, cos_yaw, sin_yaw, origin_x, origin_y, cell_floor_m2, revealed):
+    """Mark in ``revealed`` the cells with floor (``cell_floor_m2`` > 0) that hold a point of
+    ``Simulator.scan``; returns how many were new. Compiled: a step's scan in numpy cost about as much
+    as rendering its frame. The points are ``Simulator.scan``'s to the bit (the same float64
+    operations in the same order; numba contracts no multiply-add without fast-math):
+    tests/test_explore_scan.py holds the two to each other."""
+    new = 0
+    for i in range(rows.shape[0]):
+        for j in range(cols.shape[0]):
+            forward = depth[rows[i], cols[j]]
+            right = tangents[j] * forward
+            if not math.hypot(right, -forward) <= SCAN_RANGE:
+                continue
+            col = math.floor((x + forward * cos_yaw + right * sin_yaw - origin_x) / MAP_CELL)
+            row = math.floor((y + forward * sin_yaw - right * cos_yaw - origin_y) / MAP_CELL)
+            if 0 <= row < revealed.shape[0] and 0 <= col < revealed.shape[1] and cell_floor_m2[row, col] > 0 \
+                    and not revealed[row, col]:
+                revealed[row, col] = True
+                new += 1
+    return new

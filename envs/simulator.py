@@ -89,6 +89,7 @@ class Simulator:
         self.crate = None
         self.agent = -1  # created after the navigable floor is found, so floor rays cannot hit it
         self._class_lut = None
+        self._scan_samples: dict[int, tuple] = {}  # resolution -> scan_samples(resolution)
         try:
             self._build_world()
         except BaseException:
@@ -243,13 +244,23 @@ class Simulator:
         the columns, read at a fixed 16 x 16 grid of image positions (so every resolution scans the
         same directions to within a pixel), back-projected and kept within 1.5 m horizontally.
         """
-        n = depth.shape[0]
-        fractions = (np.arange(SCAN_SAMPLES) + 0.5) / SCAN_SAMPLES
-        rows = np.minimum(n - 1, (n / 2 + fractions * n / 2).astype(int))
-        cols = np.minimum(n - 1, (n / 4 + fractions * n / 2).astype(int))
+        rows, cols, _ = self.scan_samples(depth.shape[0])
         points = self._camera_points(depth[np.ix_(rows, cols)], rows, cols).reshape(-1, 3)
         keep = np.hypot(points[:, 0], points[:, 2]) <= SCAN_RANGE
         return self._camera_to_world_xy(pose, points[keep])
+
+    def scan_samples(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The image rows and columns :meth:`scan` reads at resolution ``n`` (int64, read-only) and
+        the columns' view tangents (:meth:`_tangents`), made once a resolution."""
+        if n not in self._scan_samples:
+            fractions = (np.arange(SCAN_SAMPLES) + 0.5) / SCAN_SAMPLES
+            rows = np.minimum(n - 1, (n / 2 + fractions * n / 2).astype(np.int64))
+            cols = np.minimum(n - 1, (n / 4 + fractions * n / 2).astype(np.int64))
+            samples = rows, cols, self._tangents(cols, n)
+            for array in samples:
+                array.flags.writeable = False
+            self._scan_samples[n] = samples
+        return self._scan_samples[n]
 
     def _class_table(self) -> np.ndarray:
         if self._class_lut is None:
@@ -289,11 +300,12 @@ class Simulator:
         n = self.resolution
         rows = np.arange(n) if rows is None else rows
         cols = np.arange(n) if cols is None else cols
-        def tangents(index):  # of the pixel centres' view angles, from -tan(fov / 2) to tan(fov / 2)
-            return ((index + 0.5) / n * 2 - 1) * self._tan_half_fov
-
-        u, v = np.meshgrid(tangents(cols), -tangents(rows))
+        u, v = np.meshgrid(self._tangents(cols, n), -self._tangents(rows, n))
         return np.stack([u * depth, v * depth, -depth], -1)
+
+    def _tangents(self, index: np.ndarray, n: int) -> np.ndarray:
+        """Of the view angles of pixel centres ``index`` at resolution ``n``: -tan(fov / 2) to tan(fov / 2)."""
+        return ((index + 0.5) / n * 2 - 1) * self._tan_half_fov
 
     def render_labels(self, pose: Pose) -> dict[str, np.ndarray]:
         """What the simulator knows about each pixel, for training the feature bank.

@@ -79,15 +79,17 @@ def _timed(bucket: list, fn):
 
 
 def profile_step(env_ids, resolution: int, steps: int, seed: int = 0, renderer: str = "raster") -> dict:
-    """Mean microseconds per step spent rendering, checking collisions, scanning, in the rest, and in all."""
+    """Mean microseconds per step spent rendering, checking collisions, computing the task's reward
+    (MidExplore's: its scanner), making the side observation (MidExplore's map), in the rest, and in all."""
     report = {}
     for env_id in env_ids:
         env = gym.make(f"midbench:{env_id}", resolution=resolution, renderer=renderer)
-        sim = env.unwrapped.sim
+        task, sim = env.unwrapped, env.unwrapped.sim
         buckets = defaultdict(list)
-        for method, bucket in (("render_rgb", "render"), ("render_rgb_depth", "render"), ("collides", "collisions"),
-                               ("scan", "scan")):
-            setattr(sim, method, _timed(buckets[bucket], getattr(sim, method)))
+        for owner, method, bucket in ((sim, "render_rgb", "render"), (sim, "render_rgb_depth", "render"),
+                                      (sim, "collides", "collisions"), (task, "_task_step", "reward"),
+                                      (task, "_side_observation", "side")):
+            setattr(owner, method, _timed(buckets[bucket], getattr(owner, method)))
         env.action_space.seed(seed)
         env.reset(seed=seed)
         totals = []

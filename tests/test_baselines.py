@@ -266,6 +266,63 @@ def test_a_zoo_agent_computes_only_the_running_slots_and_never_one_alone(bank_di
         assert computed.sum() == max(2, sum(running))  # a last running slot is computed beside a parked one
 
 
+def test_slot_features_encode_a_slot_again_only_when_its_frame_changed():
+    from midbench.baselines.zoo_agent import SlotFeatures
+
+    encoded = []
+
+    def encode(rgb):
+        encoded.append(len(rgb))
+        return pixels(rgb)
+
+    slots = SlotFeatures(encode)
+    frames = np.random.default_rng(0).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
+    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded == [4]
+    assert (slots(frames.copy(), slice(None)) == pixels(frames)).all() and encoded == [4]  # the same frames: none
+    frames[2] = frames[1]  # one slot's frame changed: encoded beside another (never one alone)
+    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded == [4, 2]
+    frames[[0, 3]] = 255 - frames[[0, 3]]  # the parked slots' frames are not encoded
+    assert (slots(frames, np.array([0, 1]))[:2] == pixels(frames[:2])).all() and encoded == [4, 2, 2]
+    smaller = SlotFeatures(encode)
+    assert (smaller(frames[:1], slice(None)) == pixels(frames[:1])).all() and encoded[-1] == 1  # a batch of one
+
+
+class _EncodesEveryFrame:
+    """A zoo agent's :class:`SlotFeatures` that forgets every frame: each step encodes them all."""
+
+    def __init__(self, slot_features):
+        self.slot_features = slot_features
+
+    def __call__(self, rgb, rows):
+        self.slot_features.frames = None
+        return self.slot_features(rgb, rows)
+
+
+def test_keeping_an_unchanged_frame_s_features_changes_no_episode(bank_dir):
+    """A zoo agent that encodes only changed frames (a forward move into geometry leaves the frame
+    as it was) scores the same episodes as one that encodes every frame, bumps included."""
+    from midbench.baselines.train import _new_model, evaluate_policy, policy_runner
+    from midbench.baselines.zoo_agent import ZooAgent
+
+    spec = parse_agent("feature:normal")
+    config = RunConfig(task="MidPlan", agent="feature:normal", seed=0, precision="bf16", device="cpu", ppo=TINY_PPO)
+    encoder = FrameEncoder(spec, 0, bank_dir, "bf16")
+    model = _new_model(config, make_training_env("MidPlan", spec, encoder, 2, 0, channels_last_images=True))
+    building = splits.buildings("MidPlan", "val")[:1]
+    found, frames_encoded = [], []
+    for forgets in (False, True):
+        zoo, encoded = ZooAgent(model, spec, encoder, seed=0), []
+        zoo.encoded.encode = lambda rgb, encoded=encoded: (encoded.append(len(rgb)), encoder(rgb))[1]
+        if forgets:
+            zoo.encoded = _EncodesEveryFrame(zoo.encoded)
+        runner = policy_runner(zoo, "feature:normal", "MidPlan", "val", batch=3)
+        found.append(evaluate_policy(runner, 3, 3, buildings=building))
+        frames_encoded.append(sum(encoded))
+        runner.close()
+    assert found[0] == found[1] and sum(record["collisions"] for record in found[0]) > 0
+    assert frames_encoded[0] < frames_encoded[1]  # the bumps' frames were not encoded again
+
+
 @pytest.mark.slow
 def test_a_final_split_of_both_scores_test_then_val(tmp_path):
     config = _tiny_run(tmp_path, agent="random_actions", final_split="both")

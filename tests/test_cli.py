@@ -33,7 +33,8 @@ def test_bench_writes_a_table_and_json(tmp_path):
     data = json.loads(out.read_text())
     modes = {row["mode"]: row["median"] for row in data["steps_per_second"]}
     assert modes["single"] > 0 and modes["sync"] > 0 and modes["async"] > 0
-    assert data["profile_us"]["MidNav-v0"]["render"] > 0
+    parts = data["profile_us"]["MidNav-v0"]
+    assert set(parts) == {"render", "collisions", "reward", "side", "other", "step"} and parts["render"] > 0
 
 
 def test_bench_refuses_unknown_envs():

@@ -144,6 +144,78 @@ def test_midexplore_rewards_new_cells_only(make_env):
     assert revealed.any() and distance.max() < 1.5 + 2 * math.sqrt(2)
 
 
+@pytest.mark.parametrize("env_id", ["MidNav-v0", "MidExplore-v0", "MidPlan-v0"])
+def test_a_bump_keeps_the_frame_a_render_would_give(env_id, make_env):
+    """A forward move into geometry is not rendered again (the pose is as it was): its frame is the
+    one rendering the pose gives, a fresh array, and MidExplore's depth with it; MidExplore's map,
+    kept while the pose and the revealed cells stay, is the one they give at every step."""
+    env = make_env(env_id)
+    inner = env.unwrapped
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    bumps = checked = 0
+    for _ in range(300):
+        before = obs["rgb"]
+        obs, _, terminated, truncated, info = env.step(int(rng.choice(3, p=[0.8, 0.1, 0.1])))
+        if "map" in obs:
+            assert np.array_equal(obs["map"], inner._window_map()) and obs["map"] is not inner._map[1]
+        if info["collisions"] > bumps:
+            bumps = info["collisions"]
+            assert obs["rgb"] is not before and np.array_equal(obs["rgb"], before)
+            if inner.needs_depth:
+                rgb, depth = inner.sim.render_rgb_depth(inner.pose)
+                assert np.array_equal(depth, inner.depth)
+            else:
+                rgb = inner.sim.render_rgb(inner.pose)
+            assert np.array_equal(obs["rgb"], rgb)
+            checked += 1
+        if terminated or truncated:
+            obs, _ = env.reset()
+            bumps = 0
+    assert checked > 10
+
+
+def reveal_reference(sim, pose, depth, revealed, cell_floor_m2) -> int:
+    """MidExplore's reveal in numpy from ``Simulator.scan``'s points (the env's, before it was
+    compiled): marks ``revealed``, returns how many cells are new."""
+    ij = np.floor((sim.scan(pose, depth) - sim.navgrid.origin) / 1.0).astype(int)
+    rows, cols = revealed.shape
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
+    r, c = ij[ok, 1], ij[ok, 0]
+    floor = cell_floor_m2[r, c] > 0
+    r, c = r[floor], c[floor]
+    new = np.unique(r[~revealed[r, c]] * cols + c[~revealed[r, c]])
+    revealed.flat[new] = True
+    return len(new)
+
+
+@pytest.mark.parametrize("building,resolution", [(None, 64), ("large_test_00", 64), (None, 16)])
+def test_midexplore_reveals_the_cells_of_the_scanners_points(building, resolution, make_env):
+    """The compiled reveal (the env's) marks what the scanner's points mark in numpy, step by step
+    over random episodes, and from an empty grid with floor in every cell (every point counts)."""
+    kwargs = {"split": "test", "building": building} if building else {}
+    env = make_env("MidExplore-v0", resolution=resolution, **kwargs)
+    inner = env.unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    everywhere = np.ones_like(inner.cell_floor_m2)
+    for step in range(300):
+        before = inner.revealed.copy()
+        _, reward, _, truncated, _ = env.step(int(rng.choice(3, p=[0.6, 0.2, 0.2])))
+        new = reveal_reference(inner.sim, inner.pose, inner.depth, before, inner.cell_floor_m2)
+        assert (inner.revealed == before).all() and reward == pytest.approx(0.1 * new), step
+        alone = np.zeros_like(before)
+        reveal_reference(inner.sim, inner.pose, inner.depth, alone, everywhere)
+        compiled = np.zeros_like(before)
+        inner.cell_floor_m2, kept = everywhere, inner.cell_floor_m2
+        inner.revealed, revealed = compiled, inner.revealed
+        inner._reveal()
+        inner.cell_floor_m2, inner.revealed = kept, revealed
+        assert (compiled == alone).all() and alone.any(), step
+        if truncated:
+            env.reset()
+
+
 def test_midexplore_runs_1000_steps(make_env):
     env = make_env("MidExplore-v0", resolution=16)
     env.reset(seed=0)
