@@ -202,7 +202,7 @@ class MidBenchEnv(gym.Env):
             self.path_length += FORWARD_STEP
             self.path.append((self.pose.x, self.pose.y))
         if collided:  # the pose, so the view, is as it was: the same frame (rendering is deterministic)
-            self.frame = self.frame.copy()
+            self.frame = self._view.copy()
         else:
             self._render_frame()
         reward, terminated = self._task_step(collided)
@@ -212,11 +212,13 @@ class MidBenchEnv(gym.Env):
     needs_depth = False  # tasks whose reward reads the depth image (the exploration scanner)
 
     def _render_frame(self) -> None:
-        """Render the current view once; the observation and the task both read it."""
+        """Render the current view once; the observation and the task both read it. The frame handed
+        out is a copy: what a caller does to it cannot reach the view a bump hands out again."""
         if self.needs_depth:
-            self.frame, self.depth = self.sim.render_rgb_depth(self.pose)
+            self._view, self.depth = self.sim.render_rgb_depth(self.pose)
         else:
-            self.frame, self.depth = self.sim.render_rgb(self.pose), None
+            self._view, self.depth = self.sim.render_rgb(self.pose), None
+        self.frame = self._view.copy()
 
     def _observation(self) -> dict:
         return {"rgb": self.frame, **self._side_observation()}

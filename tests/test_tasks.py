@@ -147,21 +147,23 @@ def test_midexplore_rewards_new_cells_only(make_env):
 @pytest.mark.parametrize("env_id", ["MidNav-v0", "MidExplore-v0", "MidPlan-v0"])
 def test_a_bump_keeps_the_frame_a_render_would_give(env_id, make_env):
     """A forward move into geometry is not rendered again (the pose is as it was): its frame is the
-    one rendering the pose gives, a fresh array, and MidExplore's depth with it; MidExplore's map,
-    kept while the pose and the revealed cells stay, is the one they give at every step."""
+    one rendering the pose gives (whatever the caller did to the last one), and MidExplore's depth
+    with it; MidExplore's map, kept while the pose and the revealed cells stay, is the one they give
+    at every step."""
     env = make_env(env_id)
     inner = env.unwrapped
     obs, _ = env.reset(seed=1)
     rng = np.random.default_rng(0)
     bumps = checked = 0
     for _ in range(300):
-        before = obs["rgb"]
+        before = obs["rgb"].copy()
+        obs["rgb"][:] = 0  # a caller's edit of its frame reaches nothing the env hands out later
         obs, _, terminated, truncated, info = env.step(int(rng.choice(3, p=[0.8, 0.1, 0.1])))
         if "map" in obs:
             assert np.array_equal(obs["map"], inner._window_map()) and obs["map"] is not inner._map[1]
         if info["collisions"] > bumps:
             bumps = info["collisions"]
-            assert obs["rgb"] is not before and np.array_equal(obs["rgb"], before)
+            assert np.array_equal(obs["rgb"], before)
             if inner.needs_depth:
                 rgb, depth = inner.sim.render_rgb_depth(inner.pose)
                 assert np.array_equal(depth, inner.depth)
