@@ -129,12 +129,22 @@ def _computed_rows(running: np.ndarray | None, slots: int) -> np.ndarray | slice
     return slice(None) if len(rows) == slots else rows
 
 
+ENCODED_AT_ONCE = 16  # frames an encoder call takes at least, where the batch has as many (SlotFeatures)
+
+
 class SlotFeatures:
     """Each slot's encoded frame, encoded again only when the slot's frame changed: a forward move
-    into geometry leaves the pose, so the frame, as it was (in the study's first 31 runs' test
-    episodes, 16 % of MidNav's steps, 26 % of MidPlan's, 38 % of MidExplore's), and a frozen
-    encoder's features are a function of the frame alone. Each row's features are the same bits in
-    any batch of 2 or more (:func:`_computed_rows`; tested), so a row is never encoded alone either."""
+    into geometry leaves the pose, so the frame, as it was (in the test episodes of the study's first
+    40 runs, 16 % of MidNav's steps, 24 % of MidPlan's, 40 % of MidExplore's), and a frozen
+    encoder's features are a function of the frame alone.
+
+    The frames encoded are never fewer than ``min(slots, ENCODED_AT_ONCE)``, the rest of the call
+    filled with other slots' frames: with one thread torch runs a 1 x 1 convolution (the bank
+    encoders' last layer) in a kernel of its own below a batch of 16 and in oneDNN's from 16 on, and
+    the two round apart (in float32 every row; in bf16 a few frames in a hundred). A row's features
+    are the same bits in any batch of 16 or more, so each slot gets the numbers an encoding of the
+    whole batch gives it (tests/test_baselines.py holds both); a batch under 16 is encoded whole
+    whenever one of its frames changed."""
 
     def __init__(self, encode):
         self.encode = encode
@@ -143,22 +153,28 @@ class SlotFeatures:
 
     def __call__(self, rgb: np.ndarray, rows: np.ndarray | slice) -> np.ndarray:
         """The features of every slot (n, *shape), the slots in ``rows`` up to date; the others hold
-        whatever they last held (parked slots: nothing reads them). The array is this object's."""
-        wanted = np.zeros(len(rgb), bool)
-        wanted[rows] = True
-        if self.frames is None or self.frames.shape != rgb.shape:
-            self.frames, self.features = rgb.copy(), None
-            todo = np.flatnonzero(wanted)
+        the features of the frame they last had encoded (parked slots: nothing reads them). The
+        array is this object's."""
+        slots = len(rgb)
+        new_batch = self.frames is None or self.frames.shape != rgb.shape
+        if new_batch:  # every slot encoded
+            todo = np.arange(slots)
         else:
-            todo = np.flatnonzero(wanted & (rgb != self.frames).reshape(len(rgb), -1).any(1))
-        if len(todo) == 1 and len(rgb) > 1:  # never one alone (a batch of one rounds apart)
-            todo = np.sort(np.append(todo, 0 if todo[0] else 1))
+            wanted = np.zeros(slots, bool)
+            wanted[rows] = True
+            changed = wanted & (rgb != self.frames).reshape(slots, -1).any(1)
+            todo = np.flatnonzero(changed)
+            if 0 < len(todo) < min(slots, ENCODED_AT_ONCE):  # filled up, the wanted slots first
+                others = np.flatnonzero(~changed)
+                others = np.concatenate([others[wanted[others]], others[~wanted[others]]])
+                todo = np.sort(np.concatenate([todo, others[:min(slots, ENCODED_AT_ONCE) - len(todo)]]))
         if len(todo):
             computed = self.encode(rgb[todo])
-            if self.features is None:
-                self.features = np.zeros((len(rgb), *computed.shape[1:]), computed.dtype)
-            self.features[todo] = computed
-            self.frames[todo] = rgb[todo]
+            if new_batch:
+                self.frames, self.features = rgb.copy(), computed
+            else:
+                self.features[todo] = computed
+                self.frames[todo] = rgb[todo]
         return self.features
 
 

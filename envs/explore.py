@@ -110,7 +110,7 @@ def _reveal_scanned(depth, rows, cols, tangents, x, y, cos_yaw, sin_yaw, origin_
     ``Simulator.scan``; returns how many were new. Compiled: a step's scan in numpy cost about as much
     as rendering its frame. The points are ``Simulator.scan``'s to the bit (the same float64
     operations in the same order; numba contracts no multiply-add without fast-math):
-    tests/test_explore_scan.py holds the two to each other."""
+    tests/test_tasks.py holds the two to each other."""
     new = 0
     for i in range(rows.shape[0]):
         for j in range(cols.shape[0]):

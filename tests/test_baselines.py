@@ -267,7 +267,7 @@ def test_a_zoo_agent_computes_only_the_running_slots_and_never_one_alone(bank_di
 
 
 def test_slot_features_encode_a_slot_again_only_when_its_frame_changed():
-    from midbench.baselines.zoo_agent import SlotFeatures
+    from midbench.baselines.zoo_agent import ENCODED_AT_ONCE, SlotFeatures
 
     encoded = []
 
@@ -276,15 +276,42 @@ def test_slot_features_encode_a_slot_again_only_when_its_frame_changed():
         return pixels(rgb)
 
     slots = SlotFeatures(encode)
-    frames = np.random.default_rng(0).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
-    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded == [4]
-    assert (slots(frames.copy(), slice(None)) == pixels(frames)).all() and encoded == [4]  # the same frames: none
-    frames[2] = frames[1]  # one slot's frame changed: encoded beside another (never one alone)
-    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded == [4, 2]
-    frames[[0, 3]] = 255 - frames[[0, 3]]  # the parked slots' frames are not encoded
-    assert (slots(frames, np.array([0, 1]))[:2] == pixels(frames[:2])).all() and encoded == [4, 2, 2]
-    smaller = SlotFeatures(encode)
-    assert (smaller(frames[:1], slice(None)) == pixels(frames[:1])).all() and encoded[-1] == 1  # a batch of one
+    frames = np.random.default_rng(0).integers(0, 256, (20, 64, 64, 3), dtype=np.uint8)
+    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded == [20]
+    assert (slots(frames.copy(), slice(None)) == pixels(frames)).all() and encoded == [20]  # the same: none
+    frames[[2, 19]] = frames[1]  # two frames changed: the call is filled up to ENCODED_AT_ONCE
+    assert (slots(frames, slice(None)) == pixels(frames)).all() and encoded[-1] == ENCODED_AT_ONCE == 16
+    running = np.arange(20) < 4
+    frames[~running] = 255 - frames[~running]  # parked slots' frames are not encoded for themselves
+    assert (slots(frames, running)[running] == pixels(frames[running])).all() and len(encoded) == 2
+    frames[0] = 0  # but may fill a call up
+    assert (slots(frames, running)[running] == pixels(frames[running])).all() and encoded[-1] == 16
+    few = SlotFeatures(encode)  # a batch under ENCODED_AT_ONCE is encoded whole when a frame changed
+    few(frames[:4], slice(None))
+    changed = frames[:4].copy()
+    changed[3] = 7
+    assert (few(changed, slice(None)) == pixels(changed)).all() and encoded[-2:] == [4, 4]
+    assert (SlotFeatures(encode)(frames[:1], slice(None)) == pixels(frames[:1])).all() and encoded[-1] == 1
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_slot_features_are_the_bits_of_the_whole_batch_s_encoding(precision, bank_dir):
+    """What the zoo agent's evaluation encodes is what encoding every slot's frame gives, bit for bit,
+    however few frames changed: a row's features are the same bits in any batch of 16 or more
+    (checked here on whatever machine runs it), and fewer are never encoded out of 16 or more."""
+    from midbench.baselines.zoo_agent import ENCODED_AT_ONCE, SlotFeatures
+
+    encoder = FrameEncoder(parse_agent("feature:normal"), 0, bank_dir, precision)
+    rng = np.random.default_rng(1)
+    frames = rng.integers(0, 256, (32, 64, 64, 3), dtype=np.uint8)
+    whole = encoder(frames)
+    for size in range(ENCODED_AT_ONCE, 32):
+        assert np.array_equal(encoder(frames[:size]), whole[:size]), size
+    slots = SlotFeatures(encoder)
+    slots(frames, slice(None))
+    for changed in (1, 5, 15, 20):
+        frames[rng.choice(32, changed, replace=False)] = rng.integers(0, 256, (changed, 64, 64, 3), dtype=np.uint8)
+        assert np.array_equal(slots(frames, slice(None)), encoder(frames)), changed
 
 
 class _EncodesEveryFrame:
