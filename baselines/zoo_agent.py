@@ -7,12 +7,16 @@ it was last encoded keeps its features: :class:`SlotFeatures`), then the last 4 
 (:class:`~.vec.FrameStacker`, the same stacking as ``VecFrameStack``) and the policy acts.
 Actions are sampled from the policy (``deterministic=False``, as in training) unless asked
 otherwise, each episode with a random stream of its own, seeded at its start from the run's seed
-and the episode's first frame: an evaluation gives the same episodes in one process or many and
-whatever the batch (the slot an episode runs in does not decide its random numbers; a batch of one
-can round apart from larger ones in the last bits, so the last running slot of a larger batch is
-computed beside a parked one: :func:`_computed_rows`), and two seeds
-of an agent are two samples (for ``random_actions``, whose policy is the same for every seed, the
-seed is all that tells them apart; study-2.0's three seeds of it were one sample, issue 37).
+and the episode's first frame: the slot an episode runs in does not decide its random numbers, and
+two seeds of an agent are two samples (for ``random_actions``, whose policy is the same for every
+seed, the seed is all that tells them apart; study-2.0's three seeds of it were one sample, issue 37).
+
+What a batch computes for a slot is the same bits whichever other slots run beside it: a policy
+computes a batch of two or more alike (one alone rounds apart, so the last running slot is computed
+beside a parked one: :func:`_computed_rows`), and an encoder a batch of 16 or more (:class:`SlotFeatures`).
+So an evaluation gives the same episodes in one process or many and at any ``batch`` of 16 or more;
+at a smaller one (which encodes every call in torch's other kernel) an encoding agent's features may
+be a last bit apart, and, rarely, an action with them.
 """
 
 from __future__ import annotations

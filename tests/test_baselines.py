@@ -261,7 +261,7 @@ def test_a_zoo_agent_computes_only_the_running_slots_and_never_one_alone(bank_di
         full = every.probabilities({"rgb": frames}, np.full(4, running == [True] * 4))
         part = some.probabilities({"rgb": frames}, np.full(4, running == [True] * 4), np.array(running))
         computed = ~np.isnan(part).any(1)
-        assert np.allclose(part[computed], full[computed], atol=1e-4)  # bf16 towers: a batch of one may round apart
+        assert np.array_equal(part[computed], full[computed])  # the same bits: never a batch of one (it rounds apart)
         assert (computed[np.array(running)]).all()
         assert computed.sum() == max(2, sum(running))  # a last running slot is computed beside a parked one
 
