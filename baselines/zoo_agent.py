@@ -145,10 +145,10 @@ class SlotFeatures:
     The frames encoded are never fewer than ``min(slots, ENCODED_AT_ONCE)``, the rest of the call
     filled with other slots' frames: with one thread torch runs a 1 x 1 convolution (the bank
     encoders' last layer) in a kernel of its own below a batch of 16 and in oneDNN's from 16 on, and
-    the two round apart (in float32 every row; in bf16 a few frames in a hundred). A row's features
-    are the same bits in any batch of 16 or more, so each slot gets the numbers an encoding of the
-    whole batch gives it (tests/test_baselines.py holds both); a batch under 16 is encoded whole
-    whenever one of its frames changed."""
+    the two round apart (in float32 every row; in bf16 a few frames in a hundred). On the CPU a
+    row's features are the same bits in any batch of 16 or more, so each slot gets the numbers an
+    encoding of the whole batch gives it (tests/test_baselines.py holds both); a batch under 16 is
+    encoded whole whenever one of its frames changed."""
 
     def __init__(self, encode):
         self.encode = encode
@@ -175,7 +175,7 @@ class SlotFeatures:
         if len(todo):
             computed = self.encode(rgb[todo])
             if new_batch:
-                self.frames, self.features = rgb.copy(), computed
+                self.frames, self.features = rgb.copy(), np.array(computed)  # ours, not the encoder's memory
             else:
                 self.features[todo] = computed
                 self.frames[todo] = rgb[todo]

@@ -285,7 +285,8 @@ def test_slot_features_encode_a_slot_again_only_when_its_frame_changed():
     frames[~running] = 255 - frames[~running]  # parked slots' frames are not encoded for themselves
     assert (slots(frames, running)[running] == pixels(frames[running])).all() and len(encoded) == 2
     frames[0] = 0  # but may fill a call up
-    assert (slots(frames, running)[running] == pixels(frames[running])).all() and encoded[-1] == 16
+    assert (slots(frames, running)[running] == pixels(frames[running])).all()
+    assert encoded[-1] == 16 and len(encoded) == 3
     few = SlotFeatures(encode)  # a batch under ENCODED_AT_ONCE is encoded whole when a frame changed
     few(frames[:4], slice(None))
     changed = frames[:4].copy()
