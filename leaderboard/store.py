@@ -44,7 +44,7 @@ from sqlalchemy.exc import IntegrityError
 
 from midbench.envs import splits
 from midbench.names import skeleton
-from midbench.results import Results, ResultsError, parse
+from midbench.results import Results, ResultsError, parse, refuse_identical_seeds
 
 from .board import COUNTERPART, REFERENCE_USER, compute_board
 from .board import FORMAT as BOARD_FORMAT
@@ -410,6 +410,10 @@ class Store:
         checksum = document["checksum"]
         if connection.execute(select(submissions.c.id).where(submissions.c.checksum == checksum)).first():
             raise SubmissionError("this results file was submitted already", 409)
+        try:  # one sample under several seed labels would count as several in every seed-level test
+            refuse_identical_seeds(results.agent, results.by_seed())
+        except ResultsError as error:
+            raise SubmissionError(str(error), 422) from None
         metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
                             for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
         digest = episodes_digest(results.episodes)

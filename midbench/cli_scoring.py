@@ -47,7 +47,7 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
 
     from .agents import AgentError
     from .evaluate import evaluate as run_evaluation
-    from .results import frozen_episode_count, save
+    from .results import ResultsError, frozen_episode_count, refuse_identical_seeds, save
 
     torch.set_num_threads(threads)  # the agent's, where it runs in this process (workers run one thread each)
     try:
@@ -65,6 +65,10 @@ def evaluate(agent_file, task, split, seeds, out, buildings, episodes_per_buildi
     coverage = f" (partial: {len(returns)} of the {frozen} frozen episodes of these seeds)" if partial else ""
     click.echo(f"{results.agent} on {task} {split}: {len(returns)} episodes{coverage}, seeds {results.seeds}, "
                f"mean return {sum(returns) / len(returns):.3f} -> {out}")
+    try:  # kept as written (it is what the agent did); compare and the leaderboard refuse it
+        refuse_identical_seeds(results.agent, results.by_seed())
+    except ResultsError as error:
+        click.echo(f"warning: {error}", err=True)
 
 
 def _results_path(agent: str, task: str, split: str, partial: bool) -> Path:

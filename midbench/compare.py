@@ -20,7 +20,7 @@ import numpy as np
 from midbench.envs.tasks import TASKS
 
 from . import scoring
-from .results import Results, frozen_episode_count
+from .results import Results, frozen_episode_count, refuse_identical_seeds
 
 UNSTABLE = "unstable: blind is close to r_min"
 R_MIN = {name: spec.r_min for name, spec in TASKS.items()}
@@ -71,16 +71,20 @@ Board = dict[tuple[str, str], dict[str, dict[int, list[dict]]]]  # (task, split)
 
 
 def collect(results: list[Results]) -> Board:
-    """Group results by task and split, then agent and seed; the same seed of an agent twice is refused."""
+    """Group results by task and split, then agent and seed. Refused: the same seed of an agent twice
+    (CompareError), two seeds of an agent with the same episodes (ResultsError: one sample, not two)."""
     board: Board = {}
     for r in results:
         agents = board.setdefault((r.task, r.split), {})
         seeds = agents.setdefault(r.agent, {})
-        for seed in r.seeds:
+        for seed, episodes in r.by_seed().items():
             if seed in seeds:
                 raise CompareError(f"agent {r.agent!r} has seed {seed} twice on {r.task} {r.split}: "
                                    "each seed (trained policy) may appear in one results file only")
-            seeds[seed] = [e for e in r.episodes if e["seed"] == seed]
+            seeds[seed] = episodes
+    for agents in board.values():
+        for agent, seeds in agents.items():
+            refuse_identical_seeds(agent, seeds)
     return board
 
 

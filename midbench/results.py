@@ -85,6 +85,10 @@ class Results:
         if not self.seeds:
             self.seeds = sorted({e["seed"] for e in self.episodes})
 
+    def by_seed(self) -> dict[int, list[dict]]:
+        """Per seed, its episode records (in the file's order)."""
+        return {s: [e for e in self.episodes if e["seed"] == s] for s in self.seeds}
+
     def values(self, metric: str = "return") -> dict[int, np.ndarray]:
         """Per seed, the metric over that seed's episodes (in the frozen order)."""
         return {s: np.array([float(e[metric]) for e in self.episodes if e["seed"] == s]) for s in self.seeds}
@@ -117,26 +121,27 @@ def merge(parts: list[Results]) -> Results:
     if twice:
         raise ResultsError(f"seed(s) {', '.join(map(str, twice))} of {parts[0].agent} are in more than one file: "
                            "give each seed (trained policy) once")
-    _refuse_identical_seeds(parts)
+    refuse_identical_seeds(parts[0].agent, {s: e for p in parts for s, e in p.by_seed().items()})
     ordered = sorted(parts, key=lambda p: min(p.seeds))
     first = ordered[0]
     return Results(first.task, first.split, first.agent, [e for p in ordered for e in p.episodes], sorted(seeds),
                    first.benchmark_version, first.split_hash)
 
 
-def _refuse_identical_seeds(parts: list[Results]) -> None:
-    """Two seeds whose episodes are the same record for record (all but the seed) are one sample,
-    not two: a statistic over seeds would count it twice (study-2.0's random_actions, issue 37)."""
-    by_seed: dict[tuple, int] = {}
-    for part in parts:
-        for seed in part.seeds:
-            records = sorted((e["building"], e["episode_id"], orjson.dumps({k: v for k, v in e.items() if k != "seed"},
-                                                                          option=orjson.OPT_SORT_KEYS))
-                             for e in part.episodes if e["seed"] == seed)
-            if len(records) > 1 and (same := by_seed.setdefault(tuple(records), seed)) != seed:
-                raise ResultsError(f"seeds {same} and {seed} of {part.agent} have the same episodes, record for record: "
-                                   "they are one sample, not two; each seed must be its own run (its own training "
-                                   "and its own action sampling)")
+def refuse_identical_seeds(agent: str, seeds: dict[int, list[dict]]) -> None:
+    """ResultsError where two of ``agent``'s seeds (``{seed: its episode records}``) are the same
+    episodes record for record (all but the seed): they are one sample, not two, and a statistic
+    over seeds would count it twice (study-2.0's random_actions, issue 37)."""
+    by_records: dict[tuple, int] = {}
+    for seed, episodes in sorted(seeds.items()):
+        records = sorted((e["building"], e["episode_id"],
+                          orjson.dumps({k: v for k, v in e.items() if k != "seed"}, option=orjson.OPT_SORT_KEYS))
+                         for e in episodes)
+        if len(records) > 1 and (same := by_records.setdefault(tuple(records), seed)) != seed:
+            raise ResultsError(f"seeds {same} and {seed} of {agent} have the same episodes, record for record: "
+                               "they are one sample, not two; each seed must be its own run (its own training "
+                               "and its own action sampling), and an agent that acts the same whatever its seed "
+                               "is one sample: give it one seed")
 
 
 def checksum(document: dict) -> str:

@@ -1,5 +1,6 @@
 """`midbench compare` and `midbench plot` on results files of made-up agents with known effects."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -112,6 +113,12 @@ def test_bad_comparisons_are_refused_with_the_reason(tmp_path, board_files):
     twice = save(made_up_results("MidNav", "semantic", [4], -1), tmp_path / "again.json")
     result = CliRunner().invoke(main, ["compare", *map(str, board_files), str(twice)])
     assert result.exit_code == 1 and "has seed 4 twice" in result.output
+    # seed 4 of 'semantic' again under the name seed 5, in a file of its own: one sample, not two
+    semantic = load(next(p for p in board_files if p.name == "MidNav_semantic.json"))
+    again = [{**e, "seed": 5} for e in semantic.episodes if e["seed"] == 4]
+    copy = save(dataclasses.replace(semantic, episodes=again, seeds=[5]), tmp_path / "copy.json")
+    result = CliRunner().invoke(main, ["compare", *map(str, board_files), str(copy)])
+    assert result.exit_code == 1 and "seeds 4 and 5 of semantic have the same episodes" in result.output
     result = CliRunner().invoke(main, ["compare"])
     assert result.exit_code == 2 and "at least one results file" in result.output
     result = CliRunner().invoke(main, ["compare", *map(str, board_files), "--seed", "-1"])

@@ -179,6 +179,22 @@ def test_partial_evaluations_get_their_own_file_name(tmp_path, monkeypatch):
     assert "allowed: 1 to 40" in result.output
 
 
+def test_an_agent_that_acts_the_same_whatever_its_seed_is_warned_and_refused_by_compare(tmp_path):
+    """Its seeds are one sample: the file is written (it is what the agent did), with a warning, and
+    compare refuses it rather than count it as two seeds."""
+    path = _write(tmp_path, "forward.py", "SEEDS = [0, 1]\n\nclass Agent:\n    def act(self, observation):\n"
+                                          "        return 0\n\n\ndef make_agent(seed):\n    return Agent()\n")
+    out = tmp_path / "forward.json"
+    result = CliRunner().invoke(main, ["evaluate", str(path), "--task", "MidPlan", "--split", "val", "--episodes",
+                                       "1", "--out", str(out)])
+    assert result.exit_code == 0 and out.is_file(), result.output
+    assert "warning: seeds 0 and 1 of forward have the same episodes" in result.output
+    assert "give it one seed" in result.output
+    result = CliRunner().invoke(main, ["compare", str(out), "--control", "forward", "--calibrate", "forward",
+                                       "--allow-partial"])
+    assert result.exit_code == 1 and "seeds 0 and 1 of forward have the same episodes" in result.output
+
+
 def test_agent_file_attributes():
     agent_file = load_agent_file(EXAMPLES / "random_agent.py")
     assert (agent_file.name, agent_file.seeds, agent_file.features) == ("uniform_random", [0, 1, 2], [])

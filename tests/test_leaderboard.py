@@ -246,6 +246,22 @@ def test_the_same_episodes_under_another_name_or_time_are_a_duplicate(server, st
     assert server.submit(json.dumps(twin).encode(), token).status_code == 201
 
 
+@BOTH_DATABASES
+def test_one_seed_s_episodes_under_two_seed_labels_are_refused(server, store_and_token):
+    """Seed 0's records again as seed 1 would be one sample counted twice by every seed-level test."""
+    store, token = store_and_token
+    document = json.loads(_body("MidNav", "cloned_seeds", seeds=(0, 1), rng_seed=11))
+    seed0 = [e for e in document["episodes"] if e["seed"] == 0]
+    cloned = {**document, "episodes": seed0 + [{**e, "seed": 1} for e in seed0]}
+    cloned["checksum"] = checksum(cloned)
+    before = store.submission_ids()
+    response = server.submit(json.dumps(cloned).encode(), token)
+    assert response.status_code == 422
+    assert "seeds 0 and 1 of cloned_seeds have the same episodes" in response.json()["error"]
+    assert store.submission_ids() == before  # nothing stored
+    assert server.submit(json.dumps(document).encode(), token).status_code == 201  # its own seed 1: taken
+
+
 @pytest.mark.slow
 @BOTH_DATABASES
 def test_a_server_killed_mid_submission_leaves_the_store_intact(board_db, store_and_token):

@@ -156,6 +156,7 @@ def test_h1_finds_the_fast_learners(made_up_study):
     assert all(by_agent[f"feature:{f}"].significant for f in SEMANTIC + GEOMETRIC)
     assert not by_agent["blind"].significant
     assert max(np.median(by_agent[f"feature:{f}"].frames) for f in SEMANTIC) < np.median(by_agent["scratch"].frames)
+    assert "main test building's first 8 episodes every 6,144 frames" in text  # the zoo file's curve, not a constant
 
 
 def test_h2_h3_and_the_side_by_side_say_what_the_data_say(made_up_study):

@@ -9,7 +9,7 @@ test split and on val), so it can be run while the study goes on: the runs still
 first, and a finding whose runs have not landed says so instead of giving a number. Sections:
 
 - **H1, sample efficiency**: frames each agent needs for its test curve (the main test building's
-  first episodes, every F/10 frames) to reach 90 % of the way from scratch's untrained level to
+  first episodes at every curve point, ``eval_every`` frames apart) to reach 90 % of the way from scratch's untrained level to
   scratch's best (the paper's measure, "90 % of scratch's best", made well defined for negative
   returns); per seed, against scratch's seeds with the exact seed rank test, BH at Q = 0.2. Where
   scratch's mean test curve rises no more than twice its standard error across seeds, scratch does
@@ -306,9 +306,15 @@ def sample_efficiency(study: Study, task: str) -> tuple[Level, list[Speed]] | No
     return level, sorted(speeds, key=lambda s: (np.median(s.frames), s.agent))
 
 
+def curve_points(study: Study) -> str:
+    """What the zoo file's test curves are: "32 episodes every 10,240 frames", as its runs say."""
+    shapes = sorted({(c.eval_episodes, c.eval_every) for c in study.expected})
+    return "; ".join(f"{episodes} episodes every {every:,} frames" for episodes, every in shapes)
+
+
 def h1_section(study: Study, out: Path) -> tuple[list[str], dict]:
     lines = ["## H1: sample efficiency", "",
-             f"Frames each agent's test curve (the main test building's first episodes, every F/10 frames) "
+             f"Frames each agent's test curve (the main test building's first {curve_points(study)}) "
              f"needs to reach {H1_FRACTION:.0%} of the way from scratch's untrained level to scratch's best "
              "(mean over scratch's seeds); per seed, \"never\" if not within the run. p: one-sided seed rank "
              f"test that the agent needs fewer frames than scratch; BH at Q = {Q:g} over the agents. "
