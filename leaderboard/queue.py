@@ -210,16 +210,17 @@ class JobQueue:
             return changed.rowcount == 1
 
     def finish(self, job_id: int, worker: str, results: Results | None = None, error: str | None = None,
-               now: datetime | None = None) -> bool:
+               now: datetime | None = None) -> str | None:
         """Record a job's outcome: its results become a challenge submission of its user (and the
-        board is recomputed, in the same transaction), or it failed with ``error``. False (and nothing
-        written) when the job is not ``worker``'s running job any more."""
+        board is recomputed, in the same transaction), or it failed with ``error`` or because its
+        results were refused. Returns the state it ended in (``done`` or ``failed``); None (and
+        nothing written) when the job is not ``worker``'s running job any more."""
         now = _utc(now)
         with self.store._writing() as connection:
             job = connection.execute(select(jobs.c.user_id).where(
                 jobs.c.id == job_id, jobs.c.state == "running", jobs.c.worker == worker)).first()
             if job is None:
-                return False
+                return None
             values = {"state": "failed", "finished": now, "error": (error or "")[:MAX_ERROR_CHARACTERS]}
             if results is not None:
                 document = results.to_document()
@@ -232,7 +233,7 @@ class JobQueue:
                 except (ResultsError, SubmissionError) as refused:
                     values["error"] = f"the results were not stored: {refused}"
             connection.execute(jobs.update().where(jobs.c.id == job_id).values(**values))
-            return True
+            return values["state"]
 
     def job(self, job_id: int, token: str | None = None) -> dict | None:
         """A job as anyone may see it (no archive), or None (an unknown id). Why it failed can quote

@@ -410,12 +410,13 @@ class Store:
         checksum = document["checksum"]
         if connection.execute(select(submissions.c.id).where(submissions.c.checksum == checksum)).first():
             raise SubmissionError("this results file was submitted already", 409)
+        by_seed = results.by_seed()
         try:  # one sample under several seed labels would count as several in every seed-level test
-            refuse_identical_seeds(results.agent, results.by_seed())
+            refuse_identical_seeds(results.agent, by_seed)
         except ResultsError as error:
             raise SubmissionError(str(error), 422) from None
-        metrics = {str(s): {m: [e[m] for e in results.episodes if e["seed"] == s]
-                            for m in ("return", "success", "spl", "coverage_m2")} for s in results.seeds}
+        metrics = {str(s): {m: [e[m] for e in episodes] for m in ("return", "success", "spl", "coverage_m2")}
+                   for s, episodes in by_seed.items()}
         digest = episodes_digest(results.episodes)
         same = connection.execute(select(fingerprints.c.submission_id).where(
             fingerprints.c.task == results.task, fingerprints.c.split == results.split,
@@ -522,6 +523,9 @@ class Store:
                 body = path.read_bytes()
                 if json.loads(body).get("checksum") in known:
                     continue
-                self._insert(connection, user_id, self._checked(body), body, _utc())
+                try:
+                    self._insert(connection, user_id, self._checked(body), body, _utc())
+                except SubmissionError as error:
+                    raise SubmissionError(f"reference results {path.name}: {error}", error.status) from None
                 added += 1
         return added

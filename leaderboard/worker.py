@@ -90,8 +90,9 @@ def run_job(queue: JobQueue, job: dict, worker: str, challenge: ChallengeData, l
             step_limit: float = DEFAULT_STEP_LIMIT, bank_dir=None, episodes_per_building: int | None = None,
             heartbeat_seconds: float = HEARTBEAT_SECONDS, backend: str = "local") -> str:
     """Evaluate one claimed job (``backend`` ray: its seeds as Ray tasks) and record its outcome; its
-    final state (``done`` or ``failed``). ``episodes_per_building`` makes a partial evaluation, for
-    tests only."""
+    final state: ``done``, ``failed`` (the agent failed, or its results were refused), or ``lost`` (the
+    job was no longer this worker's, e.g. requeued after missed heartbeats; nothing recorded).
+    ``episodes_per_building`` makes a partial evaluation, for tests only."""
     options = {"step_limit": step_limit, "bank_dir": bank_dir, "episodes_per_building": episodes_per_building}
     stop = _beating(queue, job["id"], worker, heartbeat_seconds)
     try:
@@ -103,16 +104,14 @@ def run_job(queue: JobQueue, job: dict, worker: str, challenge: ChallengeData, l
         return _failed(queue, job, worker, f"the worker could not evaluate it: {type(error).__name__}: {error}")
     finally:
         stop.set()
-    try:
-        queue.finish(job["id"], worker, results=results)
+    try:  # refused results end it failed, with the reason
+        return queue.finish(job["id"], worker, results=results) or "lost"
     except Exception as error:
         return _failed(queue, job, worker, f"its results could not be stored: {type(error).__name__}: {error}")
-    return "done"
 
 
 def _failed(queue: JobQueue, job: dict, worker: str, reason: str) -> str:
-    queue.finish(job["id"], worker, error=reason)
-    return "failed"
+    return queue.finish(job["id"], worker, error=reason) or "lost"
 
 
 def work(queue: JobQueue, challenge: ChallengeData, worker: str, limits: Limits = DEFAULT_LIMITS, once: bool = False,

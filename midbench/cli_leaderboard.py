@@ -245,7 +245,7 @@ def worker(db, name, once, cpu_seconds, memory_mb, backend, address):
 def submit(results, server, db, token, agent_path, files_dir, task, curves_path, encoder_path, allow_partial):
     """Submit a results file to a leaderboard server (--server) or a local store (--db); or, with
     --agent, an agent for the server to evaluate itself on its hidden challenge split."""
-    from .results import ResultsError, load
+    from .results import ResultsError, load, refuse_identical_seeds
 
     if (server is None) == (db is None):
         raise click.UsageError("give exactly one of --server URL and --db DB")
@@ -259,10 +259,12 @@ def submit(results, server, db, token, agent_path, files_dir, task, curves_path,
     if agent_path is not None:
         _submit_agent(agent_path, files_dir, task, server, db, token)
         return
-    try:
-        agent = load(results, allow_partial=allow_partial).agent  # the board's checks, before anything is sent
+    try:  # the board's checks, before anything is sent
+        checked = load(results, allow_partial=allow_partial)
+        refuse_identical_seeds(checked.agent, checked.by_seed())
     except ResultsError as error:
         raise click.ClickException(str(error)) from None
+    agent = checked.agent
     body = results.read_bytes()
     attachments = _attachments(agent, encoder_path, curves_path)
     with_what = (" with its " + " and ".join(what for what, *_ in attachments)) if attachments else ""

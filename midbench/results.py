@@ -87,11 +87,15 @@ class Results:
 
     def by_seed(self) -> dict[int, list[dict]]:
         """Per seed, its episode records (in the file's order)."""
-        return {s: [e for e in self.episodes if e["seed"] == s] for s in self.seeds}
+        grouped: dict[int, list[dict]] = {s: [] for s in self.seeds}
+        for episode in self.episodes:
+            if episode["seed"] in grouped:
+                grouped[episode["seed"]].append(episode)
+        return grouped
 
     def values(self, metric: str = "return") -> dict[int, np.ndarray]:
         """Per seed, the metric over that seed's episodes (in the frozen order)."""
-        return {s: np.array([float(e[metric]) for e in self.episodes if e["seed"] == s]) for s in self.seeds}
+        return {s: np.array([float(e[metric]) for e in episodes]) for s, episodes in self.by_seed().items()}
 
     def to_document(self) -> dict:
         document = {
@@ -129,9 +133,9 @@ def merge(parts: list[Results]) -> Results:
 
 
 def refuse_identical_seeds(agent: str, seeds: dict[int, list[dict]]) -> None:
-    """ResultsError where two of ``agent``'s seeds (``{seed: its episode records}``) are the same
-    episodes record for record (all but the seed): they are one sample, not two, and a statistic
-    over seeds would count it twice (study-2.0's random_actions, issue 37)."""
+    """ResultsError where two of ``agent``'s seeds (``{seed: its episode records}``), each of more than
+    one episode, are the same episodes record for record (all but the seed): they are one sample, not
+    two, and a statistic over seeds would count it twice (study-2.0's random_actions, issue 37)."""
     by_records: dict[tuple, int] = {}
     for seed, episodes in sorted(seeds.items()):
         records = sorted((e["building"], e["episode_id"],
@@ -141,7 +145,8 @@ def refuse_identical_seeds(agent: str, seeds: dict[int, list[dict]]) -> None:
             raise ResultsError(f"seeds {same} and {seed} of {agent} have the same episodes, record for record: "
                                "they are one sample, not two; each seed must be its own run (its own training "
                                "and its own action sampling), and an agent that acts the same whatever its seed "
-                               "is one sample: give it one seed")
+                               "is one sample: give it one seed (two runs that play alike, e.g. policies collapsed "
+                               "onto one action, need looking into before they count)")
 
 
 def checksum(document: dict) -> str:

@@ -2,6 +2,7 @@
 known: semantic features lead on MidNav and geometric ones on MidExplore, the features learn faster
 than scratch, and every agent ranks the same on every test building."""
 
+import dataclasses
 import functools
 import importlib.util
 import json
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from midbench.results import save
+from midbench.results import load, save
 
 from scoring_helpers import made_up_results
 
@@ -193,6 +194,25 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     explore_best = (f"| MidExplore: {BEST} | depth_euclidean | feature:depth_euclidean (p better than the second on "
                     "val: 0.050) | reproduced so far (18 of 33 runs) |")
     assert explore_best in partial
+
+
+def test_an_agent_two_of_whose_seeds_play_alike_is_held_out_and_named(made_up_study, tmp_path):
+    """Blind's seed 1 on MidNav is seed 0's episodes again: one sample (or two runs that collapsed
+    alike). The report is still written, blind on MidNav counts in no finding, and the status says why."""
+    findings, study, _, _, zoo = made_up_study
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    for split in ("test", "val"):
+        seed0 = load(runs / "MidNav" / "blind" / "seed0" / f"results_{split}.json")
+        copy = dataclasses.replace(seed0, episodes=[{**e, "seed": 1} for e in seed0.episodes], seeds=[1])
+        save(copy, runs / "MidNav" / "blind" / "seed1" / f"results_{split}.json")
+    held = findings.read_study(zoo, runs)
+    assert list(held.held_out) == [("MidNav", "blind")]
+    assert "blind" not in held.agents("MidNav") and "blind" in held.agents("MidExplore")
+    assert held.finished("MidNav") == study.finished("MidNav")  # landed, not missing
+    text = findings.report(held, tmp_path / "out")
+    assert ("**Held out of every finding: blind on MidNav** (test: seeds 0 and 1 of blind have the same episodes, "
+            "record for record") in text
 
 
 def test_max_coverage_is_reproduced_by_non_inferiority_and_contradicted_by_a_significant_shortfall(

@@ -2,6 +2,7 @@
 secret, the bubblewrap sandbox, and a worker process killed mid-job. Agents are queued as zip
 archives; the worker runs them on the challenge split, their results become challenge entries."""
 
+import dataclasses
 import io
 import json
 import multiprocessing
@@ -153,6 +154,24 @@ def test_what_a_sandboxed_agent_says_of_itself_is_checked_like_a_submission(queu
     failed = jobs.job(job_id, token)
     assert failed["state"] == "failed" and failed["error"].startswith("the results were not stored:")
     assert "agent name" in failed["error"] and jobs.store.submission_ids() == before
+
+
+def test_a_verified_agent_whose_seeds_play_alike_fails_its_job(queue):
+    """Seeds of a sandboxed agent that play the same episodes are one sample: the job fails with
+    the reason (and the worker says failed, not done), and nothing is stored."""
+    jobs, token = queue
+    job_id = jobs.submit_agent(token, "MidNav", RANDOM_AGENT, "agent/random_agent.py")
+    assert jobs.claim("w1")["id"] == job_id
+    seed0 = made_up_results("MidNav", "uniform_random", [0], -6.0)
+    cloned = dataclasses.replace(seed0, seeds=[0, 1],
+                                 episodes=seed0.episodes + [{**e, "seed": 1} for e in seed0.episodes])
+    before = jobs.store.submission_ids()
+    assert jobs.finish(job_id, "w1", results=cloned) == "failed"
+    failed = jobs.job(job_id, token)
+    assert failed["state"] == "failed" and failed["error"].startswith("the results were not stored:")
+    assert "seeds 0 and 1 of uniform_random have the same episodes" in failed["error"]
+    assert jobs.store.submission_ids() == before
+    assert jobs.finish(job_id, "w1", error="late") is None  # no longer running: nothing written
 
 
 @pytest.mark.slow

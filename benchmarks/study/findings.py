@@ -9,11 +9,12 @@ test split and on val), so it can be run while the study goes on: the runs still
 first, and a finding whose runs have not landed says so instead of giving a number. Sections:
 
 - **H1, sample efficiency**: frames each agent needs for its test curve (the main test building's
-  first episodes at every curve point, ``eval_every`` frames apart) to reach 90 % of the way from scratch's untrained level to
-  scratch's best (the paper's measure, "90 % of scratch's best", made well defined for negative
-  returns); per seed, against scratch's seeds with the exact seed rank test, BH at Q = 0.2. Where
-  scratch's mean test curve rises no more than twice its standard error across seeds, scratch does
-  not learn that building within the run, and no agent is called faster (there is no level to reach).
+  first episodes at every curve point, ``eval_every`` frames apart) to reach 90 % of the way from
+  scratch's untrained level to scratch's best (the paper's measure, "90 % of scratch's best", made
+  well defined for negative returns); per seed, against scratch's seeds with the exact seed rank
+  test, BH at Q = 0.2. Where scratch's mean test curve rises no more than twice its standard error
+  across seeds, scratch does not learn that building within the run, and no agent is called faster
+  (there is no level to reach).
 - **H2, generalization**: ``midbench compare --control scratch --calibrate blind --q 0.2`` on the
   complete test split; the gap between the train buildings' return and the test split's.
 - **H3, no universal feature**: rank reversals between MidNav and MidExplore among each task's top
@@ -35,7 +36,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ from midbench.baselines.config import RunConfig, run_directory
 from midbench.baselines.sweep import is_finished, load_zoo
 from midbench.envs import splits
 from midbench.envs.tasks import TASKS
-from midbench.results import load
+from midbench.results import ResultsError, load, refuse_identical_seeds
 from midbench.scoring import (
     benjamini_hochberg,
     min_seed_test_p,
@@ -109,6 +110,9 @@ class Study:
     runs: list[Run]
     board: cmp.Board  # (task, split) -> agent -> seed -> episodes
     directory: Path  # the runs (<task>/<agent>/seed<k>); beside them the sweep's clock (sweeps.csv, run.sh)
+    # (task, agent) -> why its runs count in no finding (two seeds with the same episodes: held_out)
+    held_out: dict[tuple[str, str], str] = field(default_factory=dict)
+    held_runs: list[Run] = field(default_factory=list)
 
     def tasks(self) -> list[str]:
         return list(dict.fromkeys(c.task for c in self.expected))
@@ -120,7 +124,7 @@ class Study:
         return [r for r in self.runs if r.config.task == task and r.config.agent == agent]
 
     def landed(self, task: str) -> set[tuple[str, int]]:
-        return {(r.config.agent, r.config.seed) for r in self.runs if r.config.task == task}
+        return {(r.config.agent, r.config.seed) for r in self.runs + self.held_runs if r.config.task == task}
 
     def pending(self, task: str) -> int:
         """Runs top_three.py will add to the zoo file (the top three single features' extra seeds), until it has."""
@@ -161,7 +165,27 @@ def read_study(zoo: Path, runs: Path) -> Study:
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ()),
                          machine_kind(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
-    return Study(expected, found, cmp.collect(results), runs)
+    held_out = alike_seeds(results)
+    held = [(r.config.task, r.config.agent) in held_out for r in found]
+    board = cmp.collect([r for r in results if (r.task, r.agent) not in held_out])
+    return Study(expected, [r for r, h in zip(found, held) if not h], board, runs, held_out,
+                 [r for r, h in zip(found, held) if h])
+
+
+def alike_seeds(results: list) -> dict[tuple[str, str], str]:
+    """(task, agent) -> the reason, for each agent two of whose seeds have the same episodes on a
+    split: one sample, or two runs that play alike (a shared seed, policies collapsed onto one
+    action). It is held out of every finding, and the status says so, until someone finds out why."""
+    seeds: dict[tuple[str, str, str], dict[int, list[dict]]] = {}
+    for r in results:
+        seeds.setdefault((r.task, r.agent, r.split), {}).update(r.by_seed())
+    held = {}
+    for (task, agent, split), by_seed in seeds.items():
+        try:
+            refuse_identical_seeds(agent, by_seed)
+        except ResultsError as error:
+            held.setdefault((task, agent), f"{split}: {error}")
+    return held
 
 
 def mean_return(study: Study, task: str, split: str, agent: str) -> float:
@@ -244,7 +268,11 @@ def status(study: Study) -> list[str]:
                  "once every single feature has finished)"] if study.pending(task) else []
         todo = "; ".join(partly + untouched + later) or "nothing"
         lines.append(f"| {task} | {len(done)} | {study.finished(task)[1]} | {cmp._markdown_escape(todo)} |")
-    return lines + [""]
+    lines.append("")
+    for (task, agent), why in sorted(study.held_out.items()):
+        lines += [f"**Held out of every finding: {cmp._markdown_escape(agent)} on {task}** "
+                  f"({cmp._markdown_escape(why)})", ""]
+    return lines
 
 
 # --- H1: sample efficiency ------------------------------------------------------------------------
@@ -307,7 +335,7 @@ def sample_efficiency(study: Study, task: str) -> tuple[Level, list[Speed]] | No
 
 
 def curve_points(study: Study) -> str:
-    """What the zoo file's test curves are: "32 episodes every 10,240 frames", as its runs say."""
+    """What the zoo file's test curves are, e.g. "32 episodes every 10,240 frames" (each shape its runs have)."""
     shapes = sorted({(c.eval_episodes, c.eval_every) for c in study.expected})
     return "; ".join(f"{episodes} episodes every {every:,} frames" for episodes, every in shapes)
 
