@@ -73,6 +73,16 @@ Board = dict[tuple[str, str], dict[str, dict[int, list[dict]]]]  # (task, split)
 def collect(results: list[Results]) -> Board:
     """Group results by task and split, then agent and seed. Refused: the same seed of an agent twice
     (CompareError), two seeds of an agent with the same episodes (ResultsError: one sample, not two)."""
+    board = group(results)
+    for agents in board.values():
+        for agent, seeds in agents.items():
+            refuse_identical_seeds(agent, seeds)
+    return board
+
+
+def group(results: list[Results]) -> Board:
+    """:func:`collect` without the check of seeds that play alike (for a caller that holds such an
+    agent out rather than stop: the study's findings)."""
     board: Board = {}
     for r in results:
         agents = board.setdefault((r.task, r.split), {})
@@ -82,9 +92,6 @@ def collect(results: list[Results]) -> Board:
                 raise CompareError(f"agent {r.agent!r} has seed {seed} twice on {r.task} {r.split}: "
                                    "each seed (trained policy) may appear in one results file only")
             seeds[seed] = episodes
-    for agents in board.values():
-        for agent, seeds in agents.items():
-            refuse_identical_seeds(agent, seeds)
     return board
 
 

@@ -165,26 +165,29 @@ def read_study(zoo: Path, runs: Path) -> Study:
         found.append(Run(config, directory, curves, seconds, tuple(recorded.get("features") or ()),
                          machine_kind(recorded)))
         results += [load(directory / f"results_{split}.json") for split in config.final_splits]
-    held_out = alike_seeds(results)
+    board = cmp.group(results)
+    held_out = hold_out_alike_seeds(board)
     held = [(r.config.task, r.config.agent) in held_out for r in found]
-    board = cmp.collect([r for r in results if (r.task, r.agent) not in held_out])
     return Study(expected, [r for r, h in zip(found, held) if not h], board, runs, held_out,
                  [r for r, h in zip(found, held) if h])
 
 
-def alike_seeds(results: list) -> dict[tuple[str, str], str]:
-    """(task, agent) -> the reason, for each agent two of whose seeds have the same episodes on a
-    split: one sample, or two runs that play alike (a shared seed, policies collapsed onto one
-    action). It is held out of every finding, and the status says so, until someone finds out why."""
-    seeds: dict[tuple[str, str, str], dict[int, list[dict]]] = {}
-    for r in results:
-        seeds.setdefault((r.task, r.agent, r.split), {}).update(r.by_seed())
+def hold_out_alike_seeds(board: cmp.Board) -> dict[tuple[str, str], str]:
+    """Take out of ``board`` each agent two of whose seeds have the same episodes on a split (one
+    sample, or two runs that play alike: a shared seed, policies collapsed onto one action), on
+    every split of its task; returns (task, agent) -> the reason. It counts in no finding, and the
+    status says so, until someone finds out why."""
     held = {}
-    for (task, agent, split), by_seed in seeds.items():
-        try:
-            refuse_identical_seeds(agent, by_seed)
-        except ResultsError as error:
-            held.setdefault((task, agent), f"{split}: {error}")
+    for (task, split), agents in board.items():
+        for agent, seeds in agents.items():
+            try:
+                refuse_identical_seeds(agent, seeds)
+            except ResultsError as error:
+                held.setdefault((task, agent), f"{split}: {error}")
+    for (task, _), agents in board.items():
+        for held_task, agent in held:
+            if held_task == task:
+                agents.pop(agent, None)
     return held
 
 
