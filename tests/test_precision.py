@@ -3,6 +3,7 @@ loss, same gradients), PPO's ratio before the first update, the fp32 learner lef
 checkpoints, resumes and evaluations that keep a run's precision."""
 
 import contextlib
+import dataclasses
 import importlib.util
 import json
 import re
@@ -23,8 +24,10 @@ from midbench.baselines.train import _new_model, train_run
 from midbench.baselines.vec import make_training_env
 from midbench.baselines.zoo_agent import ZooAgent, load_run
 from midbench.features.bank import FeatureBank, encode_frames, shipped_bank
+from midbench.results import ResultsError, save
 
 from rollout_helpers import collect_rollout
+from scoring_helpers import made_up_results
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SMALL_PPO = PPOConfig(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
@@ -66,11 +69,15 @@ def test_precision_and_device_choices():
         RunConfig(task="MidPlan", agent="scratch", precision="half").check()
 
 
-def _kernels_module():
-    spec = importlib.util.spec_from_file_location("precision_kernels", BENCHMARKS / "precision" / "kernels.py")
+def _precision_script(name: str):
+    spec = importlib.util.spec_from_file_location(f"precision_{name}", BENCHMARKS / "precision" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _kernels_module():
+    return _precision_script("kernels")
 
 
 def _assert_rounded_once(found: dict) -> None:
@@ -271,6 +278,21 @@ def test_a_bf16_agent_acts_with_a_frozen_copy_made_again_when_training_changes_t
     assert agent.acting_policy() is not acting and agrees()
     fp32 = ZooAgent(_model("MidPlan", "feature:depth_zbuffer", "fp32", bank_dir), parse_agent("feature:depth_zbuffer"))
     assert fp32.acting_policy() is fp32.model.policy  # fp32 acts with the model's own policy
+
+
+def test_the_learning_check_refuses_two_seeds_that_are_one_sample(tmp_path):
+    """analyse.py counts seeds (its rank test's n): two seeds with the same episodes are one sample."""
+    analyse = _precision_script("analyse")
+    one = made_up_results("MidPlan", "scratch", [0], mean=-10.0)
+    other = made_up_results("MidPlan", "scratch", [1], mean=-10.0, rng_seed=1)
+    runs = []
+    for seed, episodes in ((0, one.episodes), (1, other.episodes), (2, [{**e, "seed": 2} for e in one.episodes])):
+        runs.append(tmp_path / f"seed{seed}")
+        runs[-1].mkdir()
+        save(dataclasses.replace(one, episodes=episodes, seeds=[seed]), runs[-1] / "results_val.json")
+    assert sorted(analyse.seed_episodes("scratch (bf16)", runs[:2])) == [0, 1]
+    with pytest.raises(ResultsError, match="seeds 0 and 2 of scratch \\(bf16\\) have the same episodes"):
+        analyse.seed_episodes("scratch (bf16)", runs)
 
 
 @pytest.mark.slow

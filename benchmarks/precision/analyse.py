@@ -19,7 +19,7 @@ import numpy as np
 from scipy import stats
 
 from midbench.plots import learning_curves
-from midbench.results import load
+from midbench.results import ResultsError, load, refuse_identical_seeds
 from midbench.scoring import min_seed_test_p, seed_rank_test
 
 PRECISIONS = ("fp32", "bf16")
@@ -27,12 +27,16 @@ METRICS = ("return", "success", "spl")
 ALPHA = 0.05
 
 
-def seed_means(run_dirs: list[Path], metric: str) -> np.ndarray:
-    means = []
-    for run_dir in run_dirs:
-        episodes = load(run_dir / "results_val.json").episodes
-        means.append(np.mean([float(e[metric]) for e in episodes]))
-    return np.array(means)
+def seed_episodes(agent: str, run_dirs: list[Path]) -> dict[int, list[dict]]:
+    """{seed: its val episodes}, refused where two seeds are one sample (the same episodes)."""
+    seeds = {seed: episodes for run_dir in run_dirs
+             for seed, episodes in load(run_dir / "results_val.json").by_seed().items()}
+    refuse_identical_seeds(agent, seeds)
+    return seeds
+
+
+def seed_means(seeds: dict[int, list[dict]], metric: str) -> np.ndarray:
+    return np.array([np.mean([float(e[metric]) for e in episodes]) for _, episodes in sorted(seeds.items())])
 
 
 def two_sided_seed_test(x: np.ndarray, y: np.ndarray) -> float:
@@ -60,8 +64,9 @@ def main() -> None:
             lines.append(f"| {agent_dir} | - | {len(runs['fp32'])} runs | {len(runs['bf16'])} runs | | | | | "
                          "unfinished |")
             continue
+        seeds = {precision: seed_episodes(f"{agent_dir} ({precision})", runs[precision]) for precision in PRECISIONS}
         for metric in METRICS:
-            x, y = seed_means(runs["fp32"], metric), seed_means(runs["bf16"], metric)
+            x, y = seed_means(seeds["fp32"], metric), seed_means(seeds["bf16"], metric)
             p_rank = two_sided_seed_test(x, y)
             p_welch = float(stats.ttest_ind(x, y, equal_var=False).pvalue)
             verdict = "yes" if min(p_rank, p_welch) < ALPHA else "no"
@@ -86,4 +91,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ResultsError as error:
+        raise SystemExit(f"analyse.py: {error}") from None
