@@ -196,6 +196,22 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert explore_best in partial
 
 
+def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_up_study, tmp_path):
+    """With one seed against scratch's three the seed test's smallest p is 1/4, above Q: no feature can be
+    found better, so MidNav's 0 of 7 against the paper's 17 of 22 is inconclusive, not "not reproduced"."""
+    findings, study, _, _, zoo = made_up_study
+    runs = tmp_path / "runs"
+    shutil.copytree(study.runs[0].directory.parents[2], runs)
+    for feature in (*SEMANTIC, *GEOMETRIC):
+        for seed in (1, 2):
+            shutil.rmtree(runs / "MidNav" / f"feature-{feature}" / f"seed{seed}")
+    text = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
+    row = next(line for line in text.splitlines() if line.startswith("| MidNav: agents of the paper's tables"))
+    assert "| 0 of 7 (p same share: 0.00" in row
+    assert "6 with too few seeds for the seed test to reach Q (the largest p same share whatever they" in row
+    assert row.endswith("| inconclusive so far (20 of 48 runs) |"), row  # was "not reproduced so far"
+
+
 def test_an_agent_two_of_whose_seeds_play_alike_is_held_out_and_named(made_up_study, tmp_path):
     """Blind's seed 1 on MidNav is seed 0's episodes again: one sample (or two runs that collapsed
     alike). The report is still written, blind on MidNav counts in no finding, and the status says why."""

@@ -404,9 +404,13 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         tables = cmp.compare_task({a: e for a, e in agents.items() if a == "scratch" or in_papers_tables(a)}, task,
                                   "test", control="scratch", calibrate="blind", q=Q)
         significant = [r.agent for r in tables.rows if r.significant]
+        # an agent whose seeds (or scratch's) are too few for the seed test ever to reach Q is not counted
+        # better whatever it scored: the count is at the test's floor, not a measurement, for those agents
+        untestable = [r.agent for r in tables.rows if r.agent != "scratch"
+                      and min_seed_test_p(len(agents[r.agent]), len(agents["scratch"])) > Q]
         val = study.agents(task, "val")  # the best single feature is chosen on val, tested on test
         best = cmp.ranked({a: val[a] for a in single_features(val)}) if study.features_complete(task) else []
-        facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1,
+        facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1, "untestable": len(untestable),
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
                        "feature_runs": study.finished(task, is_single_feature),
                        "beat_controls": _controls_beaten(agents), **_paper_best(study, task, best)}
@@ -650,6 +654,7 @@ def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
 # A row of the side-by-side table: (finding, the paper's, MidBench's or None while it waits, what the data say
 # (one of SAID), (done, expected) runs behind a count or None where it waits for all).
 Row = tuple[str, str, str | None, str, tuple[int, int] | None]
+COUNTED = f"agents of the paper's tables better than scratch (test, Q = {Q:g})"
 SAID = ("reproduced", "not reproduced", "inconclusive", "cannot be measured")
 
 
@@ -669,15 +674,23 @@ def verdict(got: str | None, said_: str, finished: tuple[int, int] | None) -> st
 
 def _count_rows(h2: dict) -> list[Row]:
     """The share of agents better than scratch: two shares of 22 cannot be shown equal, so the row is
-    "not reproduced" when Fisher's test tells them apart, else inconclusive."""
+    "not reproduced" when Fisher's test tells them apart, else inconclusive. Agents with too few seeds
+    for the seed test to reach Q (partial data) could be either: the shares must differ both ways."""
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
-        p = same_share_p(paper, (got["significant"], got["compared"])) if got else None
-        rows.append((f"{task}: agents of the paper's tables better than scratch (test, Q = 0.2)",
-                     f"{paper[0]} of {paper[1]}",
-                     f"{got['significant']} of {got['compared']} (p same share: {p:.2g})" if got else None,
-                     said(False, p is not None and p <= ALPHA), got["finished"] if got else None))
+        if not got:
+            rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", None, said(False), None))
+            continue
+        better, compared, untestable = got["significant"], got["compared"], got.get("untestable", 0)
+        p = same_share_p(paper, (better, compared))
+        p_most = max(same_share_p(paper, (k, compared)) for k in range(better, better + untestable + 1))
+        shown = f"{better} of {compared} (p same share: {p:.2g})"
+        if untestable:
+            shown += (f"; {untestable} with too few seeds for the seed test to reach Q (the largest p same share "
+                      f"whatever they would show: {p_most:.2g})")
+        rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", shown, said(False, p_most <= ALPHA),
+                     got["finished"]))
     return rows
 
 
