@@ -24,8 +24,9 @@ from midbench.results import frozen_episode_count
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 6  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
-# 6: rr_unstable); a store recomputes boards of another format on opening
+FORMAT = 7  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
+# 6: rr_unstable; 7: entries whose seeds are one sample set apart); a store recomputes boards of another
+# format on opening
 COUNTERPART = {"test": CHALLENGE, CHALLENGE: "test"}  # the split an entry's gap is measured against
 METRICS = ("success", "spl", "coverage_m2")
 
@@ -36,6 +37,18 @@ def _episodes(metrics: dict) -> dict[int, list[dict]]:
         n = len(columns["return"])
         out[int(seed)] = [{m: columns[m][i] for m in columns} for i in range(n)]
     return out
+
+
+def one_sample_note(seeds: dict[int, list[dict]]) -> str:
+    """The note of an entry two of whose seeds (of more than one episode each) score the same, episode
+    for episode: one sample under two labels, which a seed-level test would count twice. The store
+    refuses such submissions (issue 37); one stored before it did is shown on its board but never tested."""
+    first: dict[str, int] = {}
+    for seed, episodes in sorted(seeds.items()):
+        scores = json.dumps(episodes, sort_keys=True)
+        if len(episodes) > 1 and (same := first.setdefault(scores, seed)) != seed:
+            return f"seeds {same} and {seed} score the same on every episode: one sample, not tested"
+    return ""
 
 
 def _reference(rows: list[dict], agent: str, reference_user: str) -> dict | None:
@@ -61,7 +74,9 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
     by_key = {entry_key(r): r for r in rows}
     frozen = frozen_episode_count(task, split)
     missing = {k: note for k, seeds in entries.items() if (note := compare.partial_note(seeds, frozen))}
-    partial = set(missing)  # a local store's smoke tests (Store.submit's allow_partial): after every complete entry
+    alike = {k: note for k, seeds in entries.items() if (note := one_sample_note(seeds))}
+    # a local store's smoke tests (Store.submit's allow_partial) and one-sample entries: after every other entry
+    partial = set(missing) | set(alike)
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []
     if calibrate is None:
@@ -87,6 +102,7 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
             notes += comparison.warnings
     for rank, row in enumerate(table, 1):
         row["rank"] = rank
+        row["note"] = "; ".join(filter(None, [row["note"], alike.get(row["key"])]))
         row["reference"] = row["user"] == reference_user  # the benchmark's own entry; the others are self-reported
         row["verified"] = split == CHALLENGE  # the server ran the agent itself
         _add_gap(row, split, (counterparts or {}).get((row["user"], row["agent"])))

@@ -649,6 +649,28 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
 
 
+def test_an_entry_stored_before_the_seed_check_whose_seeds_are_one_sample_is_never_tested(tmp_path):
+    """A submission stored before the store refused seeds that are one sample (seed 0's scores again as
+    seed 1): on reopening, its board is recomputed, and the entry is shown after the others, untested."""
+    db = tmp_path / "before.sqlite"
+    store = Store(str(db), _reference_dir(tmp_path / "reference"))
+    token = store.add_user("erin")
+    store.submit(token, _body("MidNav", "feature:normal", mean=-5.5, rng_seed=2))
+    cloned = store.submit(token, _body("MidNav", "cloned", mean=-2.0, rng_seed=5))
+    assert next(e for e in store.board("MidNav", "val")["entries"] if e["id"] == cloned)["significant"]
+    with sqlite3.connect(db) as connection:  # what the store held before the check, under an older board format
+        metrics = json.loads(connection.execute("SELECT metrics FROM submissions WHERE id = ?", (cloned,)).fetchone()[0])
+        metrics["1"] = metrics["0"]
+        connection.execute("UPDATE submissions SET metrics = ? WHERE id = ?", (json.dumps(metrics), cloned))
+        connection.execute("UPDATE boards SET data = json_set(data, '$.format', 6)")
+    entries = Store(str(db)).board("MidNav", "val")["entries"]
+    entry = next(e for e in entries if e["id"] == cloned)
+    assert entry["rank"] == len(entries) and entry["p_value"] is None and not entry["significant"]
+    assert "seeds 0 and 1 score the same on every episode: one sample, not tested" in entry["note"]
+    assert entry["rr_blind"] is not None  # shown beside the others
+    assert all(e["note"] == "" for e in entries if e["id"] != cloned)
+
+
 def test_a_schema_1_store_gains_the_tables_it_lacks_when_opened(tmp_path):
     """Curves, encoders, jobs and fingerprints; the older entries' episodes are digested, so their
     copies under other seed labels are duplicates too."""
