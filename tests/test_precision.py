@@ -281,18 +281,22 @@ def test_a_bf16_agent_acts_with_a_frozen_copy_made_again_when_training_changes_t
 
 
 def test_the_learning_check_refuses_two_seeds_that_are_one_sample(tmp_path):
-    """analyse.py counts seeds (its rank test's n): two seeds with the same episodes are one sample."""
+    """analyse.py counts seeds (its rank test's n): two seeds with the same episodes are one sample, and
+    a run directory copied whole (the same seed twice) is not a second seed either."""
     analyse = _precision_script("analyse")
     one = made_up_results("MidPlan", "scratch", [0], mean=-10.0)
     other = made_up_results("MidPlan", "scratch", [1], mean=-10.0, rng_seed=1)
-    runs = []
-    for seed, episodes in ((0, one.episodes), (1, other.episodes), (2, [{**e, "seed": 2} for e in one.episodes])):
-        runs.append(tmp_path / f"seed{seed}")
-        runs[-1].mkdir()
-        save(dataclasses.replace(one, episodes=episodes, seeds=[seed]), runs[-1] / "results_val.json")
-    assert sorted(analyse.seed_episodes("scratch (bf16)", runs[:2])) == [0, 1]
-    with pytest.raises(ResultsError, match="seeds 0 and 2 of scratch \\(bf16\\) have the same episodes"):
-        analyse.seed_episodes("scratch (bf16)", runs)
+    runs = {}
+    for name, seed, episodes in (("seed0", 0, one.episodes), ("seed1", 1, other.episodes),
+                                 ("seed2", 2, [{**e, "seed": 2} for e in one.episodes]), ("copy", 0, one.episodes)):
+        runs[name] = tmp_path / name
+        runs[name].mkdir()
+        save(dataclasses.replace(one, episodes=episodes, seeds=[seed]), runs[name] / "results_val.json")
+    assert sorted(analyse.seed_episodes("bf16", [runs["seed0"], runs["seed1"]])) == [0, 1]
+    with pytest.raises(ResultsError, match="bf16: seeds 0 and 2 of scratch have the same episodes"):
+        analyse.seed_episodes("bf16", [runs["seed0"], runs["seed1"], runs["seed2"]])
+    with pytest.raises(ResultsError, match="fp32: seed\\(s\\) 0 of scratch are in more than one file"):
+        analyse.seed_episodes("fp32", [runs["seed0"], runs["copy"]])
 
 
 @pytest.mark.slow

@@ -19,7 +19,7 @@ import numpy as np
 from scipy import stats
 
 from midbench.plots import learning_curves
-from midbench.results import ResultsError, load, refuse_identical_seeds
+from midbench.results import ResultsError, load, merge
 from midbench.scoring import min_seed_test_p, seed_rank_test
 
 PRECISIONS = ("fp32", "bf16")
@@ -27,12 +27,13 @@ METRICS = ("return", "success", "spl")
 ALPHA = 0.05
 
 
-def seed_episodes(agent: str, run_dirs: list[Path]) -> dict[int, list[dict]]:
-    """{seed: its val episodes}, refused where two seeds are one sample (the same episodes)."""
-    seeds = {seed: episodes for run_dir in run_dirs
-             for seed, episodes in load(run_dir / "results_val.json").by_seed().items()}
-    refuse_identical_seeds(agent, seeds)
-    return seeds
+def seed_episodes(precision: str, run_dirs: list[Path]) -> dict[int, list[dict]]:
+    """{seed: its val episodes} of one agent's runs in one precision, refused (ResultsError) where a
+    seed is in two runs or two seeds are one sample (the same episodes): :func:`midbench.results.merge`."""
+    try:
+        return merge([load(run_dir / "results_val.json") for run_dir in run_dirs]).by_seed()
+    except ResultsError as error:
+        raise ResultsError(f"{precision}: {error}") from None
 
 
 def seed_means(seeds: dict[int, list[dict]], metric: str) -> np.ndarray:
@@ -64,7 +65,7 @@ def main() -> None:
             lines.append(f"| {agent_dir} | - | {len(runs['fp32'])} runs | {len(runs['bf16'])} runs | | | | | "
                          "unfinished |")
             continue
-        seeds = {precision: seed_episodes(f"{agent_dir} ({precision})", runs[precision]) for precision in PRECISIONS}
+        seeds = {precision: seed_episodes(precision, runs[precision]) for precision in PRECISIONS}
         for metric in METRICS:
             x, y = seed_means(seeds["fp32"], metric), seed_means(seeds["bf16"], metric)
             p_rank = two_sided_seed_test(x, y)
@@ -73,8 +74,8 @@ def main() -> None:
             lines.append(f"| {agent_dir} | {metric} | {', '.join(f'{v:.3f}' for v in x)} | "
                          f"{', '.join(f'{v:.3f}' for v in y)} | {x.mean():.3f} | {y.mean():.3f} | {p_rank:.3f} | "
                          f"{p_welch:.3f} | {verdict} |")
-        floor = min(1.0, 2 * min_seed_test_p(len(runs["fp32"]), len(runs["bf16"])))
-        lines.append(f"| {agent_dir} | | {len(runs['fp32'])} seeds | {len(runs['bf16'])} seeds | | | smallest "
+        floor = min(1.0, 2 * min_seed_test_p(len(seeds["fp32"]), len(seeds["bf16"])))
+        lines.append(f"| {agent_dir} | | {len(seeds['fp32'])} seeds | {len(seeds['bf16'])} seeds | | | smallest "
                      f"possible: {floor:.3f} | | |")
         for precision in PRECISIONS:
             for run_dir in runs[precision]:
