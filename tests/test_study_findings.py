@@ -196,6 +196,14 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert explore_best in partial
 
 
+def test_agents_at_the_seed_test_s_floor_could_raise_the_count_past_their_number():
+    """b's p of 0.15 passes no BH threshold with a and c at 0.5 (their floor), but would with them at 0."""
+    findings = _findings()
+    assert findings.most_found_better({"a": 0.5, "b": 0.15, "c": 0.5}, {"a", "c"}) == 3
+    assert findings.most_found_better({"a": 0.5, "b": 0.15, "c": 0.5}, set()) == 0
+    assert findings.most_found_better({"a": 0.5, "b": 0.9}, {"a"}) == 1
+
+
 def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_up_study, tmp_path):
     """With one seed against scratch's three the seed test's smallest p is 1/4, above Q: no feature can be
     found better, so MidNav's 0 of 7 against the paper's 17 of 22 is inconclusive, not "not reproduced"."""
@@ -208,7 +216,7 @@ def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_
     text = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
     row = next(line for line in text.splitlines() if line.startswith("| MidNav: agents of the paper's tables"))
     assert "| 0 of 7 (p same share: 0.00" in row
-    assert "6 with too few seeds for the seed test to reach Q (the largest p same share whatever they" in row
+    assert "6 with too few seeds for the seed test to reach Q, so up to 6 could be (the largest p same share" in row
     assert row.endswith("| inconclusive so far (20 of 48 runs) |"), row  # was "not reproduced so far"
 
 

@@ -404,13 +404,15 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         tables = cmp.compare_task({a: e for a, e in agents.items() if a == "scratch" or in_papers_tables(a)}, task,
                                   "test", control="scratch", calibrate="blind", q=Q)
         significant = [r.agent for r in tables.rows if r.significant]
-        # an agent whose seeds (or scratch's) are too few for the seed test ever to reach Q is not counted
-        # better whatever it scored: the count is at the test's floor, not a measurement, for those agents
-        untestable = [r.agent for r in tables.rows if r.agent != "scratch"
-                      and min_seed_test_p(len(agents[r.agent]), len(agents["scratch"])) > Q]
+        tested = [r for r in tables.rows if r.agent != "scratch"]
+        # an agent whose seeds (or scratch's) are too few for the seed test ever to reach Q is never counted
+        # better, whatever it scored: the count is at the test's floor for it
+        untestable = {r.agent for r in tested if min_seed_test_p(len(agents[r.agent]), len(agents["scratch"])) > Q}
+        at_most = most_found_better({r.agent: r.p_value for r in tested}, untestable)
         val = study.agents(task, "val")  # the best single feature is chosen on val, tested on test
         best = cmp.ranked({a: val[a] for a in single_features(val)}) if study.features_complete(task) else []
-        facts[task] = {"significant": len(significant), "compared": len(tables.rows) - 1, "untestable": len(untestable),
+        facts[task] = {"significant": len(significant), "compared": len(tested), "untestable": len(untestable),
+                       "at_most": at_most,
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
                        "feature_runs": study.finished(task, is_single_feature),
                        "beat_controls": _controls_beaten(agents), **_paper_best(study, task, best)}
@@ -643,6 +645,13 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 
 # --- the paper side by side, compute --------------------------------------------------------------
+def most_found_better(p_values: dict[str, float], untestable: set[str]) -> int:
+    """The most agents Benjamini-Hochberg at Q could find better than scratch if the ``untestable`` ones
+    (too few seeds for their p to reach Q yet) came out at p = 0: with them rejected, BH's threshold
+    rises and others' p can pass it too, so the count can grow past their number."""
+    return int(benjamini_hochberg([0.0 if a in untestable else p for a, p in p_values.items()], Q)[1].sum())
+
+
 def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
     """Two-sided Fisher's exact p-value of the paper's share of agents better than scratch and ours
     being the same, each count ``(better, compared)``: a yardstick for "the same share", not a test
@@ -674,21 +683,22 @@ def verdict(got: str | None, said_: str, finished: tuple[int, int] | None) -> st
 
 def _count_rows(h2: dict) -> list[Row]:
     """The share of agents better than scratch: two shares of 22 cannot be shown equal, so the row is
-    "not reproduced" when Fisher's test tells them apart, else inconclusive. Agents with too few seeds
-    for the seed test to reach Q (partial data) could be either: the shares must differ both ways."""
+    "not reproduced" when Fisher's test tells them apart, else inconclusive. With agents whose seeds are
+    too few for the seed test to reach Q (partial data), the count could be anything up to ``at_most``
+    (BH with their p at 0): Fisher's test must tell every count in that range from the paper's."""
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
         if not got:
             rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", None, said(False), None))
             continue
-        better, compared, untestable = got["significant"], got["compared"], got.get("untestable", 0)
+        better, compared, untestable = got["significant"], got["compared"], got["untestable"]
         p = same_share_p(paper, (better, compared))
-        p_most = max(same_share_p(paper, (k, compared)) for k in range(better, better + untestable + 1))
+        p_most = max(same_share_p(paper, (k, compared)) for k in range(better, got["at_most"] + 1))
         shown = f"{better} of {compared} (p same share: {p:.2g})"
         if untestable:
-            shown += (f"; {untestable} with too few seeds for the seed test to reach Q (the largest p same share "
-                      f"whatever they would show: {p_most:.2g})")
+            shown += (f"; {untestable} with too few seeds for the seed test to reach Q, so up to {got['at_most']} "
+                      f"could be (the largest p same share in that range: {p_most:.2g})")
         rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", shown, said(False, p_most <= ALPHA),
                      got["finished"]))
     return rows
