@@ -24,9 +24,8 @@ from midbench.results import frozen_episode_count
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 7  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
-# 6: rr_unstable; 7: entries whose seeds are one sample set apart); a store recomputes boards of another
-# format on opening
+FORMAT = 6  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
+# 6: rr_unstable); a store recomputes boards of another format on opening
 COUNTERPART = {"test": CHALLENGE, CHALLENGE: "test"}  # the split an entry's gap is measured against
 METRICS = ("success", "spl", "coverage_m2")
 
@@ -37,18 +36,6 @@ def _episodes(metrics: dict) -> dict[int, list[dict]]:
         n = len(columns["return"])
         out[int(seed)] = [{m: columns[m][i] for m in columns} for i in range(n)]
     return out
-
-
-def one_sample_note(seeds: dict[int, list[dict]]) -> str:
-    """The note of an entry two of whose seeds (of more than one episode each) score the same, episode
-    for episode: one sample under two labels, which a seed-level test would count twice. The store
-    refuses such submissions (issue 37); one stored before it did is shown on its board but never tested."""
-    first: dict[str, int] = {}
-    for seed, episodes in sorted(seeds.items()):
-        scores = json.dumps(episodes, sort_keys=True)
-        if len(episodes) > 1 and (same := first.setdefault(scores, seed)) != seed:
-            return f"seeds {same} and {seed} score the same on every episode: one sample, not tested"
-    return ""
 
 
 def _reference(rows: list[dict], agent: str, reference_user: str) -> dict | None:
@@ -74,8 +61,10 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
     by_key = {entry_key(r): r for r in rows}
     frozen = frozen_episode_count(task, split)
     missing = {k: note for k, seeds in entries.items() if (note := compare.partial_note(seeds, frozen))}
-    alike = {k: note for k, seeds in entries.items() if (note := one_sample_note(seeds))}
-    # a local store's smoke tests (Store.submit's allow_partial) and one-sample entries: after every other entry
+    # seeds that are one sample, stored before the store refused them (Store's one_sample table; the
+    # reference entries are checked when loaded): shown like a local store's partial smoke tests
+    # (Store.submit's allow_partial), after every other entry and never tested
+    alike = {entry_key(r): r["one_sample"] for r in rows if r.get("one_sample") and r["user"] != reference_user}
     partial = set(missing) | set(alike)
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []

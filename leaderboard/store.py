@@ -44,14 +44,15 @@ from sqlalchemy.exc import IntegrityError
 
 from midbench.envs import splits
 from midbench.names import skeleton
-from midbench.results import Results, ResultsError, parse, refuse_identical_seeds
+from midbench.results import Results, ResultsError, identical_seeds, parse, refuse_identical_seeds
 
 from .board import COUNTERPART, REFERENCE_USER, compute_board
 from .board import FORMAT as BOARD_FORMAT
 from .curves import CurvesError, parse_curves
 from .encoders import EncoderCardError, parse_encoder_card
 
-SCHEMA_VERSION = 5  # 2: curves; 3: encoders; 4: jobs; 5: fingerprints (an older store gains the tables when opened)
+SCHEMA_VERSION = 6  # 2: curves; 3: encoders; 4: jobs; 5: fingerprints; 6: one_sample (an older store gains the
+# tables when opened)
 MAX_ID = 2**63 - 1  # the largest id a database integer holds; a larger one names no submission
 # Per user per UTC day; kept in the store, so every process that opens it applies the same caps.
 DEFAULT_CAPS = {"daily_cap": 5,  # test submissions
@@ -85,6 +86,9 @@ fingerprints = Table("fingerprints", metadata,  # what a submission's episodes a
                      Column("task", String(20), nullable=False), Column("split", String(10), nullable=False),
                      Column("digest", String(64), nullable=False),
                      UniqueConstraint("task", "split", "digest"))
+one_sample = Table("one_sample", metadata,  # submissions stored before the store refused seeds that are one sample
+                   Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
+                   Column("note", Text, nullable=False))  # which seeds: the board shows it and tests nothing
 curves = Table("curves", metadata,  # learning curves a submitter attached to their entry (self-reported)
                Column("submission_id", Integer, ForeignKey("submissions.id"), primary_key=True),
                Column("data", Text, nullable=False))
@@ -210,6 +214,7 @@ class Store:
             version = connection.execute(select(meta.c.value).where(meta.c.key == "schema_version")).scalar()
             if version is None or int(version) < SCHEMA_VERSION:  # create_all added what was missing
                 self._fingerprint_older_submissions(connection)
+                self._set_apart_one_sample_submissions(connection)
                 connection.execute(meta.delete().where(meta.c.key == "schema_version"))
                 connection.execute(meta.insert().values(key="schema_version", value=str(SCHEMA_VERSION)))
             elif int(version) > SCHEMA_VERSION:
@@ -231,6 +236,23 @@ class Store:
                 known.add(key)
                 connection.execute(fingerprints.insert().values(submission_id=row.id, task=row.task,
                                                                 split=row.split, digest=key[2]))
+
+    def _set_apart_one_sample_submissions(self, connection) -> None:
+        """Note the submissions stored before schema 6 two of whose seeds are the same episodes record for
+        record (the store refuses them now): kept, and their boards recomputed, which set them apart."""
+        noted = select(one_sample.c.submission_id)
+        changed = set()
+        for row in connection.execute(select(submissions.c.id, submissions.c.task, submissions.c.split,
+                                             submissions.c.document).where(submissions.c.id.not_in(noted))):
+            by_seed: dict[int, list[dict]] = {}
+            for episode in json.loads(row.document)["episodes"]:
+                by_seed.setdefault(episode["seed"], []).append(episode)
+            if pair := identical_seeds(by_seed):
+                note = f"seeds {pair[0]} and {pair[1]} are the same episodes, record for record: one sample, not tested"
+                connection.execute(one_sample.insert().values(submission_id=row.id, note=note))
+                changed.add((row.task, row.split))
+        for task, split in sorted(changed):
+            self._recompute(connection, task, split, _utc())
 
     # --- users ------------------------------------------------------------------------------------
     def add_user(self, name: str) -> str:
@@ -445,10 +467,12 @@ class Store:
         return [dict(r) for r in connection.execute(
             select(submissions.c.id, submissions.c.agent, submissions.c.seeds, submissions.c.created,
                    submissions.c.metrics, users.c.name.label("user"),
-                   (curves.c.submission_id.is_not(None)).label("has_curves"), encoders.c.data.label("encoder"))
+                   (curves.c.submission_id.is_not(None)).label("has_curves"), encoders.c.data.label("encoder"),
+                   one_sample.c.note.label("one_sample"))
             .join(users, users.c.id == submissions.c.user_id)
             .outerjoin(curves, curves.c.submission_id == submissions.c.id)
             .outerjoin(encoders, encoders.c.submission_id == submissions.c.id)
+            .outerjoin(one_sample, one_sample.c.submission_id == submissions.c.id)
             .where(submissions.c.task == task, submissions.c.split == split,
                    submissions.c.benchmark_version == splits.benchmark_version())
             .order_by(submissions.c.id)).mappings().all()]

@@ -132,21 +132,29 @@ def merge(parts: list[Results]) -> Results:
                    first.benchmark_version, first.split_hash)
 
 
-def refuse_identical_seeds(agent: str, seeds: dict[int, list[dict]]) -> None:
-    """ResultsError where two of ``agent``'s seeds (``{seed: its episode records}``), each of more than
-    one episode, are the same episodes record for record (all but the seed): they are one sample, not
-    two, and a statistic over seeds would count it twice (study-2.0's random_actions, issue 37)."""
+def identical_seeds(seeds: dict[int, list[dict]]) -> tuple[int, int] | None:
+    """The first two seeds (``{seed: its episode records}``), each of more than one episode, that are
+    the same episodes record for record (all but the seed), or None."""
     by_records: dict[tuple, int] = {}
     for seed, episodes in sorted(seeds.items()):
         records = sorted((e["building"], e["episode_id"],
                           orjson.dumps({k: v for k, v in e.items() if k != "seed"}, option=orjson.OPT_SORT_KEYS))
                          for e in episodes)
         if len(records) > 1 and (same := by_records.setdefault(tuple(records), seed)) != seed:
-            raise ResultsError(f"seeds {same} and {seed} of {agent} have the same episodes, record for record: "
-                               "they are one sample, not two; each seed must be its own run (its own training "
-                               "and its own action sampling), and an agent that acts the same whatever its seed "
-                               "is one sample: give it one seed (two runs that play alike, e.g. policies collapsed "
-                               "onto one action, need looking into before they count)")
+            return same, seed
+    return None
+
+
+def refuse_identical_seeds(agent: str, seeds: dict[int, list[dict]]) -> None:
+    """ResultsError where two of ``agent``'s seeds are the same episodes (:func:`identical_seeds`):
+    they are one sample, not two, and a statistic over seeds would count it twice (study-2.0's
+    random_actions, issue 37)."""
+    if pair := identical_seeds(seeds):
+        raise ResultsError(f"seeds {pair[0]} and {pair[1]} of {agent} have the same episodes, record for record: "
+                           "they are one sample, not two; each seed must be its own run (its own training "
+                           "and its own action sampling), and an agent that acts the same whatever its seed "
+                           "is one sample: give it one seed (two runs that play alike, e.g. policies collapsed "
+                           "onto one action, need looking into before they count)")
 
 
 def checksum(document: dict) -> str:

@@ -650,25 +650,37 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
 
 
 def test_an_entry_stored_before_the_seed_check_whose_seeds_are_one_sample_is_never_tested(tmp_path):
-    """A submission stored before the store refused seeds that are one sample (seed 0's scores again as
-    seed 1): on reopening, its board is recomputed, and the entry is shown after the others, untested."""
+    """Submissions a schema-5 store took before it refused seeds that are one sample: on opening, the
+    one whose seed 1 is seed 0's records again is noted and shown after the others, untested; the one
+    whose seed 1 scores the same on every episode with other records (collisions) stays an entry."""
     db = tmp_path / "before.sqlite"
     store = Store(str(db), _reference_dir(tmp_path / "reference"))
     token = store.add_user("erin")
     store.submit(token, _body("MidNav", "feature:normal", mean=-5.5, rng_seed=2))
-    cloned = store.submit(token, _body("MidNav", "cloned", mean=-2.0, rng_seed=5))
-    assert next(e for e in store.board("MidNav", "val")["entries"] if e["id"] == cloned)["significant"]
-    with sqlite3.connect(db) as connection:  # what the store held before the check, under an older board format
-        metrics = json.loads(connection.execute("SELECT metrics FROM submissions WHERE id = ?", (cloned,)).fetchone()[0])
-        metrics["1"] = metrics["0"]
-        connection.execute("UPDATE submissions SET metrics = ? WHERE id = ?", (json.dumps(metrics), cloned))
-        connection.execute("UPDATE boards SET data = json_set(data, '$.format', 6)")
+    ids = {name: store.submit(token, _body("MidNav", name, mean=-2.0, rng_seed=5 + k))
+           for k, name in enumerate(("cloned", "twin"))}
+    with sqlite3.connect(db) as connection:  # what a schema-5 store could hold
+        for name, submission in ids.items():
+            document, metrics = (json.loads(v) for v in connection.execute(
+                "SELECT document, metrics FROM submissions WHERE id = ?", (submission,)).fetchone())
+            seed0 = [e for e in document["episodes"] if e["seed"] == 0]
+            again = [{**e, "seed": 1} for e in seed0]
+            if name == "twin":
+                again = [{**e, "collisions": e["collisions"] + 1 if e["collisions"] < e["length"] else
+                          e["collisions"] - 1} for e in again]
+            document["episodes"] = [e for e in document["episodes"] if e["seed"] != 1] + again
+            metrics["1"] = metrics["0"]
+            connection.execute("UPDATE submissions SET document = ?, metrics = ? WHERE id = ?",
+                               (json.dumps(document), json.dumps(metrics), submission))
+        connection.execute("DROP TABLE one_sample")
+        connection.execute("UPDATE meta SET value = '5' WHERE key = 'schema_version'")
     entries = Store(str(db)).board("MidNav", "val")["entries"]
-    entry = next(e for e in entries if e["id"] == cloned)
-    assert entry["rank"] == len(entries) and entry["p_value"] is None and not entry["significant"]
-    assert "seeds 0 and 1 score the same on every episode: one sample, not tested" in entry["note"]
-    assert entry["rr_blind"] is not None  # shown beside the others
-    assert all(e["note"] == "" for e in entries if e["id"] != cloned)
+    cloned, twin = (next(e for e in entries if e["id"] == ids[name]) for name in ("cloned", "twin"))
+    assert cloned["rank"] == len(entries) and cloned["p_value"] is None and not cloned["significant"]
+    assert cloned["note"] == "seeds 0 and 1 are the same episodes, record for record: one sample, not tested"
+    assert cloned["rr_blind"] is not None  # shown beside the others
+    assert twin["significant"] and all(e["note"] == "" for e in entries if e is not cloned)
+    assert _rows(str(db), "SELECT submission_id FROM one_sample") == [(ids["cloned"],)]
 
 
 def test_a_schema_1_store_gains_the_tables_it_lacks_when_opened(tmp_path):
@@ -680,14 +692,14 @@ def test_a_schema_1_store_gains_the_tables_it_lacks_when_opened(tmp_path):
     body = _body("MidPlan", "old_entry")
     submission = store.submit(token, body)
     with sqlite3.connect(db) as connection:  # what a MidBench of schema 1 left behind
-        for table in ("curves", "encoders", "jobs", "fingerprints"):
+        for table in ("curves", "encoders", "jobs", "fingerprints", "one_sample"):
             connection.execute(f"DROP TABLE {table}")
         connection.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     reopened = Store(str(db))
     assert reopened.curves(submission) is None and reopened.submission(submission)["agent"] == "old_entry"
     assert reopened.encoder(submission) is None
     with sqlite3.connect(db) as connection:
-        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("5",)
+        assert connection.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("6",)
         assert connection.execute("SELECT count(*) FROM jobs").fetchone() == (0,)
         assert connection.execute("SELECT submission_id FROM fingerprints").fetchall() == [(submission,)]
     document = json.loads(body)
