@@ -180,9 +180,14 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     # the paper's tables' agents alone: blind and the six features, not max-coverage, random sets or actions
     counted = "agents of the paper's tables better than scratch (test, Q = 0.2)"
     # shares that Fisher's test cannot tell apart are not shown equal: inconclusive, not reproduced
-    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1) | inconclusive so far" in text
-    # 6 of 7 against the paper's 4 of 22: most agents helping contradicts exploration's finding
-    assert f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026) | not reproduced so far" in text
+    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1); 6 with seeds to come" in text
+    assert next(line for line in text.splitlines() if f"MidNav: {counted}" in line).endswith("| inconclusive so far "
+                                                                                              "(32 of 48 runs) |")
+    # 6 of 7 against the paper's 4 of 22, but the top three's seeds 5-9 could still make it 0 (or 7) of 7
+    explore = next(line for line in text.splitlines() if f"MidExplore: {counted}" in line)
+    assert explore.startswith(f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026); 6 with seeds to "
+                              "come, so it can end from 0 to 6 of 7 (the largest p same share in that range: 1) | "
+                              "inconclusive so far"), explore
     assert "reproduced so far (32 of 48 runs)" in text  # random_set:k2's last seed, the top three's seeds 5-9
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)
@@ -196,17 +201,33 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     assert explore_best in partial
 
 
-def test_agents_at_the_seed_test_s_floor_could_raise_the_count_past_their_number():
-    """b's p of 0.15 passes no BH threshold with a and c at 0.5 (their floor), but would with them at 0."""
+def test_the_seeds_to_come_bound_the_count_both_ways():
+    """b's p of 0.15 passes no BH threshold with a and c at 0.5, but would with them at 0: the count can
+    grow past the agents whose p moves; a's 0.01 passes with b and c at 0.5 but not with them at 1."""
     findings = _findings()
-    assert findings.most_found_better({"a": 0.5, "b": 0.15, "c": 0.5}, {"a", "c"}) == 3
-    assert findings.most_found_better({"a": 0.5, "b": 0.15, "c": 0.5}, set()) == 0
-    assert findings.most_found_better({"a": 0.5, "b": 0.9}, {"a"}) == 1
+    assert findings.found_better_if({"a": 0.5, "b": 0.15, "c": 0.5}, {"a", "c"}, 0.0) == 3
+    assert findings.found_better_if({"a": 0.5, "b": 0.15, "c": 0.5}, set(), 0.0) == 0
+    assert findings.found_better_if({"a": 0.01, "b": 0.5, "c": 0.5}, {"b", "c"}, 1.0) == 1
+    assert findings.found_better_if({"a": 0.1, "b": 0.05, "c": 0.5}, {"b"}, 1.0) == 0
+
+
+def test_a_count_is_not_reproduced_only_if_every_count_the_seeds_to_come_allow_differs():
+    findings = _findings()
+    finished = {"finished": (48, 48)}
+
+    def row(**count):
+        return findings._count_rows({"MidExplore": {**finished, **count}})[1]
+
+    done = row(significant=6, compared=7, moving=0, at_least=6, at_most=6)
+    assert done[2] == "6 of 7 (p same share: 0.0026)" and done[3] == "not reproduced"
+    waiting = row(significant=6, compared=7, moving=3, at_least=3, at_most=7)
+    assert waiting[2].endswith("; 3 with seeds to come, so it can end from 3 to 7 of 7 (the largest p same share in "
+                               "that range: 0.31)") and waiting[3] == "inconclusive"
 
 
 def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_up_study, tmp_path):
     """With one seed against scratch's three the seed test's smallest p is 1/4, above Q: no feature can be
-    found better, so MidNav's 0 of 7 against the paper's 17 of 22 is inconclusive, not "not reproduced"."""
+    found better yet, so MidNav's 0 of 7 against the paper's 17 of 22 is inconclusive, not "not reproduced"."""
     findings, study, _, _, zoo = made_up_study
     runs = tmp_path / "runs"
     shutil.copytree(study.runs[0].directory.parents[2], runs)
@@ -215,8 +236,7 @@ def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_
             shutil.rmtree(runs / "MidNav" / f"feature-{feature}" / f"seed{seed}")
     text = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
     row = next(line for line in text.splitlines() if line.startswith("| MidNav: agents of the paper's tables"))
-    assert "| 0 of 7 (p same share: 0.00" in row
-    assert "6 with too few seeds for the seed test to reach Q, so up to 6 could be (the largest p same share" in row
+    assert "| 0 of 7 (p same share: 0.00051); 6 with seeds to come, so it can end from 0 to 6 of 7" in row, row
     assert row.endswith("| inconclusive so far (20 of 48 runs) |"), row  # was "not reproduced so far"
 
 

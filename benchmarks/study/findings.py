@@ -404,15 +404,13 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
         tables = cmp.compare_task({a: e for a, e in agents.items() if a == "scratch" or in_papers_tables(a)}, task,
                                   "test", control="scratch", calibrate="blind", q=Q)
         significant = [r.agent for r in tables.rows if r.significant]
-        tested = [r for r in tables.rows if r.agent != "scratch"]
-        # an agent whose seeds (or scratch's) are too few for the seed test ever to reach Q is never counted
-        # better, whatever it scored: the count is at the test's floor for it
-        untestable = {r.agent for r in tested if min_seed_test_p(len(agents[r.agent]), len(agents["scratch"])) > Q}
-        at_most = most_found_better({r.agent: r.p_value for r in tested}, untestable)
+        tested = {r.agent: r.p_value for r in tables.rows if r.agent != "scratch"}
+        moving = seeds_to_come(study, task) & set(tested)  # their p (so BH's threshold) can still move
         val = study.agents(task, "val")  # the best single feature is chosen on val, tested on test
         best = cmp.ranked({a: val[a] for a in single_features(val)}) if study.features_complete(task) else []
-        facts[task] = {"significant": len(significant), "compared": len(tested), "untestable": len(untestable),
-                       "at_most": at_most,
+        facts[task] = {"significant": len(significant), "compared": len(tested), "moving": len(moving),
+                       "at_least": found_better_if(tested, moving, 1.0),
+                       "at_most": found_better_if(tested, moving, 0.0),
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
                        "feature_runs": study.finished(task, is_single_feature),
                        "beat_controls": _controls_beaten(agents), **_paper_best(study, task, best)}
@@ -645,11 +643,23 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 
 
 # --- the paper side by side, compute --------------------------------------------------------------
-def most_found_better(p_values: dict[str, float], untestable: set[str]) -> int:
-    """The most agents Benjamini-Hochberg at Q could find better than scratch if the ``untestable`` ones
-    (too few seeds for their p to reach Q yet) came out at p = 0: with them rejected, BH's threshold
-    rises and others' p can pass it too, so the count can grow past their number."""
-    return int(benjamini_hochberg([0.0 if a in untestable else p for a, p in p_values.items()], Q)[1].sum())
+def seeds_to_come(study: Study, task: str) -> set[str]:
+    """The agents of ``task`` with seeds still to land: theirs, or scratch's (then every agent's test
+    can move), or, until top_three.py adds them, the top three single features' (any single feature)."""
+    done = study.landed(task)
+    agents = {c.agent for c in study.expected if c.task == task}
+    waiting = {c.agent for c in study.expected if c.task == task and (c.agent, c.seed) not in done}
+    if study.pending(task):
+        waiting |= {a for a in agents if is_single_feature(a)}
+    return agents if "scratch" in waiting else waiting
+
+
+def found_better_if(p_values: dict[str, float], moving: set[str], p: float) -> int:
+    """How many agents Benjamini-Hochberg at Q finds better than scratch were the p of each agent in
+    ``moving`` ``p`` (the others' as they are): 1.0 and 0.0 bound what the seeds still to come can make
+    of the count, since lowering one p never takes a rejection away (it can add others' past the agents
+    lowered: BH's threshold rises)."""
+    return int(benjamini_hochberg([p if a in moving else v for a, v in p_values.items()], Q)[1].sum())
 
 
 def same_share_p(paper: tuple[int, int], ours: tuple[int, int]) -> float:
@@ -683,22 +693,22 @@ def verdict(got: str | None, said_: str, finished: tuple[int, int] | None) -> st
 
 def _count_rows(h2: dict) -> list[Row]:
     """The share of agents better than scratch: two shares of 22 cannot be shown equal, so the row is
-    "not reproduced" when Fisher's test tells them apart, else inconclusive. With agents whose seeds are
-    too few for the seed test to reach Q (partial data), the count could be anything up to ``at_most``
-    (BH with their p at 0): Fisher's test must tell every count in that range from the paper's."""
+    "not reproduced" when Fisher's test tells them apart, else inconclusive. While agents have seeds
+    to come, the count can end anywhere from ``at_least`` to ``at_most``: Fisher's test must tell
+    every count in that range from the paper's."""
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
         if not got:
             rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", None, said(False), None))
             continue
-        better, compared, untestable = got["significant"], got["compared"], got["untestable"]
+        better, compared = got["significant"], got["compared"]
         p = same_share_p(paper, (better, compared))
-        p_most = max(same_share_p(paper, (k, compared)) for k in range(better, got["at_most"] + 1))
+        p_most = max(same_share_p(paper, (k, compared)) for k in range(got["at_least"], got["at_most"] + 1))
         shown = f"{better} of {compared} (p same share: {p:.2g})"
-        if untestable:
-            shown += (f"; {untestable} with too few seeds for the seed test to reach Q, so up to {got['at_most']} "
-                      f"could be (the largest p same share in that range: {p_most:.2g})")
+        if got["moving"]:
+            shown += (f"; {got['moving']} with seeds to come, so it can end from {got['at_least']} to "
+                      f"{got['at_most']} of {compared} (the largest p same share in that range: {p_most:.2g})")
         rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", shown, said(False, p_most <= ALPHA),
                      got["finished"]))
     return rows
