@@ -39,8 +39,10 @@ def _episodes(metrics: dict) -> dict[int, list[dict]]:
 
 
 def _reference(rows: list[dict], agent: str, reference_user: str) -> dict | None:
-    """The reference entry of ``agent`` (the first, if the reference results hold several)."""
-    return next((r for r in rows if r["agent"] == agent and r["user"] == reference_user), None)
+    """The reference entry of ``agent`` (the first, if the reference results hold several; never one
+    whose seeds are one sample)."""
+    return next((r for r in rows if r["agent"] == agent and r["user"] == reference_user and not r.get("one_sample")),
+                None)
 
 
 def entry_key(row: dict) -> str:
@@ -61,10 +63,10 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
     by_key = {entry_key(r): r for r in rows}
     frozen = frozen_episode_count(task, split)
     missing = {k: note for k, seeds in entries.items() if (note := compare.partial_note(seeds, frozen))}
-    # seeds that are one sample, stored before the store refused them (Store's one_sample table; the
-    # reference entries are checked when loaded): shown like a local store's partial smoke tests
-    # (Store.submit's allow_partial), after every other entry and never tested
-    alike = {entry_key(r): r["one_sample"] for r in rows if r.get("one_sample") and r["user"] != reference_user}
+    # seeds that are one sample, stored before the store refused them (Store's one_sample table): shown
+    # like a local store's partial smoke tests (Store.submit's allow_partial), after every other entry,
+    # never tested, and never the control or the calibration
+    alike = {entry_key(r): r["one_sample"] for r in rows if r.get("one_sample")}
     partial = set(missing) | set(alike)
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []

@@ -197,6 +197,8 @@ def submission_page(submission: dict) -> str:
     fields = [(k, submission[k]) for k in ("id", "agent", "user", "task", "split", "episodes", "benchmark_version",
                                             "checksum", "created")]
     fields.insert(5, ("seeds", ", ".join(map(str, submission["seeds"]))))
+    if submission.get("set_apart"):  # an older store's entry whose seeds are one sample: on its board, untested
+        fields.append(("set apart", submission["set_apart"]))
     per_seed = sorted((int(s), v) for s, v in submission["mean_return_per_seed"].items())
     return _templates["submission"].render(title=f"Submission {submission['id']}: {submission['agent']}",
                                            style=STYLE, root="../", fields=fields, per_seed=per_seed,

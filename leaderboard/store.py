@@ -242,8 +242,10 @@ class Store:
         record (the store refuses them now): kept, and their boards recomputed, which set them apart."""
         noted = select(one_sample.c.submission_id)
         changed = set()
-        for row in connection.execute(select(submissions.c.id, submissions.c.task, submissions.c.split,
-                                             submissions.c.document).where(submissions.c.id.not_in(noted))):
+        ids = connection.execute(select(submissions.c.id).where(submissions.c.id.not_in(noted))).scalars().all()
+        for submission_id in ids:  # one document in memory at a time (each up to 16 MB)
+            row = connection.execute(select(submissions.c.id, submissions.c.task, submissions.c.split,
+                                            submissions.c.document).where(submissions.c.id == submission_id)).one()
             by_seed: dict[int, list[dict]] = {}
             for episode in json.loads(row.document)["episodes"]:
                 by_seed.setdefault(episode["seed"], []).append(episode)
@@ -503,15 +505,18 @@ class Store:
 
     def submission(self, submission_id: int) -> dict | None:
         """One submission as its page shows it (task, split, agent, submitter's name, seeds, episode
-        count, mean return per seed, whether curves are attached), or None for an unknown id."""
+        count, mean return per seed, whether curves are attached, why it is set apart if it is), or
+        None for an unknown id."""
         if not 1 <= submission_id <= MAX_ID:
             return None
         with self.engine.connect() as connection:
             row = connection.execute(
                 select(submissions.c.id, submissions.c.task, submissions.c.split, submissions.c.agent,
                        submissions.c.seeds, submissions.c.benchmark_version, submissions.c.checksum,
-                       submissions.c.created, submissions.c.metrics, users.c.name.label("user"))
+                       submissions.c.created, submissions.c.metrics, users.c.name.label("user"),
+                       one_sample.c.note.label("set_apart"))
                 .join(users, users.c.id == submissions.c.user_id)
+                .outerjoin(one_sample, one_sample.c.submission_id == submissions.c.id)
                 .where(submissions.c.id == submission_id)).mappings().first()
         if row is None:
             return None

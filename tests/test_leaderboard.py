@@ -24,6 +24,7 @@ from midbench.cli import main
 from midbench.cli_leaderboard import reference_results
 from midbench.envs.tasks import TASKS
 from midbench.leaderboard.export import export_site
+from midbench.leaderboard.pages import submission_page
 from midbench.leaderboard.store import Store, SubmissionError, database_url
 from midbench.results import checksum, expected_episodes, parse, save
 
@@ -649,6 +650,24 @@ def test_learning_curves_attached_to_an_entry(server, store_and_token, tmp_path)
     assert tmp_path / "site" / "submissions" / f"{entry['id']}-curves.png" in written
 
 
+def _as_a_schema_5_store_held_it(db: Path, submission: int, collisions_bumped: bool = False) -> None:
+    """Seed 1 of a stored submission made seed 0's records again (``collisions_bumped``: the same scores
+    with other records), and the store taken back to schema 5, before it refused such seeds."""
+    with sqlite3.connect(db) as connection:
+        document, metrics = (json.loads(v) for v in connection.execute(
+            "SELECT document, metrics FROM submissions WHERE id = ?", (submission,)).fetchone())
+        again = [{**e, "seed": 1} for e in document["episodes"] if e["seed"] == 0]
+        if collisions_bumped:
+            again = [{**e, "collisions": e["collisions"] + 1 if e["collisions"] < e["length"] else e["collisions"] - 1}
+                     for e in again]
+        document["episodes"] = [e for e in document["episodes"] if e["seed"] != 1] + again
+        metrics["1"] = metrics["0"]
+        connection.execute("UPDATE submissions SET document = ?, metrics = ? WHERE id = ?",
+                           (json.dumps(document), json.dumps(metrics), submission))
+        connection.execute("DROP TABLE IF EXISTS one_sample")
+        connection.execute("UPDATE meta SET value = '5' WHERE key = 'schema_version'")
+
+
 def test_an_entry_stored_before_the_seed_check_whose_seeds_are_one_sample_is_never_tested(tmp_path):
     """Submissions a schema-5 store took before it refused seeds that are one sample: on opening, the
     one whose seed 1 is seed 0's records again is noted and shown after the others, untested; the one
@@ -659,28 +678,24 @@ def test_an_entry_stored_before_the_seed_check_whose_seeds_are_one_sample_is_nev
     store.submit(token, _body("MidNav", "feature:normal", mean=-5.5, rng_seed=2))
     ids = {name: store.submit(token, _body("MidNav", name, mean=-2.0, rng_seed=5 + k))
            for k, name in enumerate(("cloned", "twin"))}
-    with sqlite3.connect(db) as connection:  # what a schema-5 store could hold
-        for name, submission in ids.items():
-            document, metrics = (json.loads(v) for v in connection.execute(
-                "SELECT document, metrics FROM submissions WHERE id = ?", (submission,)).fetchone())
-            seed0 = [e for e in document["episodes"] if e["seed"] == 0]
-            again = [{**e, "seed": 1} for e in seed0]
-            if name == "twin":
-                again = [{**e, "collisions": e["collisions"] + 1 if e["collisions"] < e["length"] else
-                          e["collisions"] - 1} for e in again]
-            document["episodes"] = [e for e in document["episodes"] if e["seed"] != 1] + again
-            metrics["1"] = metrics["0"]
-            connection.execute("UPDATE submissions SET document = ?, metrics = ? WHERE id = ?",
-                               (json.dumps(document), json.dumps(metrics), submission))
-        connection.execute("DROP TABLE one_sample")
-        connection.execute("UPDATE meta SET value = '5' WHERE key = 'schema_version'")
-    entries = Store(str(db)).board("MidNav", "val")["entries"]
+    _as_a_schema_5_store_held_it(db, ids["cloned"])
+    _as_a_schema_5_store_held_it(db, ids["twin"], collisions_bumped=True)
+    reopened = Store(str(db))
+    entries = reopened.board("MidNav", "val")["entries"]
     cloned, twin = (next(e for e in entries if e["id"] == ids[name]) for name in ("cloned", "twin"))
     assert cloned["rank"] == len(entries) and cloned["p_value"] is None and not cloned["significant"]
-    assert cloned["note"] == "seeds 0 and 1 are the same episodes, record for record: one sample, not tested"
+    note = "seeds 0 and 1 are the same episodes, record for record: one sample, not tested"
+    assert cloned["note"] == note and reopened.submission(ids["cloned"])["set_apart"] == note
+    assert note in submission_page(reopened.submission(ids["cloned"]))
     assert cloned["rr_blind"] is not None  # shown beside the others
     assert twin["significant"] and all(e["note"] == "" for e in entries if e is not cloned)
     assert _rows(str(db), "SELECT submission_id FROM one_sample") == [(ids["cloned"],)]
+    # a stored reference blind whose seeds are one sample calibrates nothing: set apart like any entry
+    blind = next(e["id"] for e in entries if e["agent"] == "blind")
+    _as_a_schema_5_store_held_it(db, blind)
+    board = Store(str(db)).board("MidNav", "val")
+    assert board["calibration"] is None and board["notes"][0].startswith("No reference blind entry yet")
+    assert next(e for e in board["entries"] if e["id"] == blind)["note"] == note
 
 
 def test_a_schema_1_store_gains_the_tables_it_lacks_when_opened(tmp_path):
