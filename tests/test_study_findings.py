@@ -180,12 +180,12 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
     # the paper's tables' agents alone: blind and the six features, not max-coverage, random sets or actions
     counted = "agents of the paper's tables better than scratch (test, Q = 0.2)"
     # shares that Fisher's test cannot tell apart are not shown equal: inconclusive, not reproduced
-    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1); 6 with seeds to come" in text
+    assert f"| MidNav: {counted} | 17 of 22 | 6 of 7 (p same share: 1); 6 with runs to come" in text
     assert next(line for line in text.splitlines() if f"MidNav: {counted}" in line).endswith("| inconclusive so far "
                                                                                               "(32 of 48 runs) |")
-    # 6 of 7 against the paper's 4 of 22, but the top three's seeds 5-9 could still make it 0 (or 7) of 7
+    # 6 of 7 against the paper's 4 of 22, but the top three's seeds 5-9 could still make it 0 of 7
     explore = next(line for line in text.splitlines() if f"MidExplore: {counted}" in line)
-    assert explore.startswith(f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026); 6 with seeds to "
+    assert explore.startswith(f"| MidExplore: {counted} | 4 of 22 | 6 of 7 (p same share: 0.0026); 6 with runs to "
                               "come, so it can end from 0 to 6 of 7 (the largest p same share in that range: 1) | "
                               "inconclusive so far"), explore
     assert "reproduced so far (32 of 48 runs)" in text  # random_set:k2's last seed, the top three's seeds 5-9
@@ -203,12 +203,34 @@ def test_findings_about_the_best_features_wait_for_every_single_feature(made_up_
 
 def test_the_seeds_to_come_bound_the_count_both_ways():
     """b's p of 0.15 passes no BH threshold with a and c at 0.5, but would with them at 0: the count can
-    grow past the agents whose p moves; a's 0.01 passes with b and c at 0.5 but not with them at 1."""
+    grow past the agents whose p moves; c's 0.1 passes with b at 0.05 (BH's threshold is then 0.13) but
+    not with b at 1."""
     findings = _findings()
     assert findings.found_better_if({"a": 0.5, "b": 0.15, "c": 0.5}, {"a", "c"}, 0.0) == 3
     assert findings.found_better_if({"a": 0.5, "b": 0.15, "c": 0.5}, set(), 0.0) == 0
     assert findings.found_better_if({"a": 0.01, "b": 0.5, "c": 0.5}, {"b", "c"}, 1.0) == 1
-    assert findings.found_better_if({"a": 0.1, "b": 0.05, "c": 0.5}, {"b"}, 1.0) == 0
+    assert findings.found_better_if({"a": 0.5, "b": 0.05, "c": 0.1}, set(), 1.0) == 2
+    assert findings.found_better_if({"a": 0.5, "b": 0.05, "c": 0.1}, {"b"}, 1.0) == 0
+
+
+def test_the_agents_whose_tests_can_still_move_are_those_with_runs_to_come(tmp_path):
+    """On a task without extra seeds: blind's and the feature's seed 1 to come moves them alone; scratch's
+    seed 1 to come moves every agent (their tests are against it)."""
+    findings = _findings()
+    zoo = tmp_path / "zoo.yaml"
+    zoo.write_text(json.dumps({"frames": 61440, "tasks": ["MidPlan"], "seeds": [0, 1],
+                               "agents": ["scratch", "blind", "feature:normal", "pixels"]}))
+    expected = findings.load_zoo(zoo)
+
+    def moving(*landed):
+        runs = [findings.Run(c, tmp_path, {}, {}, (), "AVX2") for c in expected if (c.agent, c.seed) in landed]
+        return findings.seeds_to_come(findings.Study(expected, runs, {}, tmp_path), "MidPlan")
+
+    seed0 = [(a, 0) for a in ("scratch", "blind", "feature:normal", "pixels")]
+    assert moving(*seed0, ("scratch", 1), ("pixels", 1)) == {"blind", "feature:normal"}
+    assert moving(*seed0, ("blind", 1), ("feature:normal", 1), ("pixels", 1)) == {
+        "scratch", "blind", "feature:normal", "pixels"}
+    assert moving(*seed0, *[(a, 1) for a, _ in seed0]) == set()
 
 
 def test_a_count_is_not_reproduced_only_if_every_count_the_seeds_to_come_allow_differs():
@@ -218,10 +240,10 @@ def test_a_count_is_not_reproduced_only_if_every_count_the_seeds_to_come_allow_d
     def row(**count):
         return findings._count_rows({"MidExplore": {**finished, **count}})[1]
 
-    done = row(significant=6, compared=7, moving=0, at_least=6, at_most=6)
+    done = row(significant=6, compared=7, family=7, moving=0, at_least=6, at_most=6)
     assert done[2] == "6 of 7 (p same share: 0.0026)" and done[3] == "not reproduced"
-    waiting = row(significant=6, compared=7, moving=3, at_least=3, at_most=7)
-    assert waiting[2].endswith("; 3 with seeds to come, so it can end from 3 to 7 of 7 (the largest p same share in "
+    waiting = row(significant=6, compared=7, family=7, moving=3, at_least=3, at_most=7)
+    assert waiting[2].endswith("; 3 with runs to come, so it can end from 3 to 7 of 7 (the largest p same share in "
                                "that range: 0.31)") and waiting[3] == "inconclusive"
 
 
@@ -236,7 +258,7 @@ def test_a_count_at_the_seed_test_s_floor_is_no_evidence_against_the_paper(made_
             shutil.rmtree(runs / "MidNav" / f"feature-{feature}" / f"seed{seed}")
     text = findings.report(findings.read_study(zoo, runs), tmp_path / "out")
     row = next(line for line in text.splitlines() if line.startswith("| MidNav: agents of the paper's tables"))
-    assert "| 0 of 7 (p same share: 0.00051); 6 with seeds to come, so it can end from 0 to 6 of 7" in row, row
+    assert "| 0 of 7 (p same share: 0.00051); 6 with runs to come, so it can end from 0 to 6 of 7" in row, row
     assert row.endswith("| inconclusive so far (20 of 48 runs) |"), row  # was "not reproduced so far"
 
 

@@ -405,12 +405,16 @@ def h2_section(study: Study, out: Path) -> tuple[list[str], dict]:
                                   "test", control="scratch", calibrate="blind", q=Q)
         significant = [r.agent for r in tables.rows if r.significant]
         tested = {r.agent: r.p_value for r in tables.rows if r.agent != "scratch"}
-        moving = seeds_to_come(study, task) & set(tested)  # their p (so BH's threshold) can still move
+        # the family the count will have: the paper's tables' agents with no run yet join it (BH's m grows)
+        unseen = {c.agent for c in study.expected if c.task == task and in_papers_tables(c.agent)
+                  and c.agent not in agents and (task, c.agent) not in study.held_out}
+        family = {**tested, **dict.fromkeys(unseen, 1.0)}
+        moving = (seeds_to_come(study, task) & set(tested)) | unseen  # their p (so BH's threshold) can move
         val = study.agents(task, "val")  # the best single feature is chosen on val, tested on test
         best = cmp.ranked({a: val[a] for a in single_features(val)}) if study.features_complete(task) else []
         facts[task] = {"significant": len(significant), "compared": len(tested), "moving": len(moving),
-                       "at_least": found_better_if(tested, moving, 1.0),
-                       "at_most": found_better_if(tested, moving, 0.0),
+                       "family": len(family), "at_least": found_better_if(family, moving, 1.0),
+                       "at_most": found_better_if(family, moving, 0.0),
                        "best": (best or [None])[0], "unstable": unstable, "finished": study.finished(task),
                        "feature_runs": study.finished(task, is_single_feature),
                        "beat_controls": _controls_beaten(agents), **_paper_best(study, task, best)}
@@ -645,7 +649,7 @@ def universality_section(study: Study, out: Path) -> tuple[list[str], dict]:
 # --- the paper side by side, compute --------------------------------------------------------------
 def seeds_to_come(study: Study, task: str) -> set[str]:
     """The agents of ``task`` with seeds still to land: theirs, or scratch's (then every agent's test
-    can move), or, until top_three.py adds them, the top three single features' (any single feature)."""
+    can move), or, until top_three.py has chosen the top three for their seeds 5-9, any single feature."""
     done = study.landed(task)
     agents = {c.agent for c in study.expected if c.task == task}
     waiting = {c.agent for c in study.expected if c.task == task and (c.agent, c.seed) not in done}
@@ -694,8 +698,8 @@ def verdict(got: str | None, said_: str, finished: tuple[int, int] | None) -> st
 def _count_rows(h2: dict) -> list[Row]:
     """The share of agents better than scratch: two shares of 22 cannot be shown equal, so the row is
     "not reproduced" when Fisher's test tells them apart, else inconclusive. While agents have seeds
-    to come, the count can end anywhere from ``at_least`` to ``at_most``: Fisher's test must tell
-    every count in that range from the paper's."""
+    to come (or no run yet), the count can end anywhere from ``at_least`` to ``at_most`` of ``family``
+    agents: Fisher's test must tell every count in that range from the paper's."""
     rows = []
     for task, paper in PAPER["significant"].items():
         got = h2.get(task)
@@ -704,11 +708,12 @@ def _count_rows(h2: dict) -> list[Row]:
             continue
         better, compared = got["significant"], got["compared"]
         p = same_share_p(paper, (better, compared))
-        p_most = max(same_share_p(paper, (k, compared)) for k in range(got["at_least"], got["at_most"] + 1))
+        family = got["family"]
+        p_most = max(same_share_p(paper, (k, family)) for k in range(got["at_least"], got["at_most"] + 1))
         shown = f"{better} of {compared} (p same share: {p:.2g})"
         if got["moving"]:
-            shown += (f"; {got['moving']} with seeds to come, so it can end from {got['at_least']} to "
-                      f"{got['at_most']} of {compared} (the largest p same share in that range: {p_most:.2g})")
+            shown += (f"; {got['moving']} with runs to come, so it can end from {got['at_least']} to "
+                      f"{got['at_most']} of {family} (the largest p same share in that range: {p_most:.2g})")
         rows.append((f"{task}: {COUNTED}", f"{paper[0]} of {paper[1]}", shown, said(False, p_most <= ALPHA),
                      got["finished"]))
     return rows
