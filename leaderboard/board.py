@@ -24,8 +24,9 @@ from midbench.results import frozen_episode_count
 
 Q = 0.2
 REFERENCE_USER = "midbench-baselines"  # the store's own user: it stores baselines/reference, nobody logs in as it
-FORMAT = 6  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
-# 6: rr_unstable); a store recomputes boards of another format on opening
+FORMAT = 7  # of the board data (4: an entry's encoder card; 5: verified entries and the test-challenge gap;
+# 6: rr_unstable; 7: entries whose seeds are one sample set apart); a store recomputes boards of another
+# format on opening
 COUNTERPART = {"test": CHALLENGE, CHALLENGE: "test"}  # the split an entry's gap is measured against
 METRICS = ("success", "spl", "coverage_m2")
 
@@ -70,6 +71,9 @@ def compute_board(task: str, split: str, rows: list[dict], reference_user: str,
     partial = set(missing) | set(alike)
     control, calibrate = _reference(rows, "scratch", reference_user), _reference(rows, "blind", reference_user)
     notes = []
+    notes += [f"The reference {agent} entry (#{r['id']}) is set apart: {r['one_sample']}; fix the reference results."
+              for agent in ("scratch", "blind") for r in rows
+              if r["agent"] == agent and r["user"] == reference_user and r.get("one_sample")]
     if calibrate is None:
         notes.append("No reference blind entry yet: RR_blind divides by the benchmark's own blind agent's reward, so "
                      "there is no calibration and no significance; entries are ranked by mean return until the "

@@ -694,7 +694,9 @@ def test_an_entry_stored_before_the_seed_check_whose_seeds_are_one_sample_is_nev
     blind = next(e["id"] for e in entries if e["agent"] == "blind")
     _as_a_schema_5_store_held_it(db, blind)
     board = Store(str(db)).board("MidNav", "val")
-    assert board["calibration"] is None and board["notes"][0].startswith("No reference blind entry yet")
+    assert board["calibration"] is None
+    assert board["notes"][0] == f"The reference blind entry (#{blind}) is set apart: {note}; fix the reference results."
+    assert board["notes"][1].startswith("No reference blind entry yet")
     assert next(e for e in board["entries"] if e["id"] == blind)["note"] == note
 
 
