@@ -246,7 +246,7 @@ class Store:
         for submission_id in ids:  # one document in memory at a time (each up to 16 MB)
             row = connection.execute(select(submissions.c.id, submissions.c.task, submissions.c.split,
                                             submissions.c.document).where(submissions.c.id == submission_id)).one()
-            by_seed: dict[int, list[dict]] = {}
+            by_seed: dict[int, list[dict]] = {}  # not Results.by_seed: parse refuses other benchmark versions
             for episode in json.loads(row.document)["episodes"]:
                 by_seed.setdefault(episode["seed"], []).append(episode)
             if pair := identical_seeds(by_seed):
